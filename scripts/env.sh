@@ -1,0 +1,13 @@
+# Sourced by scripts/test and scripts/demo: pins the software Vulkan adapter (lavapipe) and ALSA's
+# null device, so that renders and audio behave the same on every machine.
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+icd=$(ls /usr/share/vulkan/icd.d/lvp_icd.*.json 2>/dev/null | head -n1 || true)
+if [ -n "$icd" ]; then
+    export VK_ICD_FILENAMES="$icd"
+    export VK_DRIVER_FILES="$icd"
+fi
+export WGPU_BACKEND=vulkan
+export WGPU_ADAPTER_NAME=llvmpipe
+mkdir -p "$root/target"
+printf 'pcm.!default { type null }\nctl.!default { type hw card 0 }\n' > "$root/target/asound-null.conf"
+export ALSA_CONFIG_PATH="$root/target/asound-null.conf"

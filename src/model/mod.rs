@@ -1,0 +1,8 @@
+//! Meshes, speaker clones and the generic head: types and file I/O (no GPU here).
+
+pub mod glb;
+pub mod mesh;
+pub mod speaker;
+
+pub use glb::{read_glb, write_glb, GlbError};
+pub use mesh::{MeshSet, MorphTarget, Part};
