@@ -201,6 +201,41 @@ impl Builder {
         self.accessors.push(acc);
         self.accessors.len() - 1
     }
+
+    /// A morph-target delta accessor: sparse (indices + values of the non-zero deltas, the rest
+    /// implicitly zero) when fewer than half the vertices move, which keeps local targets small.
+    fn deltas(&mut self, data: &[[f32; 3]], scale: f32) -> usize {
+        let moved: Vec<u32> = (0..data.len() as u32)
+            .filter(|&i| data[i as usize] != [0.0; 3])
+            .collect();
+        if moved.is_empty() || moved.len() * 2 >= data.len() {
+            return self.vec3(data, scale, true);
+        }
+        let values: Vec<[f32; 3]> = moved
+            .iter()
+            .map(|&i| {
+                let v = data[i as usize];
+                [v[0] * scale, v[1] * scale, v[2] * scale]
+            })
+            .collect();
+        // min/max cover the whole (implicitly zero-filled) accessor, as glTF requires.
+        let mut lo = [0.0f32; 3];
+        let mut hi = [0.0f32; 3];
+        for v in &values {
+            for k in 0..3 {
+                lo[k] = lo[k].min(v[k]);
+                hi[k] = hi[k].max(v[k]);
+            }
+        }
+        let iv = self.push_view(bytemuck::cast_slice(&moved), None);
+        let vv = self.push_view(bytemuck::cast_slice(&values), None);
+        self.accessors.push(json!({
+            "componentType": 5126, "count": data.len(), "type": "VEC3", "min": lo, "max": hi,
+            "sparse": {"count": moved.len(), "indices": {"bufferView": iv, "componentType": 5125},
+                       "values": {"bufferView": vv}}
+        }));
+        self.accessors.len() - 1
+    }
 }
 
 /// The bytes of a `.glb` holding the parts; an error says which part is inconsistent.
@@ -261,7 +296,7 @@ pub fn glb_bytes(set: &MeshSet) -> Result<Vec<u8>, String> {
         let targets: Vec<Value> = part
             .targets
             .iter()
-            .map(|t| json!({"POSITION": b.vec3(&t.deltas, 1.0 / MM_PER_M, true)}))
+            .map(|t| json!({"POSITION": b.deltas(&t.deltas, 1.0 / MM_PER_M)}))
             .collect();
         materials.push(json!({
             "name": part.name,
@@ -353,6 +388,23 @@ mod tests {
         }
         assert!((b.targets[0].deltas[0][1] + 1.0).abs() < 1e-4);
         assert_eq!(b.normals.len(), 4);
+    }
+
+    #[test]
+    fn sparse_targets_round_trip() {
+        let mut set = quad();
+        // One vertex of four moves: stored sparse; read back dense with zeros elsewhere.
+        set.parts[0].targets[0].deltas = vec![[0.0; 3], [0.0; 3], [0.0, 2.0, -1.0], [0.0; 3]];
+        let bytes = glb_bytes(&set).unwrap();
+        let json_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+        let doc = std::str::from_utf8(&bytes[20..20 + json_len]).unwrap();
+        assert!(doc.contains("\"sparse\""), "{doc}");
+        let back = read_glb_bytes(&bytes, Path::new("mem.glb")).unwrap();
+        let d = &back.parts[0].targets[0].deltas;
+        assert_eq!(d.len(), 4);
+        assert!((d[2][1] - 2.0).abs() < 1e-4 && (d[2][2] + 1.0).abs() < 1e-4);
+        assert_eq!(d[0], [0.0; 3]);
+        assert_eq!(d[3], [0.0; 3]);
     }
 
     #[test]

@@ -1,0 +1,102 @@
+//! A tiny CPU orthographic z-buffer: which surface is seen first along −z (a front view) or
+//! along any axis after rotating the points. Used to pick feature points by visibility (the eye
+//! openings) and to draw quick geometric previews before the GPU renderer exists.
+
+/// The nearest surface per pixel: depth (larger = nearer the viewer) and (part, triangle).
+pub struct ZBuffer {
+    pub width: usize,
+    pub height: usize,
+    /// World x, y of pixel (0, 0)'s centre and the pixel size (mm); y grows upwards in the world,
+    /// downwards in rows.
+    pub origin: [f32; 2],
+    pub pixel_mm: f32,
+    pub depth: Vec<f32>,
+    pub hit: Vec<Option<(usize, u32)>>,
+}
+
+impl ZBuffer {
+    /// An empty buffer covering x ∈ [x0, x0 + width·pixel), y ∈ (ytop − height·pixel, ytop].
+    pub fn new(width: usize, height: usize, x0: f32, ytop: f32, pixel_mm: f32) -> ZBuffer {
+        ZBuffer {
+            width,
+            height,
+            origin: [x0, ytop],
+            pixel_mm,
+            depth: vec![f32::NEG_INFINITY; width * height],
+            hit: vec![None; width * height],
+        }
+    }
+
+    /// World (x, y) of a pixel centre.
+    pub fn world(&self, col: usize, row: usize) -> [f32; 2] {
+        [
+            self.origin[0] + (col as f32 + 0.5) * self.pixel_mm,
+            self.origin[1] - (row as f32 + 0.5) * self.pixel_mm,
+        ]
+    }
+
+    /// Draws a triangle list (positions already in view space: x right, y up, z towards the
+    /// viewer), tagging its pixels with `part` and the triangle index.
+    pub fn draw(&mut self, part: usize, positions: &[[f32; 3]], indices: &[u32]) {
+        let to_px = |p: [f32; 3]| {
+            [
+                (p[0] - self.origin[0]) / self.pixel_mm - 0.5,
+                (self.origin[1] - p[1]) / self.pixel_mm - 0.5,
+                p[2],
+            ]
+        };
+        for (t, tri) in indices.chunks_exact(3).enumerate() {
+            let a = to_px(positions[tri[0] as usize]);
+            let b = to_px(positions[tri[1] as usize]);
+            let c = to_px(positions[tri[2] as usize]);
+            let area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+            if area.abs() < 1e-12 {
+                continue;
+            }
+            let lo_x = a[0].min(b[0]).min(c[0]).floor().max(0.0) as usize;
+            let hi_x = (a[0].max(b[0]).max(c[0]).ceil() as isize).min(self.width as isize - 1);
+            let lo_y = a[1].min(b[1]).min(c[1]).floor().max(0.0) as usize;
+            let hi_y = (a[1].max(b[1]).max(c[1]).ceil() as isize).min(self.height as isize - 1);
+            if hi_x < 0 || hi_y < 0 {
+                continue;
+            }
+            for row in lo_y..=hi_y as usize {
+                for col in lo_x..=hi_x as usize {
+                    let (px, py) = (col as f32, row as f32);
+                    let w0 = ((b[0] - px) * (c[1] - py) - (b[1] - py) * (c[0] - px)) / area;
+                    let w1 = ((c[0] - px) * (a[1] - py) - (c[1] - py) * (a[0] - px)) / area;
+                    let w2 = 1.0 - w0 - w1;
+                    if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+                        continue;
+                    }
+                    let z = w0 * a[2] + w1 * b[2] + w2 * c[2];
+                    let k = row * self.width + col;
+                    if z > self.depth[k] {
+                        self.depth[k] = z;
+                        self.hit[k] = Some((part, t as u32));
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearer_triangle_wins() {
+        let mut zb = ZBuffer::new(10, 10, 0.0, 10.0, 1.0);
+        let far = [[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [0.0, 10.0, 0.0]];
+        let near = [[0.0, 0.0, 1.0], [5.0, 0.0, 1.0], [0.0, 5.0, 1.0]];
+        zb.draw(0, &far, &[0, 1, 2]);
+        zb.draw(1, &near, &[0, 1, 2]);
+        // Pixel (1, 8) is at world (1.5, 1.5): inside both, the near one wins.
+        assert_eq!(zb.hit[8 * 10 + 1], Some((1, 0)));
+        // World (6.5, 2.5) is only in the far triangle.
+        assert_eq!(zb.hit[7 * 10 + 6], Some((0, 0)));
+        // World (9.5, 9.5) is in neither.
+        assert_eq!(zb.hit[9], None);
+    }
+}
