@@ -1,8 +1,13 @@
 //! Meshes, speaker clones and the generic head: types and file I/O (no GPU here).
 
+pub mod clone;
 pub mod glb;
 pub mod mesh;
 pub mod speaker;
+pub mod test_clone;
 
+pub use clone::{
+    assets_dir, default_speaker_dir, resolve_speaker, CloneError, CloneTextures, SpeakerClone,
+};
 pub use glb::{read_glb, write_glb, GlbError};
 pub use mesh::{MeshSet, MorphTarget, Part};
