@@ -18,6 +18,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    Frame(cli::frame::Args),
     Inspect(cli::inspect::Args),
 }
 
@@ -27,6 +28,7 @@ fn main() {
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Frame(args) => cli::frame::run(args),
         Command::Inspect(args) => cli::inspect::run(args),
     };
     if let Err(e) = result {

@@ -65,12 +65,19 @@ fn ellipsoid(
     let mut positions = Vec::new();
     let mut uvs = Vec::new();
     let point = |i: usize, j: usize| {
+        // The seam column and the poles repeat their positions bit for bit, as real meshes do.
+        let j = j % nlon;
         let theta = std::f32::consts::PI * i as f32 / nlat as f32;
         let phi = -std::f32::consts::PI + std::f32::consts::TAU * j as f32 / nlon as f32;
+        let (s, c) = match i {
+            0 => (0.0, 1.0),
+            i if i == nlat => (0.0, -1.0),
+            _ => theta.sin_cos(),
+        };
         [
-            centre[0] + radii[0] * theta.sin() * phi.sin(),
-            centre[1] + radii[1] * theta.cos(),
-            centre[2] + radii[2] * theta.sin() * phi.cos(),
+            centre[0] + radii[0] * s * phi.sin(),
+            centre[1] + radii[1] * c,
+            centre[2] + radii[2] * s * phi.cos(),
         ]
     };
     for i in 0..=nlat {

@@ -1,0 +1,71 @@
+// The clone's deformation, every frame: P = M + sum_k a_k A_k for every vertex, then smooth
+// normals from the deformed triangles. All parts share one vertex array; a part without targets
+// has zero deltas and no adjacency, so it keeps its neutral position and normal.
+
+struct Weights {
+    // a_0..a_3 and a_4, a_5 (the six parameters), then the vertex count.
+    a: array<vec4<f32>, 2>,
+    vertex_count: u32,
+}
+
+struct Vertex {
+    position: vec4<f32>,
+    normal: vec4<f32>,
+}
+
+@group(0) @binding(0) var<uniform> weights: Weights;
+@group(0) @binding(1) var<storage, read> neutral: array<Vertex>;
+// Target-major: the delta of vertex v for parameter k is targets[k * vertex_count + v].
+@group(0) @binding(2) var<storage, read> targets: array<vec4<f32>>;
+// CSR adjacency: the triangles around vertex v (and around its welded duplicates) are
+// adjacency[offsets[v] .. offsets[v + 1]], each the index of its first corner in `indices`.
+@group(0) @binding(3) var<storage, read> offsets: array<u32>;
+@group(0) @binding(4) var<storage, read> adjacency: array<u32>;
+@group(0) @binding(5) var<storage, read> indices: array<u32>;
+@group(0) @binding(6) var<storage, read_write> deformed: array<Vertex>;
+
+fn weight(k: u32) -> f32 {
+    return weights.a[k / 4u][k % 4u];
+}
+
+@compute @workgroup_size(64)
+fn deform_positions(@builtin(global_invocation_id) id: vec3<u32>) {
+    let v = id.x;
+    let n = weights.vertex_count;
+    if (v >= n) {
+        return;
+    }
+    var p = neutral[v].position.xyz;
+    for (var k = 0u; k < 6u; k = k + 1u) {
+        p = p + weight(k) * targets[k * n + v].xyz;
+    }
+    deformed[v].position = vec4<f32>(p, 1.0);
+}
+
+@compute @workgroup_size(64)
+fn deform_normals(@builtin(global_invocation_id) id: vec3<u32>) {
+    let v = id.x;
+    if (v >= weights.vertex_count) {
+        return;
+    }
+    let first = offsets[v];
+    let last = offsets[v + 1u];
+    if (first == last) {
+        deformed[v].normal = neutral[v].normal;
+        return;
+    }
+    var acc = vec3<f32>(0.0);
+    for (var t = first; t < last; t = t + 1u) {
+        let i = adjacency[t];
+        let a = deformed[indices[i]].position.xyz;
+        let b = deformed[indices[i + 1u]].position.xyz;
+        let c = deformed[indices[i + 2u]].position.xyz;
+        acc = acc + cross(b - a, c - a);
+    }
+    let len = length(acc);
+    if (len > 0.0) {
+        deformed[v].normal = vec4<f32>(acc / len, 0.0);
+    } else {
+        deformed[v].normal = neutral[v].normal;
+    }
+}

@@ -1,0 +1,105 @@
+//! `talkinghead frame`: one still frame of a speaker clone, rendered offscreen to a PNG.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use talkinghead::model::{resolve_speaker, SpeakerClone};
+use talkinghead::params::{parse_assignments, NEUTRAL};
+use talkinghead::render::offscreen::srgb_to_linear;
+use talkinghead::render::{FrameRenderer, View};
+
+/// Render one frame of a speaker clone to a PNG file.
+///
+/// The face is set by --params (parameters not named stay at 0, the neutral face) or by
+/// --phoneme (the target speaker.ron gives that phoneme).
+///
+/// Example: talkinghead frame --params jaw_open=1.5,lip_protrusion=-0.5 --view three-quarter -o open.png
+#[derive(clap::Args)]
+pub struct Args {
+    /// Speaker clone: a directory, or the name of a bundled speaker (default: assets/speakers/default).
+    #[arg(long)]
+    pub speaker: Option<String>,
+    /// Parameter values, e.g. jaw_open=1,lip_protrusion=-0.5 (1 = one standard deviation).
+    #[arg(long, conflicts_with = "phoneme")]
+    pub params: Option<String>,
+    /// A phoneme (SAMPA) whose target in speaker.ron sets the parameters, e.g. a, i, u, p.
+    #[arg(long)]
+    pub phoneme: Option<String>,
+    /// Camera: front, profile (from the speaker's left) or three-quarter.
+    #[arg(long, default_value = "front", value_parser = parse_view)]
+    pub view: View,
+    /// Image size in pixels, WIDTHxHEIGHT.
+    #[arg(long, default_value = "512x512", value_parser = parse_size)]
+    pub size: (u32, u32),
+    /// Background colour, #rrggbb.
+    #[arg(long, default_value = "#303338", value_parser = parse_colour)]
+    pub background: [u8; 3],
+    /// Refuse parameter values outside the ranges speaker.ron declares.
+    #[arg(long)]
+    pub check_range: bool,
+    /// Output PNG file.
+    #[arg(short, long)]
+    pub output: PathBuf,
+}
+
+fn parse_view(s: &str) -> Result<View, String> {
+    View::from_name(s)
+        .ok_or_else(|| format!("`{s}` is not a view: expected front, profile or three-quarter"))
+}
+
+/// Parses `640x480`.
+pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let err = || format!("`{s}` is not a size: expected WIDTHxHEIGHT, e.g. 640x480");
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(err)?;
+    let w: u32 = w.trim().parse().map_err(|_| err())?;
+    let h: u32 = h.trim().parse().map_err(|_| err())?;
+    if w == 0 || h == 0 {
+        return Err(err());
+    }
+    Ok((w, h))
+}
+
+/// Parses `#rrggbb`.
+pub fn parse_colour(s: &str) -> Result<[u8; 3], String> {
+    let err = || format!("`{s}` is not a colour: expected #rrggbb, e.g. #303338");
+    let hex = s.strip_prefix('#').unwrap_or(s);
+    if hex.len() != 6 || !hex.is_ascii() {
+        return Err(err());
+    }
+    let byte = |i: usize| u8::from_str_radix(&hex[i..i + 2], 16).map_err(|_| err());
+    Ok([byte(0)?, byte(2)?, byte(4)?])
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let dir = resolve_speaker(args.speaker.as_deref())?;
+    let clone = SpeakerClone::load(&dir)?;
+    let params = match (&args.params, &args.phoneme) {
+        (Some(text), _) => parse_assignments(text).context("in --params")?,
+        (None, Some(ph)) => match clone.file.targets.get(ph) {
+            Some(t) => t.params,
+            None => {
+                let known: Vec<&str> = clone.file.targets.keys().map(String::as_str).collect();
+                bail!(
+                    "{} has no target for the phoneme `{ph}` (it has: {})",
+                    dir.join("speaker.ron").display(),
+                    known.join(" ")
+                );
+            }
+        },
+        (None, None) => NEUTRAL,
+    };
+    if args.check_range {
+        clone.check_range(&params)?;
+    }
+    let mut renderer = FrameRenderer::new(
+        &clone,
+        args.view,
+        args.size,
+        srgb_to_linear(args.background),
+    )?;
+    let image = renderer.frame(&params);
+    image
+        .save(&args.output)
+        .with_context(|| format!("cannot write {}", args.output.display()))?;
+    Ok(())
+}

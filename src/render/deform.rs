@@ -1,0 +1,371 @@
+//! The clone's deformation `P = M + Σ a_k·A_k` with smooth normals recomputed from the deformed
+//! triangles: the data laid out for the GPU ([`DeformData`]), the compute pass ([`GpuDeform`],
+//! `shaders/deform.wgsl`) and a CPU reference of the same maths ([`deform_cpu`]).
+//!
+//! Every part goes into one vertex array so that one dispatch deforms the whole head. Parts
+//! without targets get zero deltas and an empty adjacency: they keep their neutral position and
+//! normal (a box of teeth keeps its flat faces). For parts with targets, duplicates of one
+//! position (UV seams, poles) are welded: each duplicate sums the triangles around all of them,
+//! so no crease appears along a seam.
+
+use std::collections::HashMap;
+
+use wgpu::util::DeviceExt;
+
+use crate::model::{MeshSet, Part};
+use crate::params::{Param, Params, N_PARAMS};
+
+/// One deformed vertex as the GPU stores it (the draw pass reads this buffer).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuVertex {
+    pub position: [f32; 4],
+    pub normal: [f32; 4],
+}
+
+/// Where one part lies in the combined arrays.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PartRange {
+    pub name: String,
+    pub first_vertex: u32,
+    pub vertex_count: u32,
+    pub first_index: u32,
+    pub index_count: u32,
+}
+
+/// All parts of a mesh, concatenated, with target deltas and the welded adjacency.
+#[derive(Clone, Debug, Default)]
+pub struct DeformData {
+    /// Neutral positions and normals.
+    pub neutral: Vec<GpuVertex>,
+    /// `targets[k * n + v]`: the delta of vertex `v` for parameter `k` (mm), w unused.
+    pub targets: Vec<[f32; 4]>,
+    /// CSR offsets, `n + 1` entries.
+    pub offsets: Vec<u32>,
+    /// Triangles (index of their first corner in `indices`) around each vertex.
+    pub adjacency: Vec<u32>,
+    /// Triangle list over the combined vertices.
+    pub indices: Vec<u32>,
+    pub parts: Vec<PartRange>,
+}
+
+impl DeformData {
+    /// Lays out `mesh` (validated: target names are parameter names, counts agree).
+    pub fn from_mesh(mesh: &MeshSet) -> DeformData {
+        let n: usize = mesh.parts.iter().map(Part::vertex_count).sum();
+        let mut d = DeformData {
+            targets: vec![[0.0; 4]; N_PARAMS * n],
+            ..Default::default()
+        };
+        let mut adjacency_lists: Vec<Vec<u32>> = vec![Vec::new(); n];
+        for part in &mesh.parts {
+            let first_vertex = d.neutral.len() as u32;
+            let first_index = d.indices.len() as u32;
+            let normals = if part.normals.len() == part.vertex_count() {
+                part.normals.clone()
+            } else {
+                Part::compute_normals(&part.positions, &part.indices)
+            };
+            for (p, nrm) in part.positions.iter().zip(&normals) {
+                d.neutral.push(GpuVertex {
+                    position: [p[0], p[1], p[2], 1.0],
+                    normal: [nrm[0], nrm[1], nrm[2], 0.0],
+                });
+            }
+            for t in &part.targets {
+                let Some(k) = Param::from_name(&t.name).map(Param::index) else {
+                    continue;
+                };
+                for (v, delta) in t.deltas.iter().enumerate() {
+                    d.targets[k * n + first_vertex as usize + v] =
+                        [delta[0], delta[1], delta[2], 0.0];
+                }
+            }
+            d.indices
+                .extend(part.indices.iter().map(|&i| i + first_vertex));
+            if !part.targets.is_empty() {
+                add_welded_adjacency(part, first_vertex, first_index, &mut adjacency_lists);
+            }
+            d.parts.push(PartRange {
+                name: part.name.clone(),
+                first_vertex,
+                vertex_count: part.vertex_count() as u32,
+                first_index,
+                index_count: part.indices.len() as u32,
+            });
+        }
+        d.offsets.push(0);
+        for list in &adjacency_lists {
+            d.adjacency.extend(list);
+            d.offsets.push(d.adjacency.len() as u32);
+        }
+        d
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        self.neutral.len()
+    }
+
+    /// The range of the part with this name.
+    pub fn part(&self, name: &str) -> Option<&PartRange> {
+        self.parts.iter().find(|p| p.name == name)
+    }
+}
+
+/// Appends, for every vertex of `part`, the triangles around it and around every other vertex of
+/// the part at the bit-identical neutral position.
+fn add_welded_adjacency(part: &Part, first_vertex: u32, first_index: u32, lists: &mut [Vec<u32>]) {
+    let key = |p: &[f32; 3]| [p[0].to_bits(), p[1].to_bits(), p[2].to_bits()];
+    let mut group_of: HashMap<[u32; 3], usize> = HashMap::new();
+    let groups: Vec<usize> = part
+        .positions
+        .iter()
+        .map(|p| {
+            let next = group_of.len();
+            *group_of.entry(key(p)).or_insert(next)
+        })
+        .collect();
+    let mut group_tris: Vec<Vec<u32>> = vec![Vec::new(); group_of.len()];
+    for (t, tri) in part.indices.chunks_exact(3).enumerate() {
+        let corner = first_index + 3 * t as u32;
+        for &v in tri {
+            let g = &mut group_tris[groups[v as usize]];
+            // A triangle touching a group twice (degenerate) counts once.
+            if g.last() != Some(&corner) {
+                g.push(corner);
+            }
+        }
+    }
+    for (v, &g) in groups.iter().enumerate() {
+        lists[first_vertex as usize + v] = group_tris[g].clone();
+    }
+}
+
+/// The six weights as the shader's uniform expects them.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+struct WeightsUniform {
+    a: [f32; 8],
+    vertex_count: u32,
+    _pad: [u32; 3],
+}
+
+fn weights_uniform(params: &Params, vertex_count: usize) -> WeightsUniform {
+    let mut a = [0.0f32; 8];
+    for (dst, src) in a.iter_mut().zip(params) {
+        *dst = *src as f32;
+    }
+    WeightsUniform {
+        a,
+        vertex_count: vertex_count as u32,
+        _pad: [0; 3],
+    }
+}
+
+/// The CPU reference: deformed positions and normals, the same maths in the same order as
+/// `deform.wgsl` (f32).
+pub fn deform_cpu(data: &DeformData, params: &Params) -> Vec<GpuVertex> {
+    let n = data.vertex_count();
+    let w = weights_uniform(params, n).a;
+    let mut out: Vec<GpuVertex> = (0..n)
+        .map(|v| {
+            let m = data.neutral[v].position;
+            let mut p = [m[0], m[1], m[2]];
+            for (k, wk) in w.iter().enumerate().take(N_PARAMS) {
+                let t = data.targets[k * n + v];
+                for c in 0..3 {
+                    p[c] += wk * t[c];
+                }
+            }
+            GpuVertex {
+                position: [p[0], p[1], p[2], 1.0],
+                normal: [0.0; 4],
+            }
+        })
+        .collect();
+    for v in 0..n {
+        let (first, last) = (data.offsets[v] as usize, data.offsets[v + 1] as usize);
+        let mut acc = [0.0f32; 3];
+        for &i in &data.adjacency[first..last] {
+            let i = i as usize;
+            let pos = |j: usize| out[data.indices[i + j] as usize].position;
+            let (a, b, c) = (pos(0), pos(1), pos(2));
+            let e1 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            let e2 = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+            acc[0] += e1[1] * e2[2] - e1[2] * e2[1];
+            acc[1] += e1[2] * e2[0] - e1[0] * e2[2];
+            acc[2] += e1[0] * e2[1] - e1[1] * e2[0];
+        }
+        let len = (acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]).sqrt();
+        out[v].normal = if first < last && len > 0.0 {
+            [acc[0] / len, acc[1] / len, acc[2] / len, 0.0]
+        } else {
+            data.neutral[v].normal
+        };
+    }
+    out
+}
+
+/// The compute pass and its buffers; only the weights uniform changes from frame to frame.
+pub struct GpuDeform {
+    vertex_count: usize,
+    weights: wgpu::Buffer,
+    /// The deformed vertices: written by the compute pass, read as the draw's vertex buffer.
+    pub output: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+    positions: wgpu::ComputePipeline,
+    normals: wgpu::ComputePipeline,
+}
+
+impl GpuDeform {
+    pub fn new(device: &wgpu::Device, data: &DeformData) -> GpuDeform {
+        let n = data.vertex_count();
+        let storage = |label: &str, contents: &[u8]| {
+            // Empty bindings are not allowed: give an empty array one element.
+            let padded;
+            let contents = if contents.is_empty() {
+                padded = [0u8; 16];
+                &padded[..]
+            } else {
+                contents
+            };
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents,
+                usage: wgpu::BufferUsages::STORAGE,
+            })
+        };
+        let neutral = storage("deform neutral", bytemuck::cast_slice(&data.neutral));
+        let targets = storage("deform targets", bytemuck::cast_slice(&data.targets));
+        let offsets = storage("deform offsets", bytemuck::cast_slice(&data.offsets));
+        let adjacency = storage("deform adjacency", bytemuck::cast_slice(&data.adjacency));
+        let indices = storage("deform indices", bytemuck::cast_slice(&data.indices));
+        let output = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("deformed vertices"),
+            size: (n.max(1) * std::mem::size_of::<GpuVertex>()) as u64,
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::VERTEX
+                | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let weights = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("deform weights"),
+            contents: bytemuck::bytes_of(&weights_uniform(&[0.0; N_PARAMS], n)),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        });
+        let entry = |binding: u32, ty: wgpu::BufferBindingType| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let read = wgpu::BufferBindingType::Storage { read_only: true };
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("deform"),
+            entries: &[
+                entry(0, wgpu::BufferBindingType::Uniform),
+                entry(1, read),
+                entry(2, read),
+                entry(3, read),
+                entry(4, read),
+                entry(5, read),
+                entry(6, wgpu::BufferBindingType::Storage { read_only: false }),
+            ],
+        });
+        let buffers = [
+            &weights, &neutral, &targets, &offsets, &adjacency, &indices, &output,
+        ];
+        let entries: Vec<wgpu::BindGroupEntry> = buffers
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry {
+                binding: i as u32,
+                resource: b.as_entire_binding(),
+            })
+            .collect();
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("deform"),
+            layout: &layout,
+            entries: &entries,
+        });
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("deform.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/deform.wgsl").into()),
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("deform"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = |entry_point: &str| {
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry_point),
+                layout: Some(&pipeline_layout),
+                module: &module,
+                entry_point: Some(entry_point),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        GpuDeform {
+            vertex_count: n,
+            weights,
+            output,
+            bind_group,
+            positions: pipeline("deform_positions"),
+            normals: pipeline("deform_normals"),
+        }
+    }
+
+    /// Uploads this frame's parameters (the only per-frame upload).
+    pub fn set_params(&self, queue: &wgpu::Queue, params: &Params) {
+        queue.write_buffer(
+            &self.weights,
+            0,
+            bytemuck::bytes_of(&weights_uniform(params, self.vertex_count)),
+        );
+    }
+
+    /// Records the two dispatches (positions, then normals from the new positions).
+    pub fn encode(&self, encoder: &mut wgpu::CommandEncoder) {
+        let groups = (self.vertex_count as u32).div_ceil(64).max(1);
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("deform"),
+            timestamp_writes: None,
+        });
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        pass.set_pipeline(&self.positions);
+        pass.dispatch_workgroups(groups, 1, 1);
+        pass.set_pipeline(&self.normals);
+        pass.dispatch_workgroups(groups, 1, 1);
+    }
+
+    /// Runs the pass for `params` and reads the deformed vertices back (tests, benches).
+    pub fn run_and_read(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        params: &Params,
+    ) -> Vec<GpuVertex> {
+        self.set_params(queue, params);
+        let size = self.output.size();
+        let staging = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("deform readback"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut encoder = device.create_command_encoder(&Default::default());
+        self.encode(&mut encoder);
+        encoder.copy_buffer_to_buffer(&self.output, 0, &staging, 0, size);
+        queue.submit([encoder.finish()]);
+        let data = super::read_buffer(device, &staging);
+        let mut out: Vec<GpuVertex> = bytemuck::cast_slice(&data).to_vec();
+        out.truncate(self.vertex_count);
+        out
+    }
+}

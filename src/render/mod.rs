@@ -1,0 +1,38 @@
+//! Drawing the head with wgpu: the GPU context, the per-frame deformation (compute), the face
+//! pass (shading, texture blend, mouth cavity), cameras, and offscreen capture.
+//!
+//! [`HeadRenderer::render`] draws one frame into any texture view: a window's surface or an
+//! offscreen texture; only the frame loop around it differs.
+
+pub mod camera;
+pub mod context;
+pub mod deform;
+pub mod offscreen;
+pub mod scene;
+
+pub use camera::{Camera, View};
+pub use context::{AdapterChoice, ContextError, GpuContext};
+pub use deform::{deform_cpu, DeformData, GpuDeform, GpuVertex};
+pub use offscreen::{render_image, FrameRenderer, Offscreen, RenderError};
+pub use scene::{FrameParams, HeadRenderer};
+
+/// Maps a `MAP_READ` buffer after the queue's work, and copies its bytes out.
+pub(crate) fn read_buffer(device: &wgpu::Device, buffer: &wgpu::Buffer) -> Vec<u8> {
+    let slice = buffer.slice(..);
+    let (tx, rx) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .expect("the GPU device was lost while waiting for a readback");
+    rx.recv()
+        .expect("the readback callback ran")
+        .expect("the GPU could not map the readback buffer");
+    let bytes = slice
+        .get_mapped_range()
+        .expect("the mapped readback range")
+        .to_vec();
+    buffer.unmap();
+    bytes
+}
