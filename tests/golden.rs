@@ -86,7 +86,7 @@ struct Speakers {
 fn speakers() -> &'static Mutex<Speakers> {
     static CELL: OnceLock<Mutex<Speakers>> = OnceLock::new();
     CELL.get_or_init(|| {
-        let dir = std::env::temp_dir().join(format!("th-golden-clone-{}", std::process::id()));
+        let dir = out_dir().join("test-clone");
         write_test_clone(&dir).expect("write the test clone");
         let test_clone_data = SpeakerClone::load(&dir).expect("the test clone loads");
         let ctx = || GpuContext::with_choice(AdapterChoice::Cpu).expect("a GPU adapter (lavapipe)");
