@@ -1,0 +1,168 @@
+//! Rendering speed: frames per second offscreen (render + readback) at 512² and 1280×720, the
+//! deformation pass alone for the clone and for the clone subdivided on the CPU (4× and 16× the
+//! triangles), and the time from process start to the first frame of `talkinghead frame`.
+//!
+//! The clone is the default speaker when `assets/speakers/default` exists, else the synthetic
+//! test clone. `TALKINGHEAD_ADAPTER=cpu` (scripts/env.sh) picks lavapipe.
+
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use talkinghead::model::test_clone::write_test_clone;
+use talkinghead::model::{default_speaker_dir, MeshSet, Part, SpeakerClone};
+use talkinghead::render::{DeformData, FrameRenderer, GpuContext, GpuDeform, View};
+
+fn clone() -> SpeakerClone {
+    let dir = default_speaker_dir();
+    if dir.join("speaker.ron").is_file() {
+        eprintln!("bench clone: the default speaker ({})", dir.display());
+        return SpeakerClone::load(&dir).expect("the default speaker loads");
+    }
+    let dir = std::env::temp_dir().join(format!("th-bench-clone-{}", std::process::id()));
+    write_test_clone(&dir).expect("write the test clone");
+    eprintln!("bench clone: the synthetic test clone (no default speaker yet)");
+    SpeakerClone::load(&dir).expect("the test clone loads")
+}
+
+/// Splits every triangle into four at its edge midpoints (attributes and targets interpolated).
+fn subdivide(part: &Part) -> Part {
+    let mut out = part.clone();
+    out.normals.clear();
+    let mut mid: HashMap<(u32, u32), u32> = HashMap::new();
+    let avg3 = |a: [f32; 3], b: [f32; 3]| {
+        [
+            (a[0] + b[0]) / 2.0,
+            (a[1] + b[1]) / 2.0,
+            (a[2] + b[2]) / 2.0,
+        ]
+    };
+    let mut indices = Vec::with_capacity(part.indices.len() * 4);
+    for t in part.indices.chunks_exact(3) {
+        let mut m = [0u32; 3];
+        for e in 0..3 {
+            let (a, b) = (t[e], t[(e + 1) % 3]);
+            let key = (a.min(b), a.max(b));
+            m[e] = *mid.entry(key).or_insert_with(|| {
+                let (a, b) = (a as usize, b as usize);
+                out.positions.push(avg3(out.positions[a], out.positions[b]));
+                if !out.uvs.is_empty() {
+                    let (ua, ub) = (out.uvs[a], out.uvs[b]);
+                    out.uvs.push([(ua[0] + ub[0]) / 2.0, (ua[1] + ub[1]) / 2.0]);
+                }
+                for target in &mut out.targets {
+                    let d = avg3(target.deltas[a], target.deltas[b]);
+                    target.deltas.push(d);
+                }
+                (out.positions.len() - 1) as u32
+            });
+        }
+        indices.extend([
+            t[0], m[0], m[2], m[0], t[1], m[1], m[2], m[1], t[2], m[0], m[1], m[2],
+        ]);
+    }
+    out.indices = indices;
+    out
+}
+
+fn subdivided(mesh: &MeshSet, levels: usize) -> MeshSet {
+    let mut m = mesh.clone();
+    for _ in 0..levels {
+        m.parts = m.parts.iter().map(subdivide).collect();
+    }
+    m
+}
+
+fn params_at(i: u64) -> [f64; 6] {
+    let t = i as f64 * 0.04;
+    [
+        1.2 * (t * 3.0).sin().abs(),
+        0.3 * t.sin(),
+        (t * 1.3).sin(),
+        (t * 2.1).cos(),
+        0.5 * (t * 0.7).sin(),
+        0.8 * (t * 0.5).sin(),
+    ]
+}
+
+fn bench_frames(c: &mut Criterion) {
+    let clone = clone();
+    let mut group = c.benchmark_group("offscreen frame (render + readback)");
+    group
+        .sample_size(20)
+        .measurement_time(Duration::from_secs(4));
+    for (w, h) in [(512, 512), (1280, 720)] {
+        let mut r =
+            FrameRenderer::new(&clone, View::Front, (w, h), [0.05, 0.05, 0.06, 1.0]).unwrap();
+        eprintln!("adapter: {}", r.ctx.adapter_description());
+        let mut i = 0;
+        group.bench_function(format!("{w}x{h}"), |b| {
+            b.iter(|| {
+                i += 1;
+                r.frame(&params_at(i))
+            })
+        });
+    }
+    group.finish();
+}
+
+fn bench_deform(c: &mut Criterion) {
+    let clone = clone();
+    let ctx = GpuContext::new_headless().unwrap();
+    let mut group = c.benchmark_group("deformation pass");
+    group
+        .sample_size(30)
+        .measurement_time(Duration::from_secs(3));
+    for levels in [0, 1, 2] {
+        let mesh = subdivided(&clone.mesh, levels);
+        let data = DeformData::from_mesh(&mesh);
+        let tris = data.indices.len() / 3;
+        let gpu = GpuDeform::new(&ctx.device, &data);
+        let label = format!("{} vertices, {tris} triangles", data.vertex_count());
+        let mut i = 0;
+        group.bench_function(label, |b| {
+            b.iter(|| {
+                i += 1;
+                gpu.set_params(&ctx.queue, &params_at(i));
+                let mut encoder = ctx.device.create_command_encoder(&Default::default());
+                gpu.encode(&mut encoder);
+                ctx.queue.submit([encoder.finish()]);
+                ctx.device
+                    .poll(wgpu::PollType::wait_indefinitely())
+                    .unwrap();
+            })
+        });
+    }
+    group.finish();
+}
+
+/// Wall time of `talkinghead frame -o x.png` (process start to PNG written), a few runs.
+fn bench_first_frame(_c: &mut Criterion) {
+    let out = std::env::temp_dir().join(format!("th-bench-first-{}.png", std::process::id()));
+    let mut times = Vec::new();
+    for _ in 0..5 {
+        let t0 = Instant::now();
+        let status = std::process::Command::new(env!("CARGO_BIN_EXE_talkinghead"))
+            .args(["frame", "--size", "512x512", "-o"])
+            .arg(&out)
+            .status()
+            .unwrap();
+        times.push(t0.elapsed().as_secs_f64());
+        if !status.success() {
+            eprintln!("talkinghead frame failed (is there a default speaker?); no start-up time");
+            return;
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    println!(
+        "process start to first frame (talkinghead frame, 512x512 PNG written): median {:.3} s, min {:.3} s, max {:.3} s over {} runs",
+        times[times.len() / 2],
+        times[0],
+        times[times.len() - 1],
+        times.len()
+    );
+    let _ = std::fs::remove_file(out);
+}
+
+criterion_group!(benches, bench_frames, bench_deform, bench_first_frame);
+criterion_main!(benches);
