@@ -18,6 +18,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    Frame(cli::frame::Args),
     Inspect(cli::inspect::Args),
     ImportMakehuman(cli::import_makehuman::Args),
 }
@@ -28,6 +29,7 @@ fn main() {
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Frame(args) => cli::frame::run(args),
         Command::Inspect(args) => cli::inspect::run(args),
         Command::ImportMakehuman(args) => cli::import_makehuman::run(args),
     };

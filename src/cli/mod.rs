@@ -1,4 +1,5 @@
 //! One module per subcommand: its clap arguments and its `run`.
 
+pub mod frame;
 pub mod import_makehuman;
 pub mod inspect;
