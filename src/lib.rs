@@ -3,5 +3,6 @@
 
 pub mod model;
 pub mod params;
+pub mod player;
 
 pub use params::{Param, Params, N_PARAMS};
