@@ -10,3 +10,4 @@ pub mod audio;
 pub mod clock;
 #[cfg(feature = "espeak")]
 pub mod espeak;
+pub mod track;
