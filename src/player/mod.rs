@@ -10,4 +10,6 @@ pub mod audio;
 pub mod clock;
 #[cfg(feature = "espeak")]
 pub mod espeak;
+pub mod offscreen;
 pub mod track;
+pub mod window;

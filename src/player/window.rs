@@ -1,0 +1,730 @@
+//! The player's window (winit 0.30): a surface with an explicitly chosen present mode, the
+//! user's controls, the title showing time and phone, and the testing hooks `--frames N` and
+//! `--screenshot FILE.png`. What is drawn is behind [`Scene`]: it gets a texture view, so the same
+//! code draws into the window and into an offscreen texture under test.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+use winit::application::ApplicationHandler;
+use winit::dpi::PhysicalSize;
+use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
+use winit::keyboard::{Key, NamedKey};
+use winit::window::{Window, WindowId};
+
+use super::audio::AudioOutput;
+use super::clock::Clock;
+use super::track::{phone_at, TimedPhone};
+use crate::params::Params;
+
+/// The standard views (keys 1, 2, 3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ViewKind {
+    Front,
+    Profile,
+    ThreeQuarter,
+}
+
+/// Where the user has put the camera: a standard view, then an orbit (radians) and a zoom factor
+/// (> 1 is closer) from dragging and the wheel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraControl {
+    pub view: ViewKind,
+    pub yaw: f32,
+    pub pitch: f32,
+    pub zoom: f32,
+}
+
+impl Default for CameraControl {
+    fn default() -> Self {
+        CameraControl {
+            view: ViewKind::Front,
+            yaw: 0.0,
+            pitch: 0.0,
+            zoom: 1.0,
+        }
+    }
+}
+
+/// What one frame shows.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameState {
+    /// Animation time, seconds.
+    pub time: f64,
+    pub params: Params,
+    pub camera: CameraControl,
+}
+
+/// What is drawn. `render` draws the whole frame into `target` (a view of a texture of the
+/// format the scene was made for, `size` pixels).
+pub trait Scene {
+    fn render(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        target: &wgpu::TextureView,
+        size: (u32, u32),
+        frame: &FrameState,
+    );
+}
+
+/// Makes the scene once the device and the surface format are known.
+pub type SceneFactory = Box<
+    dyn FnOnce(&wgpu::Device, &wgpu::Queue, wgpu::TextureFormat) -> Result<Box<dyn Scene>, String>,
+>;
+
+/// What the window plays.
+pub struct Show {
+    pub clock: Box<dyn Clock>,
+    /// The articulatory parameters at a time.
+    pub params: Box<dyn Fn(f64) -> Params>,
+    pub phones: Vec<TimedPhone>,
+    /// Kept alive while the window is open (dropping it stops the sound).
+    pub audio: Option<AudioOutput>,
+}
+
+/// How the window runs.
+#[derive(Clone, Debug)]
+pub struct WindowOptions {
+    pub title: String,
+    pub size: (u32, u32),
+    /// Stop after this many presented frames.
+    pub frames: Option<u64>,
+    /// Save the last presented frame here.
+    pub screenshot: Option<PathBuf>,
+}
+
+/// What happened in the window.
+#[derive(Clone, Debug, Default)]
+pub struct PlayReport {
+    pub frames: u64,
+    /// Mean time between presented frames, ms (after the first 3 frames).
+    pub mean_interval_ms: f64,
+    /// Mean time to draw and present a frame, ms (after the first 3 frames).
+    pub mean_render_ms: f64,
+    pub present_mode: String,
+    pub adapter: String,
+    pub size: (u32, u32),
+    /// The saved screenshot and the animation time it shows.
+    pub screenshot: Option<(PathBuf, f64)>,
+    /// How the screenshot was taken: the surface texture itself, or the same frame offscreen.
+    pub screenshot_source: &'static str,
+}
+
+/// What can go wrong in the window.
+#[derive(Debug, thiserror::Error)]
+pub enum WindowError {
+    #[error("there is no display ({0}): use `talkinghead render SCRIPT -o OUT.mp4` for a video, or run the window under `xvfb-run -a talkinghead play ...`")]
+    NoDisplay(String),
+    #[error("cannot open the window: {0}")]
+    Window(String),
+    #[error("no GPU for the window: {0}")]
+    Gpu(String),
+    #[error("cannot make the scene: {0}")]
+    Scene(String),
+    #[error("cannot save the screenshot {path}: {message}")]
+    Screenshot { path: PathBuf, message: String },
+}
+
+/// The help shown by `H` and `play --help`.
+pub const CONTROLS: &str =
+    "Controls: space pause/resume, Left/Right seek 1 s (Shift: 0.1 s), L loop on/off, R restart,
+drag with the left button to orbit, wheel to zoom, 1/2/3 front/profile/three-quarter view,
+H this help, Esc quit.";
+
+/// Chooses the present mode: Fifo (paced by the display, never tears) when offered, else the
+/// relaxed or mailbox variants, else whatever the surface offers. On lavapipe the default config
+/// picks Immediate, hence the explicit choice.
+pub fn choose_present_mode(offered: &[wgpu::PresentMode]) -> wgpu::PresentMode {
+    use wgpu::PresentMode::*;
+    for m in [Fifo, FifoRelaxed, Mailbox, Immediate] {
+        if offered.contains(&m) {
+            return m;
+        }
+    }
+    offered.first().copied().unwrap_or(Fifo)
+}
+
+/// Opens the window and plays until Esc, the window is closed, or `frames` frames are presented.
+pub fn run(
+    show: Show,
+    scene: SceneFactory,
+    opts: WindowOptions,
+) -> Result<PlayReport, WindowError> {
+    if std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none() {
+        return Err(WindowError::NoDisplay(
+            "neither DISPLAY nor WAYLAND_DISPLAY is set".into(),
+        ));
+    }
+    let event_loop = EventLoop::new().map_err(|e| WindowError::NoDisplay(e.to_string()))?;
+    event_loop.set_control_flow(ControlFlow::Poll);
+    let mut app = App {
+        show,
+        opts,
+        scene_factory: Some(scene),
+        gpu: None,
+        error: None,
+        camera: CameraControl::default(),
+        dragging: false,
+        last_cursor: None,
+        shift: false,
+        report: PlayReport::default(),
+        last_present: None,
+        intervals: Vec::new(),
+        renders: Vec::new(),
+        last_title: String::new(),
+    };
+    event_loop
+        .run_app(&mut app)
+        .map_err(|e| WindowError::Window(e.to_string()))?;
+    if let Some(e) = app.error.take() {
+        return Err(e);
+    }
+    let mean = |v: &[f64]| {
+        let v = if v.len() > 3 { &v[3..] } else { v };
+        if v.is_empty() {
+            0.0
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    };
+    app.report.mean_interval_ms = mean(&app.intervals);
+    app.report.mean_render_ms = mean(&app.renders);
+    Ok(app.report)
+}
+
+struct Gpu {
+    window: Arc<Window>,
+    surface: wgpu::Surface<'static>,
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    config: wgpu::SurfaceConfiguration,
+    scene: Box<dyn Scene>,
+    capture: Option<Capture>,
+}
+
+/// Where the last presented frame is kept for `--screenshot`.
+struct Capture {
+    /// Copy the surface texture itself (it was configured with COPY_SRC); else draw the frame
+    /// again into `offscreen`.
+    from_surface: bool,
+    offscreen: Option<wgpu::Texture>,
+    buffer: wgpu::Buffer,
+    size: (u32, u32),
+    padded_row: u32,
+    time: f64,
+    frame: Option<FrameState>,
+}
+
+impl Capture {
+    fn new(device: &wgpu::Device, config: &wgpu::SurfaceConfiguration, from_surface: bool) -> Self {
+        let padded_row = (config.width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("screenshot readback"),
+            size: padded_row as u64 * config.height as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        let offscreen = (!from_surface).then(|| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("screenshot offscreen"),
+                size: wgpu::Extent3d {
+                    width: config.width,
+                    height: config.height,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: config.format,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                view_formats: &[],
+            })
+        });
+        Capture {
+            from_surface,
+            offscreen,
+            buffer,
+            size: (config.width, config.height),
+            padded_row,
+            time: 0.0,
+            frame: None,
+        }
+    }
+
+    fn copy(&self, encoder: &mut wgpu::CommandEncoder, texture: &wgpu::Texture) {
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.buffer,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(self.padded_row),
+                    rows_per_image: Some(self.size.1),
+                },
+            },
+            wgpu::Extent3d {
+                width: self.size.0,
+                height: self.size.1,
+                depth_or_array_layers: 1,
+            },
+        );
+    }
+}
+
+struct App {
+    show: Show,
+    opts: WindowOptions,
+    scene_factory: Option<SceneFactory>,
+    gpu: Option<Gpu>,
+    error: Option<WindowError>,
+    camera: CameraControl,
+    dragging: bool,
+    last_cursor: Option<(f64, f64)>,
+    shift: bool,
+    report: PlayReport,
+    last_present: Option<Instant>,
+    intervals: Vec<f64>,
+    renders: Vec<f64>,
+    last_title: String,
+}
+
+impl App {
+    fn fail(&mut self, event_loop: &ActiveEventLoop, e: WindowError) {
+        self.error = Some(e);
+        event_loop.exit();
+    }
+
+    fn init_gpu(&mut self, event_loop: &ActiveEventLoop) -> Result<(), WindowError> {
+        let attrs = Window::default_attributes()
+            .with_title(self.opts.title.clone())
+            .with_inner_size(PhysicalSize::new(self.opts.size.0, self.opts.size.1));
+        let window = Arc::new(
+            event_loop
+                .create_window(attrs)
+                .map_err(|e| WindowError::Window(e.to_string()))?,
+        );
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_with_display_handle_from_env(
+                Box::new(event_loop.owned_display_handle()),
+            ));
+        let surface = instance
+            .create_surface(window.clone())
+            .map_err(|e| WindowError::Gpu(e.to_string()))?;
+        let adapter = pollster::block_on(pick_adapter(&instance, &surface))?;
+        let info = adapter.get_info();
+        self.report.adapter = format!("{} ({:?})", info.name, info.backend);
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("player"),
+            ..Default::default()
+        }))
+        .map_err(|e| WindowError::Gpu(e.to_string()))?;
+        let size = window.inner_size();
+        let (w, h) = (size.width.max(1), size.height.max(1));
+        let caps = surface.get_capabilities(&adapter);
+        let mut config = surface.get_default_config(&adapter, w, h).ok_or_else(|| {
+            WindowError::Gpu("the surface is not supported by the adapter".into())
+        })?;
+        config.present_mode = choose_present_mode(&caps.present_modes);
+        let from_surface = caps.usages.contains(wgpu::TextureUsages::COPY_SRC);
+        if self.opts.screenshot.is_some() && from_surface {
+            config.usage |= wgpu::TextureUsages::COPY_SRC;
+        }
+        surface.configure(&device, &config);
+        self.report.present_mode = format!("{:?}", config.present_mode);
+        self.report.size = (config.width, config.height);
+        self.report.screenshot_source = if from_surface { "surface" } else { "offscreen" };
+        let factory = self
+            .scene_factory
+            .take()
+            .ok_or_else(|| WindowError::Scene("the scene was already made".into()))?;
+        let scene = factory(&device, &queue, config.format).map_err(WindowError::Scene)?;
+        let capture = self
+            .opts
+            .screenshot
+            .is_some()
+            .then(|| Capture::new(&device, &config, from_surface));
+        log::info!(
+            "window: {} on {}, present mode {:?}, format {:?}",
+            config.width,
+            self.report.adapter,
+            config.present_mode,
+            config.format
+        );
+        self.gpu = Some(Gpu {
+            window,
+            surface,
+            device,
+            queue,
+            config,
+            scene,
+            capture,
+        });
+        Ok(())
+    }
+
+    fn resize(&mut self, size: PhysicalSize<u32>) {
+        let Some(gpu) = self.gpu.as_mut() else { return };
+        if size.width == 0 || size.height == 0 {
+            return;
+        }
+        gpu.config.width = size.width;
+        gpu.config.height = size.height;
+        gpu.surface.configure(&gpu.device, &gpu.config);
+        if let Some(c) = gpu.capture.as_ref() {
+            gpu.capture = Some(Capture::new(&gpu.device, &gpu.config, c.from_surface));
+        }
+        self.report.size = (size.width, size.height);
+    }
+
+    fn update_title(&mut self, t: f64) {
+        let Some(gpu) = self.gpu.as_ref() else { return };
+        let clock = &self.show.clock;
+        let phone = phone_at(&self.show.phones, t).map_or("", |p| p.phone.as_str());
+        let mut title = format!(
+            "{} — {:5.2} / {:.2} s  [{}]",
+            self.opts.title,
+            t,
+            clock.duration(),
+            phone
+        );
+        if clock.is_paused() {
+            title.push_str("  paused");
+        }
+        if clock.is_looping() {
+            title.push_str("  loop");
+        }
+        if title != self.last_title {
+            gpu.window.set_title(&title);
+            self.last_title = title;
+        }
+    }
+
+    fn redraw(&mut self, event_loop: &ActiveEventLoop) {
+        let started = Instant::now();
+        let time = self.show.clock.now();
+        let frame = FrameState {
+            time,
+            params: (self.show.params)(time),
+            camera: self.camera,
+        };
+        let Some(gpu) = self.gpu.as_mut() else { return };
+        let texture = match gpu.surface.get_current_texture() {
+            wgpu::CurrentSurfaceTexture::Success(t)
+            | wgpu::CurrentSurfaceTexture::Suboptimal(t) => t,
+            wgpu::CurrentSurfaceTexture::Timeout | wgpu::CurrentSurfaceTexture::Occluded => return,
+            wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Lost => {
+                gpu.surface.configure(&gpu.device, &gpu.config);
+                return;
+            }
+            #[allow(unreachable_patterns)]
+            other => {
+                log::warn!("surface texture: {other:?}");
+                return;
+            }
+        };
+        let view = texture
+            .texture
+            .create_view(&wgpu::TextureViewDescriptor::default());
+        let size = (gpu.config.width, gpu.config.height);
+        gpu.scene
+            .render(&gpu.device, &gpu.queue, &view, size, &frame);
+        if let Some(cap) = gpu.capture.as_mut() {
+            let mut enc = gpu
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("screenshot copy"),
+                });
+            if cap.from_surface {
+                cap.copy(&mut enc, &texture.texture);
+            }
+            gpu.queue.submit([enc.finish()]);
+            cap.time = time;
+            cap.frame = Some(frame);
+        }
+        gpu.queue.present(texture);
+        let now = Instant::now();
+        self.renders
+            .push(now.duration_since(started).as_secs_f64() * 1e3);
+        if let Some(prev) = self.last_present {
+            self.intervals
+                .push(now.duration_since(prev).as_secs_f64() * 1e3);
+        }
+        self.last_present = Some(now);
+        self.report.frames += 1;
+        self.update_title(time);
+        if self.opts.frames.is_some_and(|n| self.report.frames >= n) {
+            event_loop.exit();
+        }
+    }
+
+    fn save_screenshot(&mut self) -> Result<(), WindowError> {
+        let (Some(path), Some(gpu)) = (self.opts.screenshot.clone(), self.gpu.as_mut()) else {
+            return Ok(());
+        };
+        let Some(cap) = gpu.capture.as_mut() else {
+            return Ok(());
+        };
+        let Some(frame) = cap.frame else {
+            return Err(WindowError::Screenshot {
+                path,
+                message: "no frame was presented".into(),
+            });
+        };
+        if let Some(tex) = cap.offscreen.as_ref() {
+            // The surface cannot be copied: draw the same frame offscreen.
+            let view = tex.create_view(&wgpu::TextureViewDescriptor::default());
+            gpu.scene
+                .render(&gpu.device, &gpu.queue, &view, cap.size, &frame);
+            let mut enc = gpu
+                .device
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("screenshot copy"),
+                });
+            cap.copy(&mut enc, tex);
+            gpu.queue.submit([enc.finish()]);
+        }
+        let img = read_back(&gpu.device, cap, gpu.config.format).map_err(|message| {
+            WindowError::Screenshot {
+                path: path.clone(),
+                message,
+            }
+        })?;
+        img.save(&path).map_err(|e| WindowError::Screenshot {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        self.report.screenshot = Some((path, cap.time));
+        Ok(())
+    }
+
+    fn key(&mut self, event_loop: &ActiveEventLoop, key: &Key) {
+        let clock = &mut self.show.clock;
+        let step = if self.shift { 0.1 } else { 1.0 };
+        match key {
+            Key::Named(NamedKey::Escape) => event_loop.exit(),
+            Key::Named(NamedKey::Space) => {
+                let p = clock.is_paused();
+                clock.set_paused(!p);
+            }
+            Key::Named(NamedKey::ArrowLeft) => {
+                let t = clock.now();
+                clock.seek((t - step).max(0.0));
+            }
+            Key::Named(NamedKey::ArrowRight) => {
+                let t = clock.now();
+                clock.seek(t + step);
+            }
+            Key::Character(c) => match c.to_lowercase().as_str() {
+                "l" => {
+                    let l = clock.is_looping();
+                    clock.set_looping(!l);
+                }
+                "r" => clock.seek(0.0),
+                "h" => println!("{CONTROLS}"),
+                "1" => self.set_view(ViewKind::Front),
+                "2" => self.set_view(ViewKind::Profile),
+                "3" => self.set_view(ViewKind::ThreeQuarter),
+                _ => {}
+            },
+            _ => {}
+        }
+    }
+
+    fn set_view(&mut self, view: ViewKind) {
+        self.camera = CameraControl {
+            view,
+            ..CameraControl::default()
+        };
+    }
+}
+
+async fn pick_adapter(
+    instance: &wgpu::Instance,
+    surface: &wgpu::Surface<'_>,
+) -> Result<wgpu::Adapter, WindowError> {
+    // WGPU_ADAPTER_NAME (scripts/env.sh pins llvmpipe) picks among the adapters that can present.
+    if let Ok(want) = std::env::var("WGPU_ADAPTER_NAME") {
+        let want = want.to_lowercase();
+        for a in instance.enumerate_adapters(wgpu::Backends::all()).await {
+            if a.is_surface_supported(surface) && a.get_info().name.to_lowercase().contains(&want) {
+                return Ok(a);
+            }
+        }
+        log::warn!("no adapter named like WGPU_ADAPTER_NAME={want} can present; using the default");
+    }
+    instance
+        .request_adapter(&wgpu::RequestAdapterOptions {
+            compatible_surface: Some(surface),
+            ..Default::default()
+        })
+        .await
+        .map_err(|e| WindowError::Gpu(e.to_string()))
+}
+
+/// Maps the readback buffer and returns it as RGBA (surfaces are often BGRA).
+fn read_back(
+    device: &wgpu::Device,
+    cap: &Capture,
+    format: wgpu::TextureFormat,
+) -> Result<image::RgbaImage, String> {
+    let slice = cap.buffer.slice(..);
+    slice.map_async(wgpu::MapMode::Read, |_| {});
+    device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map_err(|e| e.to_string())?;
+    let (w, h) = cap.size;
+    let bgra = matches!(
+        format,
+        wgpu::TextureFormat::Bgra8Unorm | wgpu::TextureFormat::Bgra8UnormSrgb
+    );
+    let mut pixels = Vec::with_capacity((w * h * 4) as usize);
+    {
+        let data = slice.get_mapped_range().map_err(|e| e.to_string())?;
+        for row in 0..h as usize {
+            let start = row * cap.padded_row as usize;
+            let line = &data[start..start + (w * 4) as usize];
+            for px in line.chunks_exact(4) {
+                if bgra {
+                    pixels.extend_from_slice(&[px[2], px[1], px[0], 255]);
+                } else {
+                    pixels.extend_from_slice(&[px[0], px[1], px[2], 255]);
+                }
+            }
+        }
+    }
+    cap.buffer.unmap();
+    image::RgbaImage::from_raw(w, h, pixels).ok_or_else(|| "readback size mismatch".to_string())
+}
+
+impl ApplicationHandler for App {
+    fn resumed(&mut self, event_loop: &ActiveEventLoop) {
+        if self.gpu.is_some() {
+            return;
+        }
+        if let Err(e) = self.init_gpu(event_loop) {
+            self.fail(event_loop, e);
+        }
+    }
+
+    fn window_event(&mut self, event_loop: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
+        match event {
+            WindowEvent::CloseRequested => event_loop.exit(),
+            WindowEvent::Resized(size) => self.resize(size),
+            WindowEvent::RedrawRequested => self.redraw(event_loop),
+            WindowEvent::ModifiersChanged(m) => self.shift = m.state().shift_key(),
+            WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed => {
+                self.key(event_loop, &event.logical_key)
+            }
+            WindowEvent::MouseInput {
+                state,
+                button: MouseButton::Left,
+                ..
+            } => {
+                self.dragging = state == ElementState::Pressed;
+                if !self.dragging {
+                    self.last_cursor = None;
+                }
+            }
+            WindowEvent::CursorMoved { position, .. } if self.dragging => {
+                if let Some((x, y)) = self.last_cursor {
+                    let (dx, dy) = ((position.x - x) as f32, (position.y - y) as f32);
+                    self.camera.yaw += dx * 0.01;
+                    self.camera.pitch = (self.camera.pitch + dy * 0.01).clamp(-1.4, 1.4);
+                }
+                self.last_cursor = Some((position.x, position.y));
+            }
+            WindowEvent::MouseWheel { delta, .. } => {
+                let lines = match delta {
+                    MouseScrollDelta::LineDelta(_, y) => y,
+                    MouseScrollDelta::PixelDelta(p) => p.y as f32 / 40.0,
+                };
+                self.camera.zoom = (self.camera.zoom * 1.1f32.powf(lines)).clamp(0.25, 8.0);
+            }
+            _ => {}
+        }
+    }
+
+    fn about_to_wait(&mut self, _event_loop: &ActiveEventLoop) {
+        if let Some(gpu) = self.gpu.as_ref() {
+            gpu.window.request_redraw();
+        }
+    }
+
+    fn exiting(&mut self, _event_loop: &ActiveEventLoop) {
+        if self.error.is_none() {
+            if let Err(e) = self.save_screenshot() {
+                self.error = Some(e);
+            }
+        }
+    }
+}
+
+/// A scene that clears the frame to a colour following the parameters (red: jaw opening, green:
+/// lip opening, blue: lip protrusion): the window, clock and controls can be seen working without
+/// a face, and `--screenshot` compared against a colour computed on the CPU.
+pub struct ClearScene;
+
+impl ClearScene {
+    pub fn colour(params: &Params) -> [f64; 3] {
+        let f = |x: f64| 0.5 + 0.5 * (x * 0.7).tanh();
+        [f(params[0]), f(params[3]), f(params[2])]
+    }
+}
+
+impl Scene for ClearScene {
+    fn render(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        target: &wgpu::TextureView,
+        _size: (u32, u32),
+        frame: &FrameState,
+    ) {
+        let [r, g, b] = Self::colour(&frame.params);
+        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("clear scene"),
+        });
+        {
+            let _pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("clear"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: target,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a: 1.0 }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+        }
+        queue.submit([enc.finish()]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn present_mode_prefers_fifo_and_falls_back() {
+        use wgpu::PresentMode::*;
+        assert_eq!(choose_present_mode(&[Immediate, Fifo, Mailbox]), Fifo);
+        assert_eq!(choose_present_mode(&[Immediate, Mailbox]), Mailbox);
+        assert_eq!(choose_present_mode(&[Immediate]), Immediate);
+        assert_eq!(choose_present_mode(&[]), Fifo);
+    }
+}
