@@ -4,5 +4,6 @@
 pub mod model;
 pub mod params;
 pub mod render;
+pub mod player;
 
 pub use params::{Param, Params, N_PARAMS};
