@@ -1,6 +1,7 @@
 //! talkinghead: a generic talking head after "Towards a generic talking head" (Bérar, Bailly et
 //! al., ICP Grenoble). Six articulatory parameters drive a speaker clone `P = M + A·a`.
 
+pub mod experiment;
 pub mod model;
 pub mod params;
 

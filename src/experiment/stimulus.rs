@@ -1,0 +1,249 @@
+//! Rendering one stimulus: frame k at t = k/fps of the (gain-scaled) trajectory, drawn by a
+//! [`FrameSource`], blurred and masked, into an mp4 or a directory of PNGs, with its sound shifted,
+//! noised and fitted to exactly the frames' duration.
+
+use std::path::{Path, PathBuf};
+
+use super::audio::{Audio, NoiseKind};
+use super::conditions::{apply_mask, blur, foreground_bbox, FaceLayout, Mask};
+use super::stimuli::Modality;
+use super::video::{write_png_frame, Mp4Writer};
+use super::{ExperimentError, Fps, FrameSource, Gained, ParamTrack, Still};
+
+/// The conditions under which a stimulus is made.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Conditions {
+    pub modality: Modality,
+    pub articulation_gain: f64,
+    pub mask: Mask,
+    /// Gaussian σ in pixels; 0: none.
+    pub blur: f64,
+    /// Positive: the sound comes later than the face.
+    pub av_offset_ms: f64,
+    /// SNR in dB, noise kind, seed.
+    pub noise: Option<(f64, NoiseKind, u64)>,
+    /// The renderer's background, also the fill of masks.
+    pub background: [u8; 3],
+}
+
+impl Default for Conditions {
+    fn default() -> Self {
+        Conditions {
+            modality: Modality::Av,
+            articulation_gain: 1.0,
+            mask: Mask::None,
+            blur: 0.0,
+            av_offset_ms: 0.0,
+            noise: None,
+            background: super::stimuli::DEFAULT_BACKGROUND,
+        }
+    }
+}
+
+/// Where a stimulus goes.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Output {
+    /// An H.264/AAC mp4.
+    Mp4(PathBuf),
+    /// A directory of `frame_00000.png` … and `audio.wav`.
+    Dir(PathBuf),
+}
+
+impl Output {
+    /// `.mp4` (any case) → a video; anything else → a directory.
+    pub fn from_path(p: &Path) -> Output {
+        match p.extension().and_then(|e| e.to_str()) {
+            Some(e) if e.eq_ignore_ascii_case("mp4") => Output::Mp4(p.to_path_buf()),
+            _ => Output::Dir(p.to_path_buf()),
+        }
+    }
+    pub fn path(&self) -> &Path {
+        match self {
+            Output::Mp4(p) | Output::Dir(p) => p,
+        }
+    }
+}
+
+/// What was made.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rendered {
+    pub frames: u64,
+    /// frames / fps, in seconds: the length of both streams.
+    pub duration: f64,
+    /// SHA-256 of every frame's RGBA bytes in order, as sent to the encoder (after the
+    /// conditions): equal for equal stimuli whatever the encoder or the number of jobs.
+    pub frames_sha256: String,
+    /// Rate and channels of the sound put in, when there is one.
+    pub audio: Option<(u32, u16)>,
+    /// True when the stimulus has sound but neither the script nor the list gave one (silence).
+    pub silent: bool,
+    /// The files written (the mp4, or the PNGs and the WAV).
+    pub files: Vec<PathBuf>,
+}
+
+/// The sample rate of the silence given to an `av` stimulus that has no sound of its own.
+pub const SILENCE_RATE: u32 = 48_000;
+
+/// Renders one stimulus. `sound` is the script's sound or the dubbed WAV; `progress` is called
+/// with the number of frames done after each frame.
+pub fn render_stimulus(
+    source: &mut dyn FrameSource,
+    track: &dyn ParamTrack,
+    sound: Option<Audio>,
+    fps: Fps,
+    cond: &Conditions,
+    out: &Output,
+    progress: &mut dyn FnMut(u64),
+) -> Result<Rendered, ExperimentError> {
+    let frames = fps.frame_count(track.duration());
+    if frames == 0 {
+        return Err(ExperimentError::Invalid(format!(
+            "the script lasts {} s: no frame to render",
+            track.duration()
+        )));
+    }
+    let duration = fps.duration_of(frames);
+
+    // The sound, fitted to the frames.
+    let mut silent = false;
+    let audio = match cond.modality {
+        Modality::VideoOnly => None,
+        m => {
+            let mut a = match sound {
+                Some(a) => a,
+                None if m == Modality::AudioOnly => {
+                    return Err(ExperimentError::Invalid(
+                        "an audio-only stimulus needs a sound: the script has none and no `audio` is given".into(),
+                    ))
+                }
+                None => {
+                    silent = true;
+                    Audio::silence(SILENCE_RATE, 1, 0)
+                }
+            };
+            let reference = a.clone();
+            let power = a.power();
+            let n = fps.samples_for(frames, a.rate) as usize;
+            a.shift_and_fit(cond.av_offset_ms, n);
+            if let Some((snr, kind, seed)) = cond.noise {
+                a.add_noise(kind, snr, power, &reference, seed)
+                    .map_err(ExperimentError::Invalid)?;
+            }
+            Some(a)
+        }
+    };
+
+    let gained = Gained {
+        inner: track,
+        gain: cond.articulation_gain,
+    };
+    let still = Still {
+        duration: track.duration(),
+    };
+    let motion: &dyn ParamTrack = if cond.modality == Modality::AudioOnly {
+        &still
+    } else {
+        &gained
+    };
+
+    let layout = if cond.mask != Mask::None {
+        // Placed once, on the neutral face, so the mask does not move with the articulators.
+        let neutral = crate::params::NEUTRAL;
+        let img = source.frame(&neutral)?;
+        let bbox = foreground_bbox(&img, cond.background);
+        Some(match source.feature_points(&neutral) {
+            Some(pts) if !pts.is_empty() => FaceLayout::from_points(bbox, &pts),
+            _ => FaceLayout::from_bbox(bbox),
+        })
+    } else {
+        None
+    };
+
+    let mut files = Vec::new();
+    let mut writer = None;
+    let mut tmp_wav = None;
+    match out {
+        Output::Mp4(p) => {
+            if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir).map_err(|e| ExperimentError::io(dir, e))?;
+            }
+            if let Some(a) = &audio {
+                let mut s = p.as_os_str().to_os_string();
+                s.push(".audio.wav");
+                let w = PathBuf::from(s);
+                a.write_wav(&w)?;
+                tmp_wav = Some(w);
+            }
+            let started = Mp4Writer::start(p, source.size(), fps, tmp_wav.as_deref());
+            match started {
+                Ok(w) => writer = Some(w),
+                Err(e) => {
+                    if let Some(w) = &tmp_wav {
+                        let _ = std::fs::remove_file(w);
+                    }
+                    return Err(e);
+                }
+            }
+        }
+        Output::Dir(d) => {
+            std::fs::create_dir_all(d).map_err(|e| ExperimentError::io(d, e))?;
+            clear_frames(d)?;
+            if let Some(a) = &audio {
+                let w = d.join("audio.wav");
+                a.write_wav(&w)?;
+                files.push(w);
+            }
+        }
+    }
+
+    let result = (|| {
+        use sha2::{Digest, Sha256};
+        let mut hash = Sha256::new();
+        for k in 0..frames {
+            let params = motion.at(fps.time_of(k));
+            let mut img = source.frame(&params)?;
+            if cond.blur > 0.0 {
+                blur(&mut img, cond.blur as f32);
+            }
+            if let Some(l) = &layout {
+                apply_mask(&mut img, cond.mask, l, cond.background);
+            }
+            hash.update(img.as_raw());
+            match (&mut writer, out) {
+                (Some(w), _) => w.write(&img)?,
+                (None, Output::Dir(d)) => files.push(write_png_frame(d, k, &img)?),
+                (None, Output::Mp4(_)) => unreachable!("an mp4 output always has a writer"),
+            }
+            progress(k + 1);
+        }
+        if let Some(w) = writer.take() {
+            files.push(w.finish()?);
+        }
+        Ok(super::hex(&hash.finalize()))
+    })();
+    if let Some(w) = &tmp_wav {
+        let _ = std::fs::remove_file(w);
+    }
+    let frames_sha256 = result?;
+    Ok(Rendered {
+        frames,
+        duration,
+        frames_sha256,
+        audio: audio.as_ref().map(|a| (a.rate, a.channels)),
+        silent,
+        files,
+    })
+}
+
+/// Removes the frames a previous, longer render left in a directory.
+fn clear_frames(dir: &Path) -> Result<(), ExperimentError> {
+    let rd = std::fs::read_dir(dir).map_err(|e| ExperimentError::io(dir, e))?;
+    for e in rd.flatten() {
+        let name = e.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with("frame_") && name.ends_with(".png") {
+            std::fs::remove_file(e.path()).map_err(|err| ExperimentError::io(e.path(), err))?;
+        }
+    }
+    Ok(())
+}
