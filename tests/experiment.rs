@@ -392,3 +392,85 @@ fn jobs_do_not_change_the_frames_and_shards_merge() {
     let rerun = run(&d, "merged", 2, None);
     assert_eq!((rerun.rendered, rerun.skipped), (0, 5));
 }
+
+/// Records the jaw_open values it was asked to draw.
+struct Recorder {
+    seen: Vec<f64>,
+}
+
+impl FrameSource for Recorder {
+    fn size(&self) -> (u32, u32) {
+        (16, 16)
+    }
+    fn frame(&mut self, p: &Params) -> Result<RgbaImage, ExperimentError> {
+        self.seen.push(p[0]);
+        Ok(RgbaImage::from_pixel(
+            16,
+            16,
+            Rgba([(p[0] * 100.0) as u8, 0, 0, 255]),
+        ))
+    }
+}
+
+/// jaw_open = t: the frame shows its own time.
+struct Clock(f64);
+
+impl ParamTrack for Clock {
+    fn at(&self, t: f64) -> Params {
+        [t, 0.0, 0.0, 0.0, 0.0, 0.0]
+    }
+    fn duration(&self) -> f64 {
+        self.0
+    }
+}
+
+#[test]
+fn frame_k_shows_k_over_fps_and_directories_get_pngs_and_a_wav() {
+    use talkinghead::experiment::stimulus::{render_stimulus, Conditions, Output};
+    use talkinghead::experiment::{Audio, Fps};
+    let d = tmp("dir");
+    let mut rec = Recorder { seen: vec![] };
+    let sound = Audio::read_wav(&{
+        let p = d.join("s.wav");
+        write_wav(&p, 8000, &click(8000, 1.0, 0.5));
+        p
+    })
+    .unwrap();
+    let mut done = 0;
+    let cond = Conditions {
+        articulation_gain: 2.0,
+        av_offset_ms: 250.0,
+        ..Conditions::default()
+    };
+    let fps: Fps = "30000/1001".parse().unwrap();
+    let r = render_stimulus(
+        &mut rec,
+        &Clock(0.5),
+        Some(sound),
+        fps,
+        &cond,
+        &Output::Dir(d.join("frames")),
+        &mut |k| done = k,
+    )
+    .unwrap();
+    assert_eq!((r.frames, done), (15, 15));
+    for (k, v) in rec.seen.iter().enumerate() {
+        assert_eq!(*v, 2.0 * (k as f64 * 1001.0 / 30000.0), "frame {k}");
+    }
+    let pngs: Vec<_> = (0..15)
+        .map(|k| d.join("frames").join(format!("frame_{k:05}.png")))
+        .collect();
+    assert!(pngs.iter().all(|p| p.is_file()));
+    assert!(!d.join("frames/frame_00015.png").exists());
+    let img = image::open(&pngs[3]).unwrap().to_rgba8();
+    assert_eq!(
+        img.get_pixel(0, 0)[0],
+        (2.0 * 3.0 * 1001.0 / 30000.0 * 100.0) as u8
+    );
+    // The WAV spans exactly the 15 frames (15·1001/30000 s at 8 kHz = 4004 samples) and the
+    // click moved from 0.5 s to 0.75 s, past the end: it is cut.
+    let a = Audio::read_wav(&d.join("frames/audio.wav")).unwrap();
+    assert_eq!(a.frames(), 4004);
+    assert!(a.samples.iter().all(|&s| s == 0.0));
+    assert_eq!(r.files.len(), 16);
+}
