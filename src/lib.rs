@@ -4,7 +4,7 @@
 pub mod experiment;
 pub mod model;
 pub mod params;
-pub mod render;
 pub mod player;
+pub mod render;
 
 pub use params::{Param, Params, N_PARAMS};
