@@ -27,6 +27,10 @@ pub const GROUPS: &str = "anny/data/mpfb2/mesh_metadata/basemesh_vertex_groups.j
 pub const FACE_UNITS: &str = "anny/data/faceunits01/targets/faceunits/";
 pub const TARGETS: &str = "anny/data/mpfb2/targets/";
 pub const LIPS_MASK: &str = "anny/data/mpfb2/textures/mpfb_lips.jpg";
+/// MakeHuman's skin masks exported (resampled into the skin's UV square) for texturing.
+pub const MASKS: [&str; 5] = ["lips", "inside-mouth", "face", "ears", "eyelids"];
+/// Side of the exported masks (texels).
+pub const MASK_SIZE: u32 = 1024;
 /// How many Face Units the pack has.
 pub const N_FACE_UNITS: usize = 52;
 /// The anatomy target families exported (directories under `mpfb2/targets/`).
@@ -53,6 +57,8 @@ pub struct Imported {
     pub anatomy: MeshSet,
     pub file: HeadFile,
     pub wheel_sha256: String,
+    /// (name, mask in the skin's UV space), from `mpfb2/textures/mpfb_<name>.jpg`.
+    pub masks: Vec<(String, image::GrayImage)>,
 }
 
 /// Reads the wheel and builds the generic head.
@@ -256,11 +262,28 @@ pub fn import_wheel(path: &Path) -> Result<Imported, ImportError> {
         jaw_pivot,
         source_vertices: sources,
     };
+    let mut masks = Vec::new();
+    for name in MASKS {
+        let member = format!("anny/data/mpfb2/textures/mpfb_{name}.jpg");
+        let bytes = wheel.read_bytes(&member)?;
+        let src = image::load_from_memory(&bytes)
+            .map_err(|e| ImportError::Member {
+                wheel: path.to_path_buf(),
+                member: member.clone(),
+                reason: e.to_string(),
+            })?
+            .to_luma8();
+        masks.push((
+            name.to_string(),
+            resample_mask(&src, &file.skin_uv_to_source),
+        ));
+    }
     Ok(Imported {
         head,
         anatomy,
         file,
         wheel_sha256,
+        masks,
     })
 }
 
@@ -456,6 +479,27 @@ fn fill_uv_square(uvs: &mut [[f32; 2]]) -> UvTransform {
         offset,
         scale: side,
     }
+}
+
+/// A source-atlas mask resampled (bilinearly) into the skin's UV square.
+fn resample_mask(src: &image::GrayImage, uv: &UvTransform) -> image::GrayImage {
+    let (w, h) = src.dimensions();
+    image::GrayImage::from_fn(MASK_SIZE, MASK_SIZE, |c, r| {
+        let t = [
+            (c as f32 + 0.5) / MASK_SIZE as f32,
+            (r as f32 + 0.5) / MASK_SIZE as f32,
+        ];
+        let s = uv.apply(t);
+        let fx = (s[0] * w as f64 - 0.5).clamp(0.0, w as f64 - 1.0);
+        let fy = (s[1] * h as f64 - 0.5).clamp(0.0, h as f64 - 1.0);
+        let (x0, y0) = (fx.floor() as u32, fy.floor() as u32);
+        let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+        let (ax, ay) = (fx - x0 as f64, fy - y0 as f64);
+        let g = |x, y| src.get_pixel(x, y)[0] as f64;
+        let v = (1.0 - ay) * ((1.0 - ax) * g(x0, y0) + ax * g(x1, y0))
+            + ay * ((1.0 - ax) * g(x0, y1) + ax * g(x1, y1));
+        image::Luma([v.round() as u8])
+    })
 }
 
 /// A `.target` member as a dense field of bite-plane displacements (mm) over all hm08 vertices.

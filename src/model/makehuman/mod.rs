@@ -64,6 +64,12 @@ pub fn write_generic(imp: &Imported, dir: &Path) -> Result<(), ImportError> {
         .to_ron()
         .map_err(|e| werr(ron_path.clone(), e.to_string()))?;
     std::fs::write(&ron_path, text).map_err(|e| werr(ron_path.clone(), e.to_string()))?;
+    let mask_dir = dir.join("masks");
+    std::fs::create_dir_all(&mask_dir).map_err(|e| werr(mask_dir.clone(), e.to_string()))?;
+    for (name, mask) in &imp.masks {
+        let p = mask_dir.join(format!("{name}.png"));
+        mask.save(&p).map_err(|e| werr(p.clone(), e.to_string()))?;
+    }
     let lic = dir.join("LICENSE.md");
     std::fs::write(&lic, license_text(imp)).map_err(|e| werr(lic.clone(), e.to_string()))?;
     Ok(())
@@ -77,7 +83,7 @@ Derived by `talkinghead import-makehuman` from the Python wheel **anny 0.6.2** (
 `anny-0.6.2-py3-none-any.whl`, sha256 `{sha}`), regenerated with
 
     scripts/import-generic
-    # = pip download anny==0.6.2 --no-deps -d TMP && cargo run --release -- import-makehuman TMP/anny-0.6.2-py3-none-any.whl -o assets/generic
+    # = pip download anny==0.6.2 --no-deps -d TMP && cargo run -- import-makehuman TMP/anny-0.6.2-py3-none-any.whl -o assets/generic
 
 Sources inside the wheel (`anny/data/`):
 
@@ -104,6 +110,8 @@ anny's own code (Apache-2.0, NAVER Corporation) is not used; only the CC0 data a
   interpolated between the baby/child/young/old targets (age 0.5 = young, 1 = old; 0.1875 = child),
   the body is `Σ w_gender·w_age · universal-<gender>-<age>-averagemuscle-averageweight`
   (muscle and weight held at average). The base mesh itself is the neutral gender/young adult.
+- `masks/*.png` — MakeHuman's skin masks (`mpfb2/textures/mpfb_<name>.jpg`: lips, inside-mouth,
+  face, ears, eyelids) resampled into the skin's UV square (1024²), for the shape-free textures.
 - `head.ron` — the MPEG-4 feature points (skin vertex indices, each with the rule that picked it),
   FAPU, the jaw pivot, the frame transform from hm08, and each part's map to hm08 vertex indices
   (`source_vertices`) so that UV-seam duplicates can be welded.
