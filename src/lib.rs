@@ -3,5 +3,6 @@
 
 pub mod model;
 pub mod params;
+pub mod phonetics;
 
 pub use params::{Param, Params, N_PARAMS};

@@ -1,0 +1,315 @@
+//! Phonetic alphabets: SAMPA (the project's internal spelling, ASCII) and IPA (Unicode), for
+//! French and English; converting IPA labels to SAMPA, and detecting which alphabet and which
+//! language a list of labels is written in.
+//!
+//! SAMPA is ASCII and IPA never uses capital letters or digits, so a label with a non-ASCII
+//! character is IPA, a label with a capital, a digit or one of `@ { } ~ :` is SAMPA, and a script
+//! whose labels are all lower-case ASCII (`a`, `p`, `s`…) means the same in both.
+
+use serde::{Deserialize, Serialize};
+
+/// The alphabet a script's labels are written in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Alphabet {
+    Sampa,
+    Ipa,
+}
+
+impl std::str::FromStr for Alphabet {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.to_ascii_lowercase().as_str() {
+            "sampa" | "x-sampa" | "xsampa" => Ok(Alphabet::Sampa),
+            "ipa" => Ok(Alphabet::Ipa),
+            _ => Err(format!("unknown alphabet `{s}`: expected sampa or ipa")),
+        }
+    }
+}
+
+/// IPA sequences and their SAMPA spelling, longest first where one is a prefix of another.
+/// French SAMPA for French sounds (R for ʁ, nasal vowels with `~`), English SAMPA (length `:`,
+/// diphthongs as two symbols) for English ones.
+const IPA_TO_SAMPA: &[(&str, &str)] = &[
+    // affricates, with and without the tie bar
+    ("t\u{361}ʃ", "tS"),
+    ("d\u{361}ʒ", "dZ"),
+    ("t\u{35c}ʃ", "tS"),
+    ("d\u{35c}ʒ", "dZ"),
+    ("tʃ", "tS"),
+    ("dʒ", "dZ"),
+    ("ʧ", "tS"),
+    ("ʤ", "dZ"),
+    // English diphthongs
+    ("eɪ", "eI"),
+    ("aɪ", "aI"),
+    ("ɔɪ", "OI"),
+    ("əʊ", "@U"),
+    ("oʊ", "@U"),
+    ("aʊ", "aU"),
+    ("ɪə", "I@"),
+    ("eə", "e@"),
+    ("ɛə", "e@"),
+    ("ʊə", "U@"),
+    // French nasal vowels (combining tilde), and precomposed forms
+    ("ɛ\u{303}", "e~"),
+    ("ɑ\u{303}", "a~"),
+    ("ɔ\u{303}", "o~"),
+    ("œ\u{303}", "9~"),
+    ("a\u{303}", "a~"),
+    ("o\u{303}", "o~"),
+    ("e\u{303}", "e~"),
+    ("ã", "a~"),
+    ("õ", "o~"),
+    ("ẽ", "e~"),
+    // vowels
+    ("i", "i"),
+    ("e", "e"),
+    ("ɛ", "E"),
+    ("a", "a"),
+    ("ɑ", "A"),
+    ("ɔ", "O"),
+    ("o", "o"),
+    ("u", "u"),
+    ("y", "y"),
+    ("ø", "2"),
+    ("œ", "9"),
+    ("ə", "@"),
+    ("ɪ", "I"),
+    ("æ", "{"),
+    ("ɒ", "Q"),
+    ("ʌ", "V"),
+    ("ʊ", "U"),
+    ("ɜ", "3"),
+    ("ɝ", "3:"),
+    ("ɚ", "@"),
+    ("ɐ", "6"),
+    // length
+    ("ː", ":"),
+    ("ˑ", ""),
+    // glides
+    ("j", "j"),
+    ("w", "w"),
+    ("ɥ", "H"),
+    // consonants
+    ("p", "p"),
+    ("b", "b"),
+    ("t", "t"),
+    ("d", "d"),
+    ("k", "k"),
+    ("g", "g"),
+    ("ɡ", "g"),
+    ("f", "f"),
+    ("v", "v"),
+    ("θ", "T"),
+    ("ð", "D"),
+    ("s", "s"),
+    ("z", "z"),
+    ("ʃ", "S"),
+    ("ʒ", "Z"),
+    ("h", "h"),
+    ("m", "m"),
+    ("n", "n"),
+    ("ɲ", "J"),
+    ("ŋ", "N"),
+    ("l", "l"),
+    ("ʁ", "R"),
+    ("ʀ", "R"),
+    ("ɹ", "r"),
+    ("r", "r"),
+    ("ɾ", "4"),
+    ("ʔ", "?"),
+    ("x", "x"),
+    ("ç", "C"),
+    // marks that carry no articulatory target here
+    ("ˈ", ""),
+    ("ˌ", ""),
+    ("\u{329}", ""),
+    ("\u{30d}", ""),
+    ("\u{361}", ""),
+    ("\u{35c}", ""),
+];
+
+/// The SAMPA spelling of a label written in `alphabet`. IPA characters without a SAMPA
+/// equivalent are kept as they are (the target lookup then reports them as unknown).
+pub fn to_sampa(label: &str, alphabet: Alphabet) -> String {
+    let label = label.trim();
+    match alphabet {
+        Alphabet::Sampa => label.to_string(),
+        Alphabet::Ipa => {
+            let mut out = String::new();
+            let mut rest = label;
+            'outer: while !rest.is_empty() {
+                for (ipa, sampa) in IPA_TO_SAMPA {
+                    if let Some(r) = rest.strip_prefix(ipa) {
+                        out.push_str(sampa);
+                        rest = r;
+                        continue 'outer;
+                    }
+                }
+                let c = rest.chars().next().unwrap_or(' ');
+                out.push(c);
+                rest = &rest[c.len_utf8()..];
+            }
+            out
+        }
+    }
+}
+
+/// The IPA spelling of a SAMPA symbol, for labels in plots and messages (the symbol itself when
+/// it has no entry).
+pub fn sampa_to_ipa(sampa: &str) -> String {
+    // The reverse table: the first IPA entry for each SAMPA spelling wins (plain characters,
+    // without tie bars or combining forms where a precomposed one exists).
+    let preferred: &[(&str, &str)] = &[
+        ("tS", "tʃ"),
+        ("dZ", "dʒ"),
+        ("e~", "ɛ̃"),
+        ("a~", "ɑ̃"),
+        ("o~", "ɔ̃"),
+        ("9~", "œ̃"),
+        ("g", "ɡ"),
+        ("3:", "ɜː"),
+        ("@U", "əʊ"),
+    ];
+    if let Some((_, ipa)) = preferred.iter().find(|(s, _)| *s == sampa) {
+        return (*ipa).to_string();
+    }
+    if let Some((ipa, _)) = IPA_TO_SAMPA
+        .iter()
+        .find(|(i, s)| *s == sampa && !i.is_empty() && !s.is_empty())
+    {
+        return (*ipa).to_string();
+    }
+    // Long vowels and other sequences: map symbol by symbol.
+    if let Some(base) = sampa.strip_suffix(':') {
+        if !base.is_empty() && base != sampa {
+            return format!("{}ː", sampa_to_ipa(base));
+        }
+    }
+    sampa.to_string()
+}
+
+fn is_sampa_marker(c: char) -> bool {
+    c.is_ascii_uppercase() || c.is_ascii_digit() || matches!(c, '@' | '{' | '}' | '~' | ':' | '&')
+}
+
+/// Which alphabet labels are in; `Err` lists examples when they mix both.
+pub fn detect(labels: &[&str]) -> Result<Alphabet, String> {
+    let ipa: Vec<&str> = labels
+        .iter()
+        .copied()
+        .filter(|l| !l.is_ascii())
+        .take(3)
+        .collect();
+    let sampa: Vec<&str> = labels
+        .iter()
+        .copied()
+        .filter(|l| l.is_ascii() && l.chars().any(is_sampa_marker))
+        .filter(|l| !super::script::is_pause(l))
+        .take(3)
+        .collect();
+    match (ipa.is_empty(), sampa.is_empty()) {
+        (true, _) => Ok(Alphabet::Sampa),
+        (false, true) => Ok(Alphabet::Ipa),
+        (false, false) => Err(format!(
+            "IPA: {}; SAMPA: {}",
+            ipa.join(" "),
+            sampa.join(" ")
+        )),
+    }
+}
+
+/// SAMPA symbols only French uses / only English uses (in this project's inventories).
+const FRENCH_ONLY: &[&str] = &[
+    "y", "2", "9", "E", "A", "O", "R", "H", "J", "e~", "a~", "o~", "9~", "@~",
+];
+const ENGLISH_ONLY: &[&str] = &[
+    "I", "{", "Q", "V", "U", "3:", "T", "D", "h", "r", "tS", "dZ", "i:", "u:", "A:", "O:", "eI",
+    "aI", "OI", "@U", "aU", "I@", "e@", "U@",
+];
+
+/// The language the labels are in, "fr" or "en", when some symbols belong to only one of them;
+/// `None` when they fit both (or neither) equally.
+pub fn detect_language(labels: &[&str], alphabet: Alphabet) -> Option<&'static str> {
+    let mut fr = 0usize;
+    let mut en = 0usize;
+    for l in labels {
+        let s = to_sampa(l, alphabet);
+        if FRENCH_ONLY.contains(&s.as_str()) {
+            fr += 1;
+        }
+        if ENGLISH_ONLY.contains(&s.as_str()) {
+            en += 1;
+        }
+    }
+    match fr.cmp(&en) {
+        std::cmp::Ordering::Greater => Some("fr"),
+        std::cmp::Ordering::Less => Some("en"),
+        std::cmp::Ordering::Equal => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ipa_to_sampa_for_french_and_english() {
+        let cases = [
+            ("ʃ", "S"),
+            ("ɛ̃", "e~"),
+            ("ɑ̃", "a~"),
+            ("ɔ̃", "o~"),
+            ("ʁ", "R"),
+            ("ø", "2"),
+            ("œ", "9"),
+            ("ɥ", "H"),
+            ("iː", "i:"),
+            ("ɔː", "O:"),
+            ("aɪ", "aI"),
+            ("t͡ʃ", "tS"),
+            ("dʒ", "dZ"),
+            ("θ", "T"),
+            ("ɡ", "g"),
+            ("ˈa", "a"),
+        ];
+        for (ipa, sampa) in cases {
+            assert_eq!(to_sampa(ipa, Alphabet::Ipa), sampa, "{ipa}");
+        }
+        assert_eq!(to_sampa("S", Alphabet::Sampa), "S");
+    }
+
+    #[test]
+    fn reverse_spelling_round_trips() {
+        for s in ["S", "e~", "a~", "tS", "i:", "aI", "R", "2", "{", "g"] {
+            assert_eq!(to_sampa(&sampa_to_ipa(s), Alphabet::Ipa), s, "{s}");
+        }
+    }
+
+    #[test]
+    fn alphabet_detection() {
+        assert_eq!(detect(&["b", "o~", "Z", "u", "R"]), Ok(Alphabet::Sampa));
+        assert_eq!(detect(&["b", "ɔ̃", "ʒ", "u", "ʁ"]), Ok(Alphabet::Ipa));
+        assert_eq!(detect(&["a", "p", "i"]), Ok(Alphabet::Sampa));
+        assert!(detect(&["ʃ", "S"]).is_err());
+        // pauses never count as SAMPA evidence
+        assert_eq!(detect(&["ʃ", "_", "#", "sil"]), Ok(Alphabet::Ipa));
+    }
+
+    #[test]
+    fn language_detection() {
+        assert_eq!(
+            detect_language(&["b", "o~", "Z", "u", "R"], Alphabet::Sampa),
+            Some("fr")
+        );
+        assert_eq!(
+            detect_language(&["h", "@", "l", "@U"], Alphabet::Sampa),
+            Some("en")
+        );
+        assert_eq!(
+            detect_language(&["θ", "ɪ", "ŋ", "k"], Alphabet::Ipa),
+            Some("en")
+        );
+        assert_eq!(detect_language(&["a", "p", "i"], Alphabet::Sampa), None);
+    }
+}

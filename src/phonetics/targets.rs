@@ -1,0 +1,473 @@
+//! Per-phoneme articulatory targets: the default speaker's table
+//! (`assets/phonetics/default-targets.ron`, reasoned from phonetics — see that file), the rules
+//! that derive a missing phoneme from its class (b from p, d from t, g from k, nasals, English
+//! vowels from the nearest French ones), and looking a script's label up (an error listing what
+//! is known, or under `--lenient` a stand-in of the same class, warned once per symbol).
+//!
+//! Units: a = 0 is the speaker's rest, 1 one standard deviation of the parameter over the
+//! session (DESIGN.md). How strongly each phoneme constrains each parameter is a property of its
+//! class and lives with the coarticulation constants (`coarticulation.rs`).
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use crate::model::speaker::{PhonemeTarget, SpeakerFile};
+use crate::params::{Param, Params, NEUTRAL, N_PARAMS};
+
+use super::inventory::{self, Class, INVENTORY};
+
+/// SAMPA symbol → target.
+pub type TargetMap = BTreeMap<String, PhonemeTarget>;
+
+const DEFAULT_TARGETS: &str = include_str!("../../assets/phonetics/default-targets.ron");
+
+/// The default speaker's table (French and English inventories).
+pub fn default_table() -> TargetMap {
+    // The asset is part of the program and checked by the tests below; failing here is a bug.
+    ron::from_str(DEFAULT_TARGETS).expect("assets/phonetics/default-targets.ron is valid RON")
+}
+
+/// How a missing phoneme is derived: a weighted mix of known phonemes plus a shift.
+struct Rule {
+    target: &'static str,
+    sources: &'static [(&'static str, f64)],
+    /// Added to the mix, in parameter order.
+    shift: Params,
+}
+
+/// Voicing keeps the lips and jaw of the voiceless cognate; the larynx is lowered a little
+/// (lowering enlarges the cavity behind the closure so that voicing can go on).
+const VOICED: Params = [0.0, 0.0, 0.0, 0.0, 0.0, -0.3];
+const NONE: Params = NEUTRAL;
+
+/// In dependency order: a rule's sources are known, or derived by an earlier rule.
+const RULES: &[Rule] = &[
+    Rule {
+        target: "b",
+        sources: &[("p", 1.0)],
+        shift: VOICED,
+    },
+    Rule {
+        target: "d",
+        sources: &[("t", 1.0)],
+        shift: VOICED,
+    },
+    Rule {
+        target: "g",
+        sources: &[("k", 1.0)],
+        shift: VOICED,
+    },
+    Rule {
+        target: "v",
+        sources: &[("f", 1.0)],
+        shift: VOICED,
+    },
+    Rule {
+        target: "z",
+        sources: &[("s", 1.0)],
+        shift: VOICED,
+    },
+    Rule {
+        target: "Z",
+        sources: &[("S", 1.0)],
+        shift: VOICED,
+    },
+    // Nasals: the velum is invisible; lips and jaw as the voiced oral stop.
+    Rule {
+        target: "m",
+        sources: &[("b", 1.0)],
+        shift: NONE,
+    },
+    Rule {
+        target: "n",
+        sources: &[("d", 1.0)],
+        shift: NONE,
+    },
+    Rule {
+        target: "N",
+        sources: &[("g", 1.0)],
+        shift: NONE,
+    },
+    Rule {
+        target: "J",
+        sources: &[("n", 0.5), ("j", 0.5)],
+        shift: NONE,
+    },
+    // English vowels from the nearest French ones.
+    Rule {
+        target: "i:",
+        sources: &[("i", 1.0)],
+        shift: NONE,
+    },
+    // [ɪ] is laxer and lower than [i]: between [i] and [e].
+    Rule {
+        target: "I",
+        sources: &[("i", 0.5), ("e", 0.5)],
+        shift: NONE,
+    },
+    Rule {
+        target: "{",
+        sources: &[("a", 0.6), ("E", 0.4)],
+        shift: NONE,
+    },
+    Rule {
+        target: "A:",
+        sources: &[("A", 1.0)],
+        shift: NONE,
+    },
+    Rule {
+        target: "Q",
+        sources: &[("O", 0.6), ("A", 0.4)],
+        shift: NONE,
+    },
+    // [ʌ] is unrounded open-mid: [a] with less jaw.
+    Rule {
+        target: "V",
+        sources: &[("a", 0.6), ("E", 0.4)],
+        shift: [-0.2, 0.0, 0.0, 0.0, 0.0, 0.0],
+    },
+    // [ʊ] is a lax [u]: less protrusion, more open.
+    Rule {
+        target: "U",
+        sources: &[("u", 0.6), ("o", 0.4)],
+        shift: [0.1, 0.0, -0.4, 0.2, 0.0, 0.0],
+    },
+    Rule {
+        target: "u:",
+        sources: &[("u", 1.0)],
+        shift: NONE,
+    },
+    Rule {
+        target: "O:",
+        sources: &[("O", 1.0)],
+        shift: NONE,
+    },
+    // [ɜː] is [œ] without the rounding.
+    Rule {
+        target: "3:",
+        sources: &[("9", 1.0)],
+        shift: [0.0, 0.0, -0.7, 0.1, 0.0, 0.0],
+    },
+    // English consonants from the nearest French ones.
+    Rule {
+        target: "T",
+        sources: &[("t", 1.0)],
+        shift: [0.2, 0.1, -0.2, 0.1, 0.0, 0.0],
+    },
+    Rule {
+        target: "D",
+        sources: &[("T", 1.0)],
+        shift: VOICED,
+    },
+    // [h] has no place: half-way between rest and the neutral vowel.
+    Rule {
+        target: "h",
+        sources: &[("@", 0.5)],
+        shift: NONE,
+    },
+    // English [ɹ] is labialised: lips rounded and narrowed, unlike French [ʁ].
+    Rule {
+        target: "r",
+        sources: &[("R", 1.0)],
+        shift: [0.0, 0.0, 0.6, -0.4, 0.0, 0.0],
+    },
+    Rule {
+        target: "tS",
+        sources: &[("S", 0.7), ("t", 0.3)],
+        shift: NONE,
+    },
+    Rule {
+        target: "dZ",
+        sources: &[("tS", 1.0)],
+        shift: VOICED,
+    },
+];
+
+/// Adds to `table` every inventory phoneme it lacks, derived by class (marked `derived`).
+/// A rule whose source is missing too takes the default table's value for the missing phoneme.
+/// Returns the symbols added.
+pub fn complete(table: &mut TargetMap) -> Vec<String> {
+    let mut added = Vec::new();
+    let defaults = default_table();
+    for rule in RULES {
+        if table.contains_key(rule.target) {
+            continue;
+        }
+        let mut params = rule.shift;
+        for (source, w) in rule.sources {
+            let src = table
+                .get(*source)
+                .or_else(|| defaults.get(*source))
+                .map_or(NEUTRAL, |t| t.params);
+            for (p, s) in params.iter_mut().zip(src) {
+                *p += w * s;
+            }
+        }
+        table.insert(
+            rule.target.to_string(),
+            PhonemeTarget {
+                params,
+                derived: true,
+            },
+        );
+        added.push(rule.target.to_string());
+    }
+    // Phonemes without a rule (the base vowels and consonants of the session's corpus): the
+    // default speaker's values, so that every inventory phoneme has a target.
+    for p in INVENTORY {
+        if p.parts.is_some() || p.class == Class::Pause || table.contains_key(p.sampa) {
+            continue;
+        }
+        if let Some(t) = defaults.get(p.sampa) {
+            table.insert(
+                p.sampa.to_string(),
+                PhonemeTarget {
+                    params: t.params,
+                    derived: true,
+                },
+            );
+            added.push(p.sampa.to_string());
+        }
+    }
+    added
+}
+
+/// A target looked up for a label.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Resolved {
+    /// The SAMPA key used (the label's own, or its stand-in under `--lenient`).
+    pub sampa: String,
+    pub class: Class,
+    pub params: Params,
+}
+
+/// Why a label has no target.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TargetError {
+    #[error("unknown phoneme `{label}` (SAMPA `{sampa}`) at {time:.3} s: known phonemes are {known}; use --lenient to map unknown symbols by phonetic class")]
+    Unknown {
+        label: String,
+        sampa: String,
+        time: f64,
+        known: String,
+    },
+    #[error("the target of `{sampa}` has a value that is not finite: {params:?}")]
+    NotFinite { sampa: String, params: Params },
+}
+
+/// A speaker's targets, completed, with the lookup that scripts use.
+#[derive(Clone, Debug)]
+pub struct TargetTable {
+    pub map: TargetMap,
+}
+
+impl TargetTable {
+    /// The default speaker's table.
+    pub fn default_speaker() -> TargetTable {
+        TargetTable::from_map(default_table())
+    }
+
+    /// A table from a speaker's `targets`, completed by class where phonemes are missing.
+    pub fn from_map(mut map: TargetMap) -> TargetTable {
+        complete(&mut map);
+        TargetTable { map }
+    }
+
+    pub fn from_speaker(speaker: &SpeakerFile) -> TargetTable {
+        TargetTable::from_map(speaker.targets.clone())
+    }
+
+    /// Every target value must be finite.
+    pub fn check(&self) -> Result<(), TargetError> {
+        for (k, t) in &self.map {
+            if t.params.iter().any(|v| !v.is_finite()) {
+                return Err(TargetError::NotFinite {
+                    sampa: k.clone(),
+                    params: t.params,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The known symbols, for messages.
+    pub fn known(&self) -> String {
+        self.map.keys().cloned().collect::<Vec<_>>().join(" ")
+    }
+
+    /// The target of a SAMPA symbol. Pauses are the rest posture. Unknown symbols are an
+    /// error, or under `lenient` a stand-in of the same class, recorded once in `warned`.
+    pub fn resolve(
+        &self,
+        label: &str,
+        sampa: &str,
+        time: f64,
+        lenient: bool,
+        warned: &mut BTreeSet<String>,
+    ) -> Result<Resolved, TargetError> {
+        if super::script::is_pause(sampa) {
+            return Ok(Resolved {
+                sampa: "_".into(),
+                class: Class::Pause,
+                params: NEUTRAL,
+            });
+        }
+        if let Some(t) = self.map.get(sampa) {
+            let class = inventory::info(sampa)
+                .map_or_else(|| inventory::lenient_stand_in(sampa).1, |i| i.class);
+            return Ok(Resolved {
+                sampa: sampa.to_string(),
+                class,
+                params: t.params,
+            });
+        }
+        if !lenient {
+            return Err(TargetError::Unknown {
+                label: label.to_string(),
+                sampa: sampa.to_string(),
+                time,
+                known: self.known(),
+            });
+        }
+        let (stand_in, class) = inventory::lenient_stand_in(sampa);
+        if warned.insert(sampa.to_string()) {
+            log::warn!(
+                "unknown phoneme `{label}` (SAMPA `{sampa}`), first at {time:.3} s: treated as `{stand_in}` ({})",
+                class.name()
+            );
+        }
+        let params = if class == Class::Pause {
+            NEUTRAL
+        } else {
+            self.map.get(stand_in).map_or(NEUTRAL, |t| t.params)
+        };
+        Ok(Resolved {
+            sampa: stand_in.to_string(),
+            class,
+            params,
+        })
+    }
+}
+
+/// A short account of a table, one line per phoneme (for `--help`-style listings and debugging).
+pub fn describe(map: &TargetMap) -> String {
+    let mut s = String::new();
+    for (k, t) in map {
+        s.push_str(&format!("{k:>3}"));
+        for i in 0..N_PARAMS {
+            s.push_str(&format!(" {}={:+.2}", Param::ALL[i].name(), t.params[i]));
+        }
+        if t.derived {
+            s.push_str(" (derived)");
+        }
+        s.push('\n');
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p(t: &TargetMap, k: &str, param: Param) -> f64 {
+        t[k].params[param.index()]
+    }
+
+    #[test]
+    fn default_table_covers_the_inventories() {
+        let t = default_table();
+        for ph in INVENTORY {
+            if ph.parts.is_none() && ph.class != Class::Pause {
+                assert!(t.contains_key(ph.sampa), "no target for {}", ph.sampa);
+            }
+        }
+        TargetTable::from_map(t).check().unwrap();
+    }
+
+    #[test]
+    fn derived_entries_follow_the_rules() {
+        let full = default_table();
+        let mut base: TargetMap = full
+            .iter()
+            .filter(|(_, v)| !v.derived)
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
+        let added = complete(&mut base);
+        for (k, v) in &full {
+            if v.derived {
+                assert!(
+                    added.contains(k),
+                    "{k} is marked derived but no rule derives it"
+                );
+                for i in 0..N_PARAMS {
+                    assert!(
+                        (base[k].params[i] - v.params[i]).abs() < 1e-9,
+                        "{k}: file says {:?}, rules give {:?}",
+                        v.params,
+                        base[k].params
+                    );
+                }
+            }
+        }
+        for k in &added {
+            assert!(
+                full[k].derived,
+                "{k} is derived by a rule but not marked so"
+            );
+        }
+    }
+
+    #[test]
+    fn default_targets_are_phonetically_sensible() {
+        let t = default_table();
+        use Param::*;
+        assert!(p(&t, "a", JawOpen) >= 1.5 && p(&t, "a", JawOpen) <= 2.0);
+        assert!((p(&t, "i", JawOpen) - 0.3).abs() < 0.15);
+        assert!(p(&t, "u", LipProtrusion) >= 1.3);
+        assert!(p(&t, "i", LipProtrusion) <= -0.8);
+        for b in ["p", "b", "m"] {
+            assert!(p(&t, b, LipOpening) <= -1.4, "{b}");
+        }
+        for f in ["f", "v"] {
+            assert!(p(&t, f, LipRaise) >= 1.0, "{f}");
+        }
+        assert!(p(&t, "s", JawAdvance) > 0.5);
+        for r in ["u", "y", "o", "O", "2", "9", "S", "Z"] {
+            assert!(p(&t, r, LipProtrusion) > 0.5, "{r}");
+        }
+    }
+
+    #[test]
+    fn speaker_without_voiced_stops_gets_them_derived() {
+        let mut m = TargetMap::new();
+        m.insert(
+            "p".into(),
+            PhonemeTarget {
+                params: [0.1, 0.0, 0.0, -1.2, 0.0, 0.2],
+                derived: false,
+            },
+        );
+        let t = TargetTable::from_map(m);
+        assert!(t.map["b"].derived);
+        assert!((t.map["b"].params[3] + 1.2).abs() < 1e-12);
+        assert!((t.map["m"].params[3] + 1.2).abs() < 1e-12);
+        assert!(!t.map["p"].derived);
+    }
+
+    #[test]
+    fn unknown_symbols() {
+        let t = TargetTable::default_speaker();
+        let mut warned = BTreeSet::new();
+        let e = t.resolve("ʘ", "ʘ", 1.0, false, &mut warned).unwrap_err();
+        assert!(e.to_string().contains("known phonemes are"), "{e}");
+        assert!(e.to_string().contains(" p "), "{e}");
+        let r = t.resolve("x", "x", 1.0, true, &mut warned).unwrap();
+        assert_eq!(r.class, Class::Velar);
+        assert_eq!(r.params, t.map["k"].params);
+        t.resolve("x", "x", 2.0, true, &mut warned).unwrap();
+        assert_eq!(warned.len(), 1);
+        assert_eq!(
+            t.resolve("", "sil", 0.0, false, &mut warned).unwrap().class,
+            Class::Pause
+        );
+    }
+}

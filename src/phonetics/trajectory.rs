@@ -1,0 +1,414 @@
+//! A phoneme script turned into the six parameters over time ([`Trajectory`]): the segments
+//! with their targets and dominance constants, evaluated in closed form at any time (the model is
+//! described in `coarticulation.rs`). [`ParamSource`] is what `render`/`play` consume; a
+//! trajectory CSV read back (`csv.rs`) is one too.
+
+use std::collections::BTreeSet;
+
+use crate::params::{Param, Params, NEUTRAL, N_PARAMS};
+
+use super::alphabet::to_sampa;
+use super::coarticulation::{falloff, smoothstep, CoarticulationModel, REACH_HALVES};
+use super::inventory::{self, Class};
+use super::script::PhonemeScript;
+use super::targets::{TargetError, TargetTable};
+
+/// Parameters as a function of time: a trajectory built from a script, or one read from a CSV.
+pub trait ParamSource {
+    /// The parameters at time `t` (seconds).
+    fn at(&self, t: f64) -> Params;
+    /// The end of the source in seconds (it starts at 0).
+    fn duration(&self) -> f64;
+    /// Rows k = 0 … ⌈duration·fps⌉ − 1 at t = k/fps (DESIGN.md, "Trajectory CSV").
+    fn sample(&self, fps: f64) -> Vec<(f64, Params)> {
+        (0..frame_count(self.duration(), fps))
+            .map(|k| {
+                let t = k as f64 / fps;
+                (t, self.at(t))
+            })
+            .collect()
+    }
+}
+
+/// ⌈duration·fps⌉, forgiving the rounding of a product that should be a whole number (a 2.3 s
+/// script at 100 fps has 230 frames, not 231).
+pub fn frame_count(duration: f64, fps: f64) -> usize {
+    if !(duration > 0.0 && fps > 0.0 && duration.is_finite() && fps.is_finite()) {
+        return 0;
+    }
+    let x = duration * fps;
+    let r = x.round();
+    if (x - r).abs() <= 1e-9 * x.max(1.0) {
+        r as usize
+    } else {
+        x.ceil() as usize
+    }
+}
+
+/// One segment of the blend.
+#[derive(Clone, Debug)]
+struct Segment {
+    start: f64,
+    end: f64,
+    target: Params,
+    alpha: Params,
+    /// The core [lo, hi] on which the dominance is full, per parameter.
+    lo: Params,
+    hi: Params,
+    /// 1 / half-distance before and after the core.
+    inv_ant: Params,
+    inv_car: Params,
+    exponent: f64,
+    /// Outside [reach_lo, reach_hi] every dominance of the segment is 0.
+    reach_lo: f64,
+    reach_hi: f64,
+}
+
+impl Segment {
+    #[inline]
+    fn dominance(&self, p: usize, t: f64) -> f64 {
+        let x = if t < self.lo[p] {
+            (self.lo[p] - t) * self.inv_ant[p]
+        } else if t > self.hi[p] {
+            (t - self.hi[p]) * self.inv_car[p]
+        } else {
+            0.0
+        };
+        self.alpha[p] * falloff(x, self.exponent)
+    }
+}
+
+/// An enforced target (closure, labiodental contact) for one parameter.
+#[derive(Clone, Debug)]
+struct Enforced {
+    lo: f64,
+    hi: f64,
+    target: f64,
+    /// Half-width of the pull's fall-off beyond the core.
+    reach: f64,
+}
+
+impl Enforced {
+    #[inline]
+    fn weight(&self, t: f64) -> f64 {
+        let d = if t < self.lo {
+            self.lo - t
+        } else if t > self.hi {
+            t - self.hi
+        } else {
+            0.0
+        };
+        1.0 - smoothstep(d / self.reach)
+    }
+}
+
+/// A labelled interval of the script, for plots and reports.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Label {
+    /// As written in the script.
+    pub label: String,
+    /// The SAMPA key whose target was used.
+    pub sampa: String,
+    pub start: f64,
+    pub end: f64,
+}
+
+/// How to build a trajectory.
+#[derive(Clone, Debug, Default)]
+pub struct BuildOptions {
+    /// Map unknown phonemes by class (warning once per symbol) instead of failing.
+    pub lenient: bool,
+}
+
+/// The six parameters over a script's time, evaluated on demand.
+#[derive(Clone, Debug)]
+pub struct Trajectory {
+    segments: Vec<Segment>,
+    /// The farthest any segment reaches before its start / after its end.
+    reach_before: f64,
+    reach_after: f64,
+    enforced: [Vec<Enforced>; N_PARAMS],
+    enforce_reach: f64,
+    rest_floor: f64,
+    duration: f64,
+    labels: Vec<Label>,
+    warnings: Vec<String>,
+}
+
+/// A segment before its dominance is set up.
+struct Raw {
+    start: f64,
+    end: f64,
+    sampa: String,
+    class: Class,
+    target: Params,
+}
+
+impl Trajectory {
+    /// Builds the trajectory of a script with a speaker's targets and coarticulation model.
+    pub fn new(
+        script: &PhonemeScript,
+        targets: &TargetTable,
+        model: &CoarticulationModel,
+        opts: &BuildOptions,
+    ) -> Result<Trajectory, TargetError> {
+        let mut warned = BTreeSet::new();
+        let mut raws: Vec<Raw> = Vec::with_capacity(script.phones.len() + 2);
+        let mut labels = Vec::with_capacity(script.phones.len());
+        let pause = |start: f64, end: f64| Raw {
+            start,
+            end,
+            sampa: "_".into(),
+            class: Class::Pause,
+            target: NEUTRAL,
+        };
+        let mut t = 0.0f64;
+        for ph in &script.phones {
+            if ph.start > t + 1e-9 {
+                raws.push(pause(t, ph.start));
+            }
+            let sampa = to_sampa(&ph.phone, script.alphabet);
+            let info = inventory::info(&sampa);
+            if let Some((a, b)) = info.and_then(|i| i.parts) {
+                // A diphthong glides from its first vowel to its second: two half segments.
+                let mid = ph.centre();
+                for (s, e, part) in [(ph.start, mid, a), (mid, ph.end, b)] {
+                    let r = targets.resolve(&ph.phone, part, s, opts.lenient, &mut warned)?;
+                    raws.push(Raw {
+                        start: s,
+                        end: e,
+                        sampa: r.sampa,
+                        class: r.class,
+                        target: r.params,
+                    });
+                }
+                labels.push(Label {
+                    label: ph.phone.clone(),
+                    sampa,
+                    start: ph.start,
+                    end: ph.end,
+                });
+            } else {
+                let r = targets.resolve(&ph.phone, &sampa, ph.start, opts.lenient, &mut warned)?;
+                labels.push(Label {
+                    label: ph.phone.clone(),
+                    sampa: r.sampa.clone(),
+                    start: ph.start,
+                    end: ph.end,
+                });
+                raws.push(Raw {
+                    start: ph.start,
+                    end: ph.end,
+                    sampa: r.sampa,
+                    class: r.class,
+                    target: r.params,
+                });
+            }
+            t = t.max(ph.end);
+        }
+        let warnings = warned
+            .into_iter()
+            .map(|s| {
+                let (stand_in, class) = inventory::lenient_stand_in(&s);
+                format!(
+                    "unknown phoneme `{s}` treated as `{stand_in}` ({})",
+                    class.name()
+                )
+            })
+            .collect();
+        Ok(Trajectory::from_raw(raws, labels, warnings, model, t))
+    }
+
+    fn from_raw(
+        raws: Vec<Raw>,
+        labels: Vec<Label>,
+        warnings: Vec<String>,
+        model: &CoarticulationModel,
+        duration: f64,
+    ) -> Trajectory {
+        let edge = model.plateau_edge;
+        let mut segments = Vec::with_capacity(raws.len());
+        // End of the last vowel or pause seen, for the look-ahead across consonants.
+        let mut last_open_end: Option<f64> = None;
+        let mut previous_is_consonant = false;
+        for r in &raws {
+            let d = model.dominance(&r.sampa, r.class);
+            let centre = 0.5 * (r.start + r.end);
+            let half = (0.5 * (r.end - r.start) - edge).max(0.0);
+            let mut lo = [centre - half; N_PARAMS];
+            let hi = [centre + half; N_PARAMS];
+            let mut inv_ant = d.anticipation.map(|h| 1.0 / h);
+            let inv_car = d.carryover.map(|h| 1.0 / h);
+            if model.lookahead_classes.contains(&r.class) && previous_is_consonant {
+                if let Some(open_end) = last_open_end {
+                    for p in &model.lookahead_params {
+                        let i = p.index();
+                        let onset =
+                            (open_end + model.lookahead_onset).max(lo[i] - model.lookahead_max);
+                        if onset < lo[i] {
+                            lo[i] = onset;
+                            inv_ant[i] = 1.0 / model.lookahead_rise;
+                        }
+                    }
+                }
+            }
+            let mut reach_lo = f64::INFINITY;
+            let mut reach_hi = f64::NEG_INFINITY;
+            for i in 0..N_PARAMS {
+                reach_lo = reach_lo.min(lo[i] - REACH_HALVES / inv_ant[i]);
+                reach_hi = reach_hi.max(hi[i] + REACH_HALVES / inv_car[i]);
+            }
+            segments.push(Segment {
+                start: r.start,
+                end: r.end,
+                target: r.target,
+                alpha: d.magnitude,
+                lo,
+                hi,
+                inv_ant,
+                inv_car,
+                exponent: d.exponent,
+                reach_lo,
+                reach_hi,
+            });
+            if r.class.is_consonant() {
+                previous_is_consonant = true;
+            } else {
+                previous_is_consonant = false;
+                last_open_end = Some(r.end);
+            }
+        }
+        let reach_before = segments
+            .iter()
+            .map(|s| s.start - s.reach_lo)
+            .fold(0.0, f64::max);
+        let reach_after = segments
+            .iter()
+            .map(|s| s.reach_hi - s.end)
+            .fold(0.0, f64::max);
+        // Enforced targets, per parameter, in time order; each pull is narrowed so that it
+        // fades before the next enforced core (so the pulls never add up beyond 1).
+        let mut enforced: [Vec<Enforced>; N_PARAMS] = Default::default();
+        for p in Param::ALL {
+            let i = p.index();
+            let list: Vec<(f64, f64, f64)> = raws
+                .iter()
+                .zip(&segments)
+                .filter(|(r, _)| model.enforced(r.class, p))
+                .map(|(_, s)| (s.lo[i], s.hi[i], s.target[i]))
+                .collect();
+            for (k, &(lo, hi, target)) in list.iter().enumerate() {
+                let mut reach = model.enforce_reach;
+                if k > 0 {
+                    reach = reach.min(lo - list[k - 1].1);
+                }
+                if k + 1 < list.len() {
+                    reach = reach.min(list[k + 1].0 - hi);
+                }
+                enforced[i].push(Enforced {
+                    lo,
+                    hi,
+                    target,
+                    reach: reach.max(1e-6),
+                });
+            }
+        }
+        Trajectory {
+            segments,
+            reach_before,
+            reach_after,
+            enforced,
+            enforce_reach: model.enforce_reach,
+            rest_floor: model.rest_floor,
+            duration,
+            labels,
+            warnings,
+        }
+    }
+
+    /// The script's labelled intervals (as written, with the SAMPA key used).
+    pub fn labels(&self) -> &[Label] {
+        &self.labels
+    }
+
+    /// One line per unknown symbol mapped by class under `--lenient`.
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    /// The blend of the targets at `t`, before enforcement.
+    fn blend(&self, t: f64) -> Params {
+        let i0 = self
+            .segments
+            .partition_point(|s| s.end < t - self.reach_after);
+        let i1 = self
+            .segments
+            .partition_point(|s| s.start <= t + self.reach_before);
+        let mut num = [0.0; N_PARAMS];
+        let mut den = [self.rest_floor; N_PARAMS];
+        for s in &self.segments[i0..i1.max(i0)] {
+            if t < s.reach_lo || t > s.reach_hi {
+                continue;
+            }
+            for p in 0..N_PARAMS {
+                let d = s.dominance(p, t);
+                num[p] += d * s.target[p];
+                den[p] += d;
+            }
+        }
+        let mut out = [0.0; N_PARAMS];
+        for p in 0..N_PARAMS {
+            out[p] = num[p] / den[p];
+        }
+        out
+    }
+}
+
+impl ParamSource for Trajectory {
+    fn at(&self, t: f64) -> Params {
+        let mut x = self.blend(t);
+        for (p, list) in self.enforced.iter().enumerate() {
+            if list.is_empty() {
+                continue;
+            }
+            let j0 = list.partition_point(|e| e.hi < t - self.enforce_reach);
+            let mut k_sum = 0.0;
+            let mut acc = 0.0;
+            for e in &list[j0..] {
+                if e.lo > t + self.enforce_reach {
+                    break;
+                }
+                let k = e.weight(t);
+                k_sum += k;
+                acc += k * e.target;
+            }
+            if k_sum > 0.0 {
+                x[p] = if k_sum <= 1.0 {
+                    (1.0 - k_sum) * x[p] + acc
+                } else {
+                    acc / k_sum
+                };
+            }
+        }
+        x
+    }
+
+    fn duration(&self) -> f64 {
+        self.duration
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_counts() {
+        assert_eq!(frame_count(2.3, 100.0), 230);
+        assert_eq!(frame_count(0.1 + 0.2, 10.0), 3);
+        assert_eq!(frame_count(2.305, 100.0), 231);
+        assert_eq!(frame_count(0.0, 100.0), 0);
+        assert_eq!(frame_count(1.0, 0.0), 0);
+        assert_eq!(frame_count(0.001, 100.0), 1);
+    }
+}
