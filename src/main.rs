@@ -19,6 +19,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     Inspect(cli::inspect::Args),
+    Trajectory(cli::trajectory::Args),
 }
 
 fn main() {
@@ -28,6 +29,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Inspect(args) => cli::inspect::run(args),
+        Command::Trajectory(args) => cli::trajectory::run(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

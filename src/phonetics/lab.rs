@@ -12,8 +12,8 @@ use super::script::{
     ScriptError,
 };
 
-/// HTK's time unit, in seconds.
-const HTK_UNIT: f64 = 1e-7;
+/// HTK time units per second (100 ns each); dividing keeps 2000000 → 0.2 exact.
+const HTK_PER_SECOND: f64 = 1e7;
 
 /// The current phone of an HTS full-context label, or the label itself.
 pub fn current_phone(label: &str) -> &str {
@@ -81,7 +81,7 @@ pub fn parse(path: &Path, text: &str, opts: &LoadOptions) -> Result<PhonemeScrip
     let seconds = rows.iter().any(|(a, b, _, _)| {
         a.contains('.') || b.contains('.') || a.contains('e') || b.contains('e')
     });
-    let unit = if seconds { 1.0 } else { HTK_UNIT };
+    let per_second = if seconds { 1.0 } else { HTK_PER_SECOND };
     let expected = if seconds {
         "a time in seconds"
     } else {
@@ -90,8 +90,8 @@ pub fn parse(path: &Path, text: &str, opts: &LoadOptions) -> Result<PhonemeScrip
     let mut phones = Vec::with_capacity(rows.len());
     let mut lines = Vec::with_capacity(rows.len());
     for (a, b, label, line) in rows {
-        let start = parse_number(a, At::new(path, line), expected)? * unit;
-        let end = parse_number(b, At::new(path, line), expected)? * unit;
+        let start = parse_number(a, At::new(path, line), expected)? / per_second;
+        let end = parse_number(b, At::new(path, line), expected)? / per_second;
         phones.push(Phone {
             phone: current_phone(label).to_string(),
             start,

@@ -247,14 +247,19 @@ pub fn read_tiers(path: &Path, text: &str) -> Result<Vec<Tier>, ScriptError> {
                 "it is a binary Praat file; save it as a text file".into(),
             ))
         }
-        other => {
+        _ => {
+            let (line, content) = text
+                .lines()
+                .enumerate()
+                .find(|(_, l)| !l.trim().is_empty())
+                .map_or((1, ""), |(i, l)| (i + 1, l.trim()));
             return Err(not_textgrid(
-                first.line,
+                line,
                 format!(
-                    "it starts with {} instead of File type = \"ooTextFile\"",
-                    describe(other)
+                    "it starts with `{}` instead of File type = \"ooTextFile\"",
+                    content.chars().take(40).collect::<String>()
                 ),
-            ))
+            ));
         }
     }
     let mut cur = Cursor {
