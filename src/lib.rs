@@ -6,5 +6,6 @@ pub mod model;
 pub mod params;
 pub mod player;
 pub mod render;
+pub mod phonetics;
 
 pub use params::{Param, Params, N_PARAMS};

@@ -21,6 +21,7 @@ enum Command {
     Frame(cli::frame::Args),
     Inspect(cli::inspect::Args),
     ImportMakehuman(cli::import_makehuman::Args),
+    Trajectory(cli::trajectory::Args),
 }
 
 fn main() {
@@ -32,6 +33,7 @@ fn main() {
         Command::Frame(args) => cli::frame::run(args),
         Command::Inspect(args) => cli::inspect::run(args),
         Command::ImportMakehuman(args) => cli::import_makehuman::run(args),
+        Command::Trajectory(args) => cli::trajectory::run(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -3,3 +3,4 @@
 pub mod frame;
 pub mod import_makehuman;
 pub mod inspect;
+pub mod trajectory;
