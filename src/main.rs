@@ -19,6 +19,9 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     Inspect(cli::inspect::Args),
+    Play(cli::play::Args),
+    #[cfg(feature = "espeak")]
+    Say(cli::say::Args),
 }
 
 fn main() {
@@ -28,6 +31,9 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Inspect(args) => cli::inspect::run(args),
+        Command::Play(args) => cli::play::run(args),
+        #[cfg(feature = "espeak")]
+        Command::Say(args) => cli::say::run(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

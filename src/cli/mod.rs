@@ -1,3 +1,7 @@
 //! One module per subcommand: its clap arguments and its `run`.
 
 pub mod inspect;
+pub mod play;
+pub mod playback;
+#[cfg(feature = "espeak")]
+pub mod say;

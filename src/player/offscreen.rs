@@ -58,8 +58,8 @@ impl Offscreen {
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
             view_formats: &[],
         });
-        let padded_row =
-            (w * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let padded_row = (w * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("offscreen readback"),
             size: padded_row as u64 * h as u64,
@@ -182,7 +182,10 @@ mod tests {
             } else {
                 1.055 * l.powf(1.0 / 2.4) - 0.055
             };
-            assert!((px[c] as f64 - e * 255.0).abs() <= 1.5, "{px:?} vs {want:?}");
+            assert!(
+                (px[c] as f64 - e * 255.0).abs() <= 1.5,
+                "{px:?} vs {want:?}"
+            );
         }
     }
 }

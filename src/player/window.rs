@@ -147,6 +147,16 @@ pub fn choose_present_mode(offered: &[wgpu::PresentMode]) -> wgpu::PresentMode {
     offered.first().copied().unwrap_or(Fifo)
 }
 
+/// Fails with [`WindowError::NoDisplay`] when there is no X11 or Wayland display to open a window on.
+pub fn check_display() -> Result<(), WindowError> {
+    if std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none() {
+        return Err(WindowError::NoDisplay(
+            "neither DISPLAY nor WAYLAND_DISPLAY is set".into(),
+        ));
+    }
+    Ok(())
+}
+
 /// Opens the window and plays until Esc, the window is closed, or `frames` frames are presented.
 pub fn run(
     show: Show,

@@ -1,0 +1,70 @@
+//! `talkinghead play`: a window with sound, where the sound card's clock drives the animation.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+
+use super::playback::{self, RunOptions};
+
+/// Play a phoneme script (or a trajectory CSV with --audio) in a window, with its sound.
+///
+/// The animation time is read from the sound card (frames played, corrected by the output
+/// latency it reports), so the lips stay on the sound over minutes; without sound it runs on a
+/// monotonic clock and says so. With no display, use `talkinghead render SCRIPT -o OUT.mp4`, or
+/// run the window under `xvfb-run -a`.
+///
+/// Controls: space pause/resume, Left/Right seek 1 s (Shift: 0.1 s), L loop on/off, R restart,
+/// drag with the left button to orbit, wheel to zoom, 1/2/3 front/profile/three-quarter view,
+/// H prints the controls, Esc quits.
+///
+/// Example: talkinghead play assets/scripts/bonjour.ron
+///
+/// Example (testing the window): xvfb-run -a talkinghead play S.ron --frames 20 --screenshot s.png
+#[derive(clap::Args)]
+#[command(verbatim_doc_comment)]
+pub struct Args {
+    /// A phoneme script (.ron), or a trajectory CSV (.csv, header time,jaw_open,...,larynx).
+    pub script: PathBuf,
+    /// The speaker clone directory (default: the committed default speaker).
+    #[arg(long)]
+    pub speaker: Option<PathBuf>,
+    /// A WAV file to play instead of the script's own `audio`.
+    #[arg(long)]
+    pub audio: Option<PathBuf>,
+    /// Start with looping on (toggle with L).
+    #[arg(long = "loop")]
+    pub looping: bool,
+    /// Quit after this many presented frames.
+    #[arg(long)]
+    pub frames: Option<u64>,
+    /// Save the last presented frame to this PNG and print the animation time it shows.
+    #[arg(long)]
+    pub screenshot: Option<PathBuf>,
+    /// Window size in pixels, WIDTHxHEIGHT.
+    #[arg(long, default_value = "640x480", value_parser = playback::parse_size)]
+    pub size: (u32, u32),
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let mut input = playback::load(&args.script, args.speaker.as_deref())?;
+    if let Some(a) = args.audio {
+        input.audio = Some(a);
+    }
+    let title = format!(
+        "talkinghead — {}",
+        args.script
+            .file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+    );
+    playback::play_in_window(
+        input,
+        RunOptions {
+            title,
+            size: args.size,
+            frames: args.frames,
+            screenshot: args.screenshot,
+            looping: args.looping,
+            pcm: None,
+        },
+    )
+}
