@@ -1,0 +1,227 @@
+//! The player end to end: the window under `xvfb-run` (its screenshot against the offscreen frame
+//! of the same time, with FLIP), the message without a display, and `say -o` giving a video whose
+//! sound lasts as long as the speech.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use talkinghead::params::NAMES;
+use talkinghead::player::audio::Pcm;
+use talkinghead::player::offscreen::Offscreen;
+use talkinghead::player::window::{CameraControl, ClearScene, FrameState, SceneFactory};
+
+const BIN: &str = env!("CARGO_BIN_EXE_talkinghead");
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("th-play-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn have(program: &str) -> bool {
+    Command::new("sh")
+        .args(["-c", &format!("command -v {program} >/dev/null")])
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// A triangle wave of period 2 s in 0..1, whose corners fall on CSV rows: linear interpolation
+/// between rows is exact, so the parameters at any time are known here.
+fn tri(t: f64) -> f64 {
+    1.0 - ((t.rem_euclid(2.0)) - 1.0).abs()
+}
+
+fn params_of(x: f64) -> [f64; 6] {
+    [2.0 * x - 1.0, 0.0, 1.0 - x, 0.5 * x, 0.0, 0.0]
+}
+
+fn ramp(t: f64) -> [f64; 6] {
+    params_of(tri(t))
+}
+
+fn write_ramp(dir: &Path, seconds: f64) -> (PathBuf, PathBuf) {
+    let csv = dir.join("ramp.csv");
+    let mut s = format!("time,{}\n", NAMES.join(","));
+    let n = (seconds * 100.0) as usize;
+    for k in 0..n {
+        let t = k as f64 / 100.0;
+        let p = ramp(t);
+        s.push_str(&format!(
+            "{t},{},{},{},{},{},{}\n",
+            p[0], p[1], p[2], p[3], p[4], p[5]
+        ));
+    }
+    std::fs::write(&csv, s).unwrap();
+    let wav = dir.join("ramp.wav");
+    Pcm {
+        rate: 22050,
+        channels: 1,
+        samples: vec![0.0; (22050.0 * seconds) as usize],
+    }
+    .write_wav(&wav)
+    .unwrap();
+    (csv, wav)
+}
+
+fn flip_mean(a: &image::RgbaImage, b: &image::RgbaImage) -> f32 {
+    let rgb = |i: &image::RgbaImage| {
+        let d: Vec<u8> = i.pixels().flat_map(|p| [p[0], p[1], p[2]]).collect();
+        nv_flip::FlipImageRgb8::with_data(i.width(), i.height(), &d)
+    };
+    let err = nv_flip::flip(rgb(a), rgb(b), nv_flip::DEFAULT_PIXELS_PER_DEGREE);
+    nv_flip::FlipPool::from_image(&err).mean()
+}
+
+fn offscreen_of(t: f64, params: [f64; 6], size: (u32, u32)) -> image::RgbaImage {
+    let scene: SceneFactory = Box::new(|_, _, _| Ok(Box::new(ClearScene)));
+    let mut off = Offscreen::new(size, scene).expect("an offscreen adapter");
+    off.frame(&FrameState {
+        time: t,
+        params,
+        camera: CameraControl::default(),
+    })
+    .unwrap()
+}
+
+#[test]
+fn window_screenshot_matches_the_offscreen_frame_of_its_time() {
+    if !have("xvfb-run") {
+        eprintln!("skipped: xvfb-run is not installed (scripts/setup installs it)");
+        return;
+    }
+    let dir = temp_dir("window");
+    // Long enough that ALSA's null device, which has no clock and takes samples as fast as it
+    // can, does not reach the end within 20 frames.
+    let seconds = 30.0;
+    let (csv, wav) = write_ramp(&dir, seconds);
+    let shot = dir.join("s.png");
+    let out = Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1024x768x24", BIN, "play"])
+        .arg(&csv)
+        .arg("--audio")
+        .arg(&wav)
+        .args(["--frames", "20", "--screenshot"])
+        .arg(&shot)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "play failed\n{stdout}\n{stderr}");
+    assert!(stdout.contains("presented 20 frames"), "{stdout}");
+    assert!(stdout.contains("present mode Fifo"), "{stdout}");
+    let t: f64 = stdout
+        .lines()
+        .find_map(|l| l.split("shows t = ").nth(1))
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no time printed: {stdout}"));
+    assert!((0.0..=seconds).contains(&t), "{t}");
+    let got = image::open(&shot).unwrap().to_rgba8();
+    assert_eq!(got.dimensions(), (640, 480));
+    let want = offscreen_of(t, ramp(t), got.dimensions());
+    let mean = flip_mean(&want, &got);
+    eprintln!("screenshot at t = {t:.4} s: FLIP mean {mean:.5}");
+    assert!(mean < 0.01, "FLIP mean {mean} at t = {t}");
+    // Negative control: a frame 0.1 s away on the wave must not pass.
+    let x = tri(t);
+    let x_other = if x > 0.5 { x - 0.1 } else { x + 0.1 };
+    let other = offscreen_of(t, params_of(x_other), got.dimensions());
+    let wrong = flip_mean(&other, &got);
+    eprintln!("negative control (0.1 s away): FLIP mean {wrong:.5}");
+    assert!(wrong > 0.01, "a frame 0.1 s away passes too ({wrong})");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn without_audio_the_clock_is_monotonic_and_says_so() {
+    if !have("xvfb-run") {
+        eprintln!("skipped: xvfb-run is not installed (scripts/setup installs it)");
+        return;
+    }
+    let dir = temp_dir("mono");
+    let (csv, _) = write_ramp(&dir, 0.5);
+    let out = Command::new("xvfb-run")
+        .args(["-a", BIN, "play"])
+        .arg(&csv)
+        .args(["--frames", "3"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    assert!(stdout.contains("monotonic"), "{stdout}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn without_a_display_play_says_so_and_points_to_render() {
+    let dir = temp_dir("nodisplay");
+    let (csv, _) = write_ramp(&dir, 0.2);
+    let out = Command::new(BIN)
+        .arg("play")
+        .arg(&csv)
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("no display"), "{stderr}");
+    assert!(stderr.contains("talkinghead render"), "{stderr}");
+    assert!(stderr.contains("xvfb-run -a"), "{stderr}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_bad_trajectory_is_one_clear_error() {
+    let dir = temp_dir("bad");
+    let csv = dir.join("bad.csv");
+    std::fs::write(&csv, format!("time,{}\n0,1,2,3\n", NAMES.join(","))).unwrap();
+    let out = Command::new(BIN).arg("play").arg(&csv).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("bad.csv:2"), "{stderr}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[cfg(feature = "espeak")]
+#[test]
+fn say_to_mp4_has_sound_as_long_as_the_speech() {
+    if !have("ffmpeg") || !have("ffprobe") {
+        eprintln!("skipped: ffmpeg/ffprobe are not installed (scripts/setup installs them)");
+        return;
+    }
+    let dir = temp_dir("say");
+    let mp4 = dir.join("x.mp4");
+    let out = Command::new(BIN)
+        .args(["say", "bonjour", "--size", "160x120", "-o"])
+        .arg(&mp4)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let speech = talkinghead::player::espeak::synthesize("bonjour", "fr")
+        .unwrap()
+        .pcm
+        .duration();
+    let probe = Command::new("ffprobe")
+        .args(["-v", "error", "-select_streams", "a:0"])
+        .args(["-show_entries", "stream=duration", "-of", "csv=p=0"])
+        .arg(&mp4)
+        .output()
+        .unwrap();
+    let audio: f64 = String::from_utf8_lossy(&probe.stdout)
+        .trim()
+        .parse()
+        .unwrap_or_else(|_| panic!("no audio stream in {}", mp4.display()));
+    eprintln!("speech {speech:.4} s, audio stream {audio:.4} s");
+    // AAC frames are 1024 samples: allow one (23 ms at 44.1 kHz, 46 ms at 22 kHz).
+    assert!(
+        (audio - speech).abs() < 0.05,
+        "audio {audio} s vs speech {speech} s"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
