@@ -18,10 +18,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    Frame(cli::frame::Args),
     Inspect(cli::inspect::Args),
     Play(cli::play::Args),
     #[cfg(feature = "espeak")]
     Say(cli::say::Args),
+    ImportMakehuman(cli::import_makehuman::Args),
 }
 
 fn main() {
@@ -30,10 +32,12 @@ fn main() {
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Frame(args) => cli::frame::run(args),
         Command::Inspect(args) => cli::inspect::run(args),
         Command::Play(args) => cli::play::run(args),
         #[cfg(feature = "espeak")]
         Command::Say(args) => cli::say::run(args),
+        Command::ImportMakehuman(args) => cli::import_makehuman::run(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
