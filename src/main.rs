@@ -20,6 +20,9 @@ struct Cli {
 enum Command {
     Frame(cli::frame::Args),
     Inspect(cli::inspect::Args),
+    Play(cli::play::Args),
+    #[cfg(feature = "espeak")]
+    Say(cli::say::Args),
     ImportMakehuman(cli::import_makehuman::Args),
     Trajectory(cli::trajectory::Args),
 }
@@ -32,6 +35,9 @@ fn main() {
     let result = match cli.command {
         Command::Frame(args) => cli::frame::run(args),
         Command::Inspect(args) => cli::inspect::run(args),
+        Command::Play(args) => cli::play::run(args),
+        #[cfg(feature = "espeak")]
+        Command::Say(args) => cli::say::run(args),
         Command::ImportMakehuman(args) => cli::import_makehuman::run(args),
         Command::Trajectory(args) => cli::trajectory::run(args),
     };
