@@ -4,8 +4,8 @@
 pub mod experiment;
 pub mod model;
 pub mod params;
+pub mod phonetics;
 pub mod player;
 pub mod render;
-pub mod phonetics;
 
 pub use params::{Param, Params, N_PARAMS};

@@ -3,8 +3,8 @@
 pub mod frame;
 pub mod import_makehuman;
 pub mod inspect;
-pub mod trajectory;
 pub mod play;
 pub mod playback;
 #[cfg(feature = "espeak")]
 pub mod say;
+pub mod trajectory;
