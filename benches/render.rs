@@ -138,18 +138,21 @@ fn bench_deform(c: &mut Criterion) {
 
 /// Wall time of `talkinghead frame -o x.png` (process start to PNG written), a few runs.
 fn bench_first_frame(_c: &mut Criterion) {
+    let speaker = clone().dir;
     let out = std::env::temp_dir().join(format!("th-bench-first-{}.png", std::process::id()));
     let mut times = Vec::new();
     for _ in 0..5 {
         let t0 = Instant::now();
         let status = std::process::Command::new(env!("CARGO_BIN_EXE_talkinghead"))
-            .args(["frame", "--size", "512x512", "-o"])
+            .args(["frame", "--size", "512x512", "--speaker"])
+            .arg(&speaker)
+            .arg("-o")
             .arg(&out)
             .status()
             .unwrap();
         times.push(t0.elapsed().as_secs_f64());
         if !status.success() {
-            eprintln!("talkinghead frame failed (is there a default speaker?); no start-up time");
+            eprintln!("talkinghead frame failed; no start-up time");
             return;
         }
     }
