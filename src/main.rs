@@ -20,6 +20,11 @@ struct Cli {
 enum Command {
     Frame(cli::frame::Args),
     Inspect(cli::inspect::Args),
+    Play(cli::play::Args),
+    #[cfg(feature = "espeak")]
+    Say(cli::say::Args),
+    ImportMakehuman(cli::import_makehuman::Args),
+    Trajectory(cli::trajectory::Args),
 }
 
 fn main() {
@@ -30,6 +35,11 @@ fn main() {
     let result = match cli.command {
         Command::Frame(args) => cli::frame::run(args),
         Command::Inspect(args) => cli::inspect::run(args),
+        Command::Play(args) => cli::play::run(args),
+        #[cfg(feature = "espeak")]
+        Command::Say(args) => cli::say::run(args),
+        Command::ImportMakehuman(args) => cli::import_makehuman::run(args),
+        Command::Trajectory(args) => cli::trajectory::run(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -1,4 +1,10 @@
 //! One module per subcommand: its clap arguments and its `run`.
 
 pub mod frame;
+pub mod import_makehuman;
 pub mod inspect;
+pub mod play;
+pub mod playback;
+#[cfg(feature = "espeak")]
+pub mod say;
+pub mod trajectory;

@@ -1,8 +1,11 @@
 //! Meshes, speaker clones and the generic head: types and file I/O (no GPU here).
 
 pub mod clone;
+pub mod generic;
 pub mod glb;
+pub mod makehuman;
 pub mod mesh;
+pub mod raster;
 pub mod speaker;
 pub mod test_clone;
 
