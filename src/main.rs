@@ -21,6 +21,8 @@ enum Command {
     Frame(cli::frame::Args),
     Inspect(cli::inspect::Args),
     ImportMakehuman(cli::import_makehuman::Args),
+    Render(cli::render::Args),
+    Experiment(cli::experiment::Args),
 }
 
 fn main() {
@@ -32,6 +34,8 @@ fn main() {
         Command::Frame(args) => cli::frame::run(args),
         Command::Inspect(args) => cli::inspect::run(args),
         Command::ImportMakehuman(args) => cli::import_makehuman::run(args),
+        Command::Render(args) => cli::render::run(args),
+        Command::Experiment(args) => cli::experiment::run(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

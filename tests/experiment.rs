@@ -344,6 +344,7 @@ fn a_list_renders_checks_and_reports() {
     assert_ne!(hash("congruent"), hash("dubbed"));
     assert_eq!(hash("congruent"), hash("noisy")); // noise touches only the sound
     assert_eq!(hash("click0"), hash("late")); // the offset touches only the sound
+    let _ = std::fs::remove_dir_all(&d);
 }
 
 #[test]
@@ -391,6 +392,7 @@ fn jobs_do_not_change_the_frames_and_shards_merge() {
     // The merged directory is a finished experiment: running the list into it renders nothing.
     let rerun = run(&d, "merged", 2, None);
     assert_eq!((rerun.rendered, rerun.skipped), (0, 5));
+    let _ = std::fs::remove_dir_all(&d);
 }
 
 /// Records the jaw_open values it was asked to draw.
@@ -473,4 +475,5 @@ fn frame_k_shows_k_over_fps_and_directories_get_pngs_and_a_wav() {
     assert_eq!(a.frames(), 4004);
     assert!(a.samples.iter().all(|&s| s == 0.0));
     assert_eq!(r.files.len(), 16);
+    let _ = std::fs::remove_dir_all(&d);
 }

@@ -3,7 +3,9 @@
 //!
 //! A mask is placed on the face's own landmarks when the renderer projects MPEG-4 feature points
 //! (8.x lips, 9.x nose, 2.1 chin); otherwise on fractions of the face's bounding box in the image,
-//! found as the pixels that differ from the background of the neutral frame.
+//! found as the pixels that differ from the background of the neutral frame. The mouth mask is
+//! filled with the face's mean colour (a patch of skin: filled with the dark background it would
+//! look like an open mouth); the half-face masks with the background.
 
 use image::RgbaImage;
 
@@ -68,30 +70,33 @@ pub struct FaceLayout {
     pub mouth: Rect,
     /// Height of the base of the nose: the line between the upper and the lower face.
     pub nose_base_y: f32,
+    /// Mean colour of the face (the fill of the mouth mask).
+    pub skin: [u8; 3],
 }
 
 impl FaceLayout {
-    /// From the bounding box of the face: the mouth spans 30–70 % of the width and 66–88 % of
-    /// the height; the nose base is at 60 % (proportions of a front-view head down to the chin).
-    pub fn from_bbox(face: Rect) -> FaceLayout {
+    /// From the bounding box of the face: the mouth spans 25–75 % of the width and 58–88 % of
+    /// the height; the nose base is at 55 % (proportions of a front-view head down to the chin).
+    pub fn from_bbox(face: Rect, skin: [u8; 3]) -> FaceLayout {
         let (w, h) = (face.width(), face.height());
         FaceLayout {
             face,
             mouth: Rect {
-                x0: face.x0 + 0.30 * w,
-                x1: face.x0 + 0.70 * w,
-                y0: face.y0 + 0.66 * h,
+                x0: face.x0 + 0.25 * w,
+                x1: face.x0 + 0.75 * w,
+                y0: face.y0 + 0.58 * h,
                 y1: face.y0 + 0.88 * h,
             },
-            nose_base_y: face.y0 + 0.60 * h,
+            nose_base_y: face.y0 + 0.55 * h,
+            skin,
         }
     }
 
     /// From projected MPEG-4 feature points: the mouth box covers the 8.x lip points with a
     /// margin (a quarter of the mouth's width, more below for the jaw), the nose base is the lowest
     /// 9.x point. Falls back to the box proportions for what the points do not give.
-    pub fn from_points(face: Rect, points: &[(String, [f32; 2])]) -> FaceLayout {
-        let mut layout = FaceLayout::from_bbox(face);
+    pub fn from_points(face: Rect, skin: [u8; 3], points: &[(String, [f32; 2])]) -> FaceLayout {
+        let mut layout = FaceLayout::from_bbox(face, skin);
         let lips: Vec<[f32; 2]> = points
             .iter()
             .filter(|(n, _)| n.starts_with("8."))
@@ -154,9 +159,37 @@ pub fn foreground_bbox(img: &RgbaImage, background: [u8; 3]) -> Rect {
     }
 }
 
-/// Paints the masked region with `fill` (opaque).
-pub fn apply_mask(img: &mut RgbaImage, mask: Mask, layout: &FaceLayout, fill: [u8; 3]) {
+/// Mean colour of the pixels that differ from `background` (the background itself when none do).
+pub fn foreground_mean(img: &RgbaImage, background: [u8; 3]) -> [u8; 3] {
+    let mut sum = [0u64; 3];
+    let mut n = 0u64;
+    for p in img.pixels() {
+        let d = (0..3)
+            .map(|c| (p[c] as i32 - background[c] as i32).abs())
+            .max()
+            .unwrap_or(0);
+        if d > 8 {
+            for c in 0..3 {
+                sum[c] += p[c] as u64;
+            }
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return background;
+    }
+    sum.map(|s| ((s + n / 2) / n) as u8)
+}
+
+/// Hides the masked region: the mouth under a patch of the face's colour, a half face under the
+/// background colour.
+pub fn apply_mask(img: &mut RgbaImage, mask: Mask, layout: &FaceLayout, background: [u8; 3]) {
     let (w, h) = img.dimensions();
+    let fill = if mask == Mask::Mouth {
+        layout.skin
+    } else {
+        background
+    };
     let px = [fill[0], fill[1], fill[2], 255];
     let clamp_x = |v: f32| v.round().clamp(0.0, w as f32) as u32;
     let clamp_y = |v: f32| v.round().clamp(0.0, h as f32) as u32;
@@ -277,16 +310,18 @@ mod tests {
     #[test]
     fn masks_cover_their_region_only() {
         let img = face_image();
-        let layout = FaceLayout::from_bbox(foreground_bbox(&img, [0, 0, 0]));
+        assert_eq!(foreground_mean(&img, [0, 0, 0]), [200, 150, 120]);
+        let layout = FaceLayout::from_bbox(foreground_bbox(&img, [0, 0, 0]), [1, 2, 3]);
         let fill = [0, 255, 0];
         let green = |i: &RgbaImage, x, y| i.get_pixel(x, y).0 == [0, 255, 0, 255];
         let mut m = img.clone();
         apply_mask(&mut m, Mask::Mouth, &layout, fill);
-        assert!(green(&m, 32, 56)); // centre of the mouth box (0.77 of the height)
-        assert!(!green(&m, 32, 30) && !green(&m, 14, 56));
+        let skin = |x, y| m.get_pixel(x, y).0 == [1, 2, 3, 255];
+        assert!(skin(32, 54)); // centre of the mouth box (0.73 of the height)
+        assert!(!skin(32, 30) && !skin(13, 54));
         let mut lo = img.clone();
         apply_mask(&mut lo, Mask::LowerFace, &layout, fill);
-        assert!(green(&lo, 32, 60) && green(&lo, 2, 79) && !green(&lo, 32, 40));
+        assert!(green(&lo, 32, 60) && green(&lo, 2, 79) && !green(&lo, 32, 38));
         let mut up = img.clone();
         apply_mask(&mut up, Mask::UpperFace, &layout, fill);
         assert!(green(&up, 32, 20) && !green(&up, 32, 60));
@@ -308,7 +343,7 @@ mod tests {
             ("8.4".to_string(), [60.0, 50.0]),
             ("9.1".to_string(), [50.0, 35.0]),
         ];
-        let l = FaceLayout::from_points(face, &pts);
+        let l = FaceLayout::from_points(face, [0; 3], &pts);
         assert_eq!(
             l.mouth,
             Rect {

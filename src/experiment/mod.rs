@@ -7,6 +7,7 @@
 //! [`FrameSource`] gives an image for a set of parameters, [`ParamTrack`] gives parameters at a time.
 
 pub mod audio;
+pub mod backend;
 pub mod batch;
 pub mod conditions;
 pub mod csv;

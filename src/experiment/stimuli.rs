@@ -86,8 +86,8 @@ impl Default for Defaults {
     }
 }
 
-/// Mid grey: a neutral surround, and the fill of masks.
-pub const DEFAULT_BACKGROUND: [u8; 3] = [128, 128, 128];
+/// The background of `talkinghead frame` (#303338), also the fill of masks.
+pub const DEFAULT_BACKGROUND: [u8; 3] = [0x30, 0x33, 0x38];
 
 /// One stimulus, every cell resolved.
 #[derive(Clone, Debug, PartialEq)]

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use super::audio::{Audio, NoiseKind};
-use super::conditions::{apply_mask, blur, foreground_bbox, FaceLayout, Mask};
+use super::conditions::{apply_mask, blur, foreground_bbox, foreground_mean, FaceLayout, Mask};
 use super::stimuli::Modality;
 use super::video::{write_png_frame, Mp4Writer};
 use super::{ExperimentError, Fps, FrameSource, Gained, ParamTrack, Still};
@@ -151,9 +151,10 @@ pub fn render_stimulus(
         let neutral = crate::params::NEUTRAL;
         let img = source.frame(&neutral)?;
         let bbox = foreground_bbox(&img, cond.background);
+        let skin = foreground_mean(&img, cond.background);
         Some(match source.feature_points(&neutral) {
-            Some(pts) if !pts.is_empty() => FaceLayout::from_points(bbox, &pts),
-            _ => FaceLayout::from_bbox(bbox),
+            Some(pts) if !pts.is_empty() => FaceLayout::from_points(bbox, skin, &pts),
+            _ => FaceLayout::from_bbox(bbox, skin),
         })
     } else {
         None

@@ -1,0 +1,152 @@
+//! `talkinghead render`: one script (or trajectory CSV) to an mp4 with its sound, or to a
+//! directory of numbered PNGs and a WAV, offscreen.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use talkinghead::experiment::backend::GpuBackend;
+use talkinghead::experiment::batch::Backend;
+use talkinghead::experiment::conditions::parse_color;
+use talkinghead::experiment::stimuli::{Modality, DEFAULT_BACKGROUND};
+use talkinghead::experiment::stimulus::{render_stimulus, Conditions, Output};
+use talkinghead::experiment::timing::parse_size;
+use talkinghead::experiment::{Audio, Fps, Mask, NoiseKind};
+
+/// Render a phoneme script or a trajectory CSV offscreen: frame k shows time k/fps exactly.
+///
+/// An `.mp4` output is H.264 (yuv420p) with the script's sound (or --audio) muxed so that its
+/// first sample is at t = 0, made by `ffmpeg` with fixed single-thread, bit-exact settings: the same
+/// input gives the same file. Any other output is a directory of frame_00000.png … and audio.wav.
+/// The number of frames is ⌈duration·fps⌉.
+///
+/// Example: talkinghead render assets/demo/bonjour.ron -o bonjour.mp4 --size 640x480 --fps 50
+#[derive(clap::Args)]
+#[command(verbatim_doc_comment)]
+pub struct Args {
+    /// A phoneme script (.ron, .TextGrid, .pho, .lab) or a trajectory CSV (then give --audio).
+    pub script: PathBuf,
+    /// OUT.mp4, or a directory for PNG frames and audio.wav.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// A speaker clone directory or the name of a bundled speaker (default: the default speaker).
+    #[arg(long)]
+    pub speaker: Option<String>,
+    /// Frame size, WxH (even numbers for an mp4).
+    #[arg(long, default_value = "640x480", value_parser = parse_size)]
+    pub size: (u32, u32),
+    /// Frames per second: 25, 29.97 or 30000/1001.
+    #[arg(long, default_value = "50")]
+    pub fps: Fps,
+    /// Camera: front, profile or three-quarter.
+    #[arg(long, default_value = "front")]
+    pub view: String,
+    /// A WAV that replaces the script's own sound (required for sound with a trajectory CSV).
+    #[arg(long)]
+    pub audio: Option<PathBuf>,
+    /// Background colour, #rrggbb (also the colour of masks).
+    #[arg(long, value_parser = parse_color)]
+    pub background: Option<[u8; 3]>,
+    /// av: face and sound; video-only: no audio stream; audio-only: the still neutral face.
+    #[arg(long, default_value = "av", value_parser = Modality::parse)]
+    pub modality: Modality,
+    /// Shift of the sound against the face in ms; positive: the sound comes later.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub av_offset_ms: f64,
+    /// Scales the trajectory around rest (a = 0): <1 hypo-, >1 hyper-articulation.
+    #[arg(long, default_value_t = 1.0)]
+    pub articulation_gain: f64,
+    /// Hide part of the face: none, mouth, lower-face, upper-face.
+    #[arg(long, default_value = "none", value_parser = Mask::parse)]
+    pub mask: Mask,
+    /// Gaussian blur of the frames, σ in pixels.
+    #[arg(long, default_value_t = 0.0)]
+    pub blur: f64,
+    /// Add noise to the sound at this signal-to-noise ratio, in dB.
+    #[arg(long, allow_hyphen_values = true)]
+    pub audio_snr_db: Option<f64>,
+    /// The noise for --audio-snr-db: white, or speech (shaped like the sound's long-term spectrum).
+    #[arg(long, default_value = "white", value_parser = NoiseKind::parse)]
+    pub noise: NoiseKind,
+    /// Seed of the noise (the same seed gives the same noise).
+    #[arg(long, default_value_t = 1)]
+    pub noise_seed: u64,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    if args.fps.as_f64() <= 0.0 {
+        anyhow::bail!("--fps must be positive");
+    }
+    let backend = GpuBackend;
+    let speaker = backend
+        .speaker(args.speaker.as_deref())
+        .map_err(anyhow::Error::msg)?;
+    backend.check_view(&args.view).map_err(anyhow::Error::msg)?;
+    let loaded = backend
+        .load(&args.script, &speaker)
+        .map_err(anyhow::Error::msg)?;
+    let sound_path = args.audio.clone().or(loaded.audio.clone());
+    let sound = match (&sound_path, args.modality) {
+        (_, Modality::VideoOnly) | (None, _) => None,
+        (Some(p), _) => Some(Audio::read_wav(p)?),
+    };
+    if sound.is_none() && args.modality == Modality::Av {
+        log::warn!(
+            "{}: no sound (the script names none and --audio is not given); the audio stream is silence",
+            args.script.display()
+        );
+    }
+    let background = args.background.unwrap_or(DEFAULT_BACKGROUND);
+    let mut source = backend
+        .renderer(&speaker, &args.view, args.size, background)
+        .map_err(anyhow::Error::msg)?;
+    let cond = Conditions {
+        modality: args.modality,
+        articulation_gain: args.articulation_gain,
+        mask: args.mask,
+        blur: args.blur,
+        av_offset_ms: args.av_offset_ms,
+        noise: args
+            .audio_snr_db
+            .map(|db| (db, args.noise, args.noise_seed)),
+        background,
+    };
+    let out = Output::from_path(&args.output);
+    let frames = args.fps.frame_count(loaded.track.duration());
+    let bar = indicatif::ProgressBar::new(frames);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} frames ({per_sec}, eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    let t0 = std::time::Instant::now();
+    let r = render_stimulus(
+        source.as_mut(),
+        loaded.track.as_ref(),
+        sound,
+        args.fps,
+        &cond,
+        &out,
+        &mut |k| bar.set_position(k),
+    )
+    .with_context(|| format!("rendering {}", args.script.display()))?;
+    bar.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+    println!(
+        "{}: {} frames at {} fps ({:.3} s{}) in {:.1} s ({:.1} frames/s, {:.2}× real time)",
+        args.output.display(),
+        r.frames,
+        args.fps,
+        r.duration,
+        if r.audio.is_some() {
+            ", with sound"
+        } else {
+            ", no sound"
+        },
+        secs,
+        r.frames as f64 / secs,
+        r.duration / secs
+    );
+    Ok(())
+}

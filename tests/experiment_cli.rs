@@ -1,0 +1,205 @@
+//! `talkinghead render` and `talkinghead experiment` end to end on the synthetic test clone with
+//! the real renderer (lavapipe): what ffprobe sees, the PNG-directory output, bad rows, and the
+//! same frames for any --jobs.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use talkinghead::experiment::manifest::Manifest;
+use talkinghead::model::test_clone::write_test_clone;
+
+fn workdir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("th-expcli-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    write_test_clone(&dir.join("clone")).unwrap();
+    // 0.4 s of jaw movement at 25 rows/s, and 0.4 s of a 440 Hz tone.
+    let mut csv =
+        String::from("time,jaw_open,jaw_advance,lip_protrusion,lip_opening,lip_raise,larynx\n");
+    for k in 0..10 {
+        let t = k as f64 / 25.0;
+        csv.push_str(&format!("{t},{},0,0,0,0,0\n", (t * 10.0).sin()));
+    }
+    std::fs::write(dir.join("traj.csv"), csv).unwrap();
+    let spec = hound::WavSpec {
+        channels: 1,
+        sample_rate: 16000,
+        bits_per_sample: 16,
+        sample_format: hound::SampleFormat::Int,
+    };
+    let mut w = hound::WavWriter::create(dir.join("tone.wav"), spec).unwrap();
+    for i in 0..6400 {
+        let v = (2.0 * std::f64::consts::PI * 440.0 * i as f64 / 16000.0).sin();
+        w.write_sample((v * 8000.0) as i16).unwrap();
+    }
+    w.finalize().unwrap();
+    dir
+}
+
+fn talkinghead(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_talkinghead"))
+        .current_dir(dir)
+        .args(args)
+        .env("TALKINGHEAD_ADAPTER", "cpu")
+        .output()
+        .unwrap()
+}
+
+fn ok(o: &Output) {
+    assert!(
+        o.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn probe(path: &Path, stream: &str, entries: &str) -> String {
+    let out = Command::new("ffprobe")
+        .args(["-v", "error", "-count_frames", "-select_streams", stream])
+        .args(["-show_entries", entries, "-of", "default=nw=1:nk=1"])
+        .arg(path)
+        .output()
+        .unwrap();
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
+
+#[test]
+fn render_writes_an_mp4_and_a_frame_directory() {
+    let d = workdir("render");
+    let o = talkinghead(
+        &d,
+        &[
+            "render",
+            "traj.csv",
+            "--audio",
+            "tone.wav",
+            "--speaker",
+            "clone",
+            "--size",
+            "64x48",
+            "--fps",
+            "25",
+            "-o",
+            "out.mp4",
+        ],
+    );
+    ok(&o);
+    let v = d.join("out.mp4");
+    assert_eq!(probe(&v, "v:0", "stream=r_frame_rate"), "25/1");
+    assert_eq!(probe(&v, "v:0", "stream=nb_read_frames"), "10");
+    assert_eq!(probe(&v, "v:0", "stream=width,height"), "64\n48");
+    assert_eq!(probe(&v, "a:0", "stream=codec_name"), "aac");
+    let first = std::fs::read(&v).unwrap();
+    ok(&talkinghead(
+        &d,
+        &[
+            "render",
+            "traj.csv",
+            "--audio",
+            "tone.wav",
+            "--speaker",
+            "clone",
+            "--size",
+            "64x48",
+            "--fps",
+            "25",
+            "-o",
+            "out.mp4",
+        ],
+    ));
+    assert_eq!(
+        std::fs::read(&v).unwrap(),
+        first,
+        "the same input gives the same file"
+    );
+
+    ok(&talkinghead(
+        &d,
+        &[
+            "render",
+            "traj.csv",
+            "--speaker",
+            "clone",
+            "--size",
+            "32x32",
+            "--fps",
+            "50",
+            "-o",
+            "frames",
+        ],
+    ));
+    let n = std::fs::read_dir(d.join("frames")).unwrap().count();
+    assert_eq!(
+        n,
+        20 + 1,
+        "20 PNGs at 50 fps for 0.4 s, and audio.wav (silence)"
+    );
+    // The jaw moves: frames differ.
+    let a = std::fs::read(d.join("frames/frame_00000.png")).unwrap();
+    let b = std::fs::read(d.join("frames/frame_00007.png")).unwrap();
+    assert_ne!(a, b);
+
+    let bad = talkinghead(
+        &d,
+        &["render", "nothere.csv", "--speaker", "clone", "-o", "x.mp4"],
+    );
+    assert_eq!(bad.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("nothere.csv"), "{err}");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn experiment_reports_bad_rows_and_jobs_agree() {
+    let d = workdir("list");
+    std::fs::write(
+        d.join("list.csv"),
+        "id,script,audio,speaker,size,fps,mask,av_offset_ms\n\
+         plain,traj.csv,tone.wav,clone,64x48,25,,\n\
+         masked,traj.csv,tone.wav,clone,64x48,25,mouth,40\n\
+         upper,traj.csv,,clone,64x48,25,upper-face,\n\
+         nobody,traj.csv,tone.wav,no-such-speaker,64x48,25,,\n\
+         negfps,traj.csv,tone.wav,clone,64x48,-25,,\n\
+         oddsize,traj.csv,tone.wav,clone,63x48,25,,\n",
+    )
+    .unwrap();
+    let one = talkinghead(&d, &["experiment", "list.csv", "-o", "j1", "--jobs", "1"]);
+    assert_eq!(one.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&one.stderr);
+    assert!(err.contains("row 4 (line 5), id nobody"), "{err}");
+    assert!(err.contains("row 5 (line 6), id negfps"), "{err}");
+    assert!(
+        err.contains("row 6 (line 7), id oddsize") && err.contains("even"),
+        "{err}"
+    );
+    assert!(err.contains("3 of 6 stimuli failed"), "{err}");
+    let out = String::from_utf8_lossy(&one.stdout);
+    assert!(out.contains("3 rendered"), "{out}");
+    let two = talkinghead(&d, &["experiment", "list.csv", "-o", "j2", "--jobs", "2"]);
+    assert_eq!(two.status.code(), Some(1));
+    let m1 = Manifest::read(&d.join("j1")).unwrap().unwrap();
+    let m2 = Manifest::read(&d.join("j2")).unwrap().unwrap();
+    assert_eq!(m1.entries.len(), 3);
+    for (a, b) in m1.entries.iter().zip(&m2.entries) {
+        assert_eq!(a.frames_sha256, b.frames_sha256, "{}", a.id);
+        assert_eq!(a.file_sha256, b.file_sha256, "{}", a.id);
+    }
+    let frames = |id: &str| {
+        m1.entries
+            .iter()
+            .find(|e| e.id == id)
+            .unwrap()
+            .frames_sha256
+            .clone()
+    };
+    assert_ne!(frames("plain"), frames("masked"));
+    assert_ne!(frames("masked"), frames("upper"));
+
+    // An unknown column stops everything before rendering.
+    std::fs::write(d.join("bad.csv"), "id,script,colour\na,traj.csv,red\n").unwrap();
+    let o = talkinghead(&d, &["experiment", "bad.csv", "-o", "jb"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown column `colour`"));
+    assert!(!d.join("jb").exists());
+    let _ = std::fs::remove_dir_all(&d);
+}
