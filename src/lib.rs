@@ -4,6 +4,7 @@
 pub mod experiment;
 pub mod model;
 pub mod params;
+pub mod phonetics;
 pub mod player;
 pub mod render;
 

@@ -20,9 +20,13 @@ struct Cli {
 enum Command {
     Frame(cli::frame::Args),
     Inspect(cli::inspect::Args),
+    Play(cli::play::Args),
+    #[cfg(feature = "espeak")]
+    Say(cli::say::Args),
     ImportMakehuman(cli::import_makehuman::Args),
     Render(cli::render::Args),
     Experiment(cli::experiment::Args),
+    Trajectory(cli::trajectory::Args),
 }
 
 fn main() {
@@ -33,9 +37,13 @@ fn main() {
     let result = match cli.command {
         Command::Frame(args) => cli::frame::run(args),
         Command::Inspect(args) => cli::inspect::run(args),
+        Command::Play(args) => cli::play::run(args),
+        #[cfg(feature = "espeak")]
+        Command::Say(args) => cli::say::run(args),
         Command::ImportMakehuman(args) => cli::import_makehuman::run(args),
         Command::Render(args) => cli::render::run(args),
         Command::Experiment(args) => cli::experiment::run(args),
+        Command::Trajectory(args) => cli::trajectory::run(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -5,3 +5,8 @@ pub mod frame;
 pub mod import_makehuman;
 pub mod inspect;
 pub mod render;
+pub mod play;
+pub mod playback;
+#[cfg(feature = "espeak")]
+pub mod say;
+pub mod trajectory;
