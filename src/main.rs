@@ -24,6 +24,8 @@ enum Command {
     #[cfg(feature = "espeak")]
     Say(cli::say::Args),
     ImportMakehuman(cli::import_makehuman::Args),
+    Render(cli::render::Args),
+    Experiment(cli::experiment::Args),
     Trajectory(cli::trajectory::Args),
 }
 
@@ -39,6 +41,8 @@ fn main() {
         #[cfg(feature = "espeak")]
         Command::Say(args) => cli::say::run(args),
         Command::ImportMakehuman(args) => cli::import_makehuman::run(args),
+        Command::Render(args) => cli::render::run(args),
+        Command::Experiment(args) => cli::experiment::run(args),
         Command::Trajectory(args) => cli::trajectory::run(args),
     };
     if let Err(e) = result {
