@@ -11,3 +11,8 @@ export WGPU_ADAPTER_NAME=llvmpipe
 mkdir -p "$root/target"
 printf 'pcm.!default { type null }\nctl.!default { type hw card 0 }\n' > "$root/target/asound-null.conf"
 export ALSA_CONFIG_PATH="$root/target/asound-null.conf"
+# Mesa's window-system code warns on every device creation without a runtime dir.
+if [ -z "${XDG_RUNTIME_DIR:-}" ] || [ ! -d "${XDG_RUNTIME_DIR}" ]; then
+    export XDG_RUNTIME_DIR="$root/target/xdg-runtime"
+    mkdir -p "$XDG_RUNTIME_DIR" && chmod 700 "$XDG_RUNTIME_DIR"
+fi
