@@ -46,7 +46,20 @@ fn main() {
         Command::Trajectory(args) => cli::trajectory::run(args),
     };
     if let Err(e) = result {
-        eprintln!("error: {e:#}");
+        eprintln!("error: {}", one_sentence(&e));
         std::process::exit(1);
     }
+}
+
+/// The error and its causes as one line, without repeating a cause its parent already quotes.
+fn one_sentence(e: &anyhow::Error) -> String {
+    let mut msg = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.contains(&c) {
+            msg.push_str(": ");
+            msg.push_str(&c);
+        }
+    }
+    msg
 }
