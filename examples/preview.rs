@@ -31,10 +31,29 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             a => return Err(format!("unknown argument {a}").into()),
         }
     }
+    // The skin's texture: neutral + Σ w_k (T_k − neutral), w = B·[1, a] (speakers only).
+    let mut texture: Option<image::RgbImage> = None;
     let (mut set, fps): (MeshSet, Vec<u32>) = if dir.join("clone.glb").exists() {
         let set = read_glb(&dir.join("clone.glb"))?;
         let sp: talkinghead::model::speaker::SpeakerFile =
             ron::from_str(&std::fs::read_to_string(dir.join("speaker.ron"))?)?;
+        let load = |n: &str| {
+            image::open(dir.join("textures").join(format!("{n}.png"))).map(|i| i.to_rgb8())
+        };
+        let mut t = load("neutral")?;
+        let base = t.clone();
+        for (k, name) in ["u", "a", "i"].iter().enumerate() {
+            let b = sp.texture_blend[k];
+            let w = b[0] + (0..6).map(|j| b[j + 1] * params[j]).sum::<f64>();
+            let tk = load(name)?;
+            for (px, (q, n)) in t.pixels_mut().zip(tk.pixels().zip(base.pixels())) {
+                for c in 0..3 {
+                    let v = px[c] as f64 + w * (q[c] as f64 - n[c] as f64);
+                    px[c] = v.round().clamp(0.0, 255.0) as u8;
+                }
+            }
+        }
+        texture = Some(t);
         (set, sp.feature_points.values().copied().collect())
     } else {
         let g = talkinghead::model::generic::GenericHead::load(&dir)?;
@@ -98,8 +117,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 ];
                 let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt().max(1e-9);
                 let lambert = (0.3 * n[0] + 0.4 * n[1] + 0.87 * n[2]).abs() / l;
-                let s = 0.25 + 0.75 * lambert;
-                let col_rgb = part.base_color;
+                let s = 0.45 + 0.55 * lambert;
+                let mut col_rgb = part.base_color;
+                if let (Some(tex), "skin") = (&texture, part.name.as_str()) {
+                    // Barycentric coordinates of the pixel centre in the projected triangle.
+                    let w0 = zb.world(col, row);
+                    let d = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+                    let l1 = ((w0[0] - a[0]) * (c[1] - a[1]) - (w0[1] - a[1]) * (c[0] - a[0])) / d;
+                    let l2 = ((b[0] - a[0]) * (w0[1] - a[1]) - (b[1] - a[1]) * (w0[0] - a[0])) / d;
+                    let uv = |i: usize| part.uvs[tri[i] as usize];
+                    let u = (1.0 - l1 - l2) * uv(0)[0] + l1 * uv(1)[0] + l2 * uv(2)[0];
+                    let v = (1.0 - l1 - l2) * uv(0)[1] + l1 * uv(1)[1] + l2 * uv(2)[1];
+                    let (tw, th) = tex.dimensions();
+                    let tx = ((u * tw as f32) as u32).min(tw - 1);
+                    let ty = ((v * th as f32) as u32).min(th - 1);
+                    let t = tex.get_pixel(tx, ty);
+                    col_rgb = [
+                        t[0] as f32 / 255.0,
+                        t[1] as f32 / 255.0,
+                        t[2] as f32 / 255.0,
+                        1.0,
+                    ];
+                }
                 img.put_pixel(
                     (view * w + col) as u32,
                     row as u32,

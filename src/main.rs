@@ -20,6 +20,7 @@ struct Cli {
 enum Command {
     Inspect(cli::inspect::Args),
     ImportMakehuman(cli::import_makehuman::Args),
+    Rig(cli::rig::Args),
 }
 
 fn main() {
@@ -30,6 +31,7 @@ fn main() {
     let result = match cli.command {
         Command::Inspect(args) => cli::inspect::run(args),
         Command::ImportMakehuman(args) => cli::import_makehuman::run(args),
+        Command::Rig(args) => cli::rig::run(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -2,3 +2,4 @@
 
 pub mod import_makehuman;
 pub mod inspect;
+pub mod rig;

@@ -5,6 +5,7 @@ pub mod glb;
 pub mod makehuman;
 pub mod mesh;
 pub mod raster;
+pub mod rig;
 pub mod speaker;
 
 pub use glb::{read_glb, write_glb, GlbError};

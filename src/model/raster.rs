@@ -1,6 +1,9 @@
 //! A tiny CPU orthographic z-buffer: which surface is seen first along −z (a front view) or
 //! along any axis after rotating the points. Used to pick feature points by visibility (the eye
-//! openings) and to draw quick geometric previews before the GPU renderer exists.
+//! openings) and to draw quick geometric previews before the GPU renderer exists; and the same
+//! rasterisation in UV space ([`uv_position_map`]), to paint shape-free textures by anatomy.
+
+use super::mesh::Part;
 
 /// The nearest surface per pixel: depth (larger = nearer the viewer) and (part, triangle).
 pub struct ZBuffer {
@@ -81,6 +84,57 @@ impl ZBuffer {
     }
 }
 
+/// For each texel of a `size`² texture (row 0 at v = 0, glTF's top-left origin), the part's
+/// position (mm) interpolated over the triangle covering it in UV space; `None` outside the
+/// UV islands. This is how shape-free textures are painted by anatomy: a texel knows where on
+/// the neutral face it lies.
+pub fn uv_position_map(part: &Part, size: usize) -> Vec<Option<[f32; 3]>> {
+    let mut out = vec![None; size * size];
+    let s = size as f32;
+    for tri in part.indices.chunks_exact(3) {
+        let t = [tri[0] as usize, tri[1] as usize, tri[2] as usize];
+        let uv = t.map(|i| [part.uvs[i][0] * s - 0.5, part.uvs[i][1] * s - 0.5]);
+        let p = t.map(|i| part.positions[i]);
+        let area = (uv[1][0] - uv[0][0]) * (uv[2][1] - uv[0][1])
+            - (uv[1][1] - uv[0][1]) * (uv[2][0] - uv[0][0]);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        let lo_x = uv
+            .iter()
+            .map(|q| q[0])
+            .fold(f32::MAX, f32::min)
+            .floor()
+            .max(0.0) as usize;
+        let lo_y = uv
+            .iter()
+            .map(|q| q[1])
+            .fold(f32::MAX, f32::min)
+            .floor()
+            .max(0.0) as usize;
+        let hi_x = (uv.iter().map(|q| q[0]).fold(f32::MIN, f32::max).ceil() as usize).min(size - 1);
+        let hi_y = (uv.iter().map(|q| q[1]).fold(f32::MIN, f32::max).ceil() as usize).min(size - 1);
+        for row in lo_y..=hi_y {
+            for col in lo_x..=hi_x {
+                let (x, y) = (col as f32, row as f32);
+                let w0 = ((uv[1][0] - x) * (uv[2][1] - y) - (uv[1][1] - y) * (uv[2][0] - x)) / area;
+                let w1 = ((uv[2][0] - x) * (uv[0][1] - y) - (uv[2][1] - y) * (uv[0][0] - x)) / area;
+                let w2 = 1.0 - w0 - w1;
+                // A small tolerance closes hairline cracks between neighbouring triangles.
+                if w0 < -1e-3 || w1 < -1e-3 || w2 < -1e-3 {
+                    continue;
+                }
+                out[row * size + col] = Some([
+                    w0 * p[0][0] + w1 * p[1][0] + w2 * p[2][0],
+                    w0 * p[0][1] + w1 * p[1][1] + w2 * p[2][1],
+                    w0 * p[0][2] + w1 * p[1][2] + w2 * p[2][2],
+                ]);
+            }
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -98,5 +152,25 @@ mod tests {
         assert_eq!(zb.hit[7 * 10 + 6], Some((0, 0)));
         // World (9.5, 9.5) is in neither.
         assert_eq!(zb.hit[9], None);
+    }
+
+    #[test]
+    fn uv_map_interpolates_positions() {
+        let part = Part {
+            name: "skin".into(),
+            positions: vec![[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [0.0, 10.0, 0.0]],
+            uvs: vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]],
+            indices: vec![0, 1, 2],
+            ..Default::default()
+        };
+        let map = uv_position_map(&part, 4);
+        // Texel (col 0, row 0) centre is uv (0.125, 0.125) → position (1.25, 1.25, 0).
+        let p = map[0].unwrap();
+        assert!(
+            (p[0] - 1.25).abs() < 1e-4 && (p[1] - 1.25).abs() < 1e-4,
+            "{p:?}"
+        );
+        // Texel (3, 3) at uv (0.875, 0.875) is outside the triangle.
+        assert!(map[15].is_none());
     }
 }
