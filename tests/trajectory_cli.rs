@@ -158,3 +158,71 @@ fn bad_input_is_one_sentence_with_file_and_line() {
     ]);
     assert_eq!(o.status.code(), Some(1));
 }
+
+#[test]
+fn speaker_targets_and_overrides_are_used() {
+    use std::collections::BTreeMap;
+    use talkinghead::model::speaker::{PhonemeTarget, Provenance, SpeakerFile};
+    // A speaker whose session had only [a] and [p], with a wide-open [a].
+    let mut targets = BTreeMap::new();
+    targets.insert(
+        "a".to_string(),
+        PhonemeTarget {
+            params: [2.5, 0.0, 0.0, 1.2, 0.0, 0.0],
+            derived: false,
+        },
+    );
+    targets.insert(
+        "p".to_string(),
+        PhonemeTarget {
+            params: [0.1, 0.0, 0.0, -1.0, 0.0, 0.0],
+            derived: false,
+        },
+    );
+    let speaker = SpeakerFile {
+        name: "two-phonemes".into(),
+        ranges: BTreeMap::new(),
+        texture_blend: [[0.0; 7]; 3],
+        targets,
+        coarticulation: Some(ron::from_str("(enforce_reach: Some(0.03))").unwrap()),
+        feature_points: BTreeMap::new(),
+        fapu: None,
+        provenance: Provenance::HandRigged {
+            recipe: "test".into(),
+        },
+    };
+    let dir = tmp("speaker");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("speaker.ron"), ron::to_string(&speaker).unwrap()).unwrap();
+    let script = tmp("aba.ron");
+    std::fs::write(
+        &script,
+        r#"PhonemeScript(language: "fr", alphabet: Sampa, audio: None, phones: [
+            (phone: "a", start: 0.0, end: 0.2), (phone: "b", start: 0.2, end: 0.28),
+            (phone: "a", start: 0.28, end: 0.5)])"#,
+    )
+    .unwrap();
+    let out = tmp("aba.csv");
+    let o = run(&[
+        script.to_str().unwrap(),
+        "--speaker",
+        dir.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = rows(&out);
+    // [a] held on its plateau at the speaker's value; [b] derived from the speaker's [p]
+    assert!((r[10][1] - 2.5).abs() < 0.1, "{:?}", r[10]);
+    assert!((r[24][4] + 1.0).abs() < 1e-6, "{:?}", r[24]);
+    std::fs::write(dir.join("speaker.ron"), "Speaker(name: 3)").unwrap();
+    let o = run(&[
+        script.to_str().unwrap(),
+        "--speaker",
+        dir.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("speaker.ron:1:"));
+}

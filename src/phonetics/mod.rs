@@ -31,4 +31,4 @@ pub use coarticulation::{CoarticulationModel, ModelError};
 pub use csv::{read_csv, write_csv, write_csv_file, CsvError, CsvTrajectory};
 pub use script::{load_script, LoadOptions, Phone, PhonemeScript, ScriptError, ScriptFormat};
 pub use targets::{default_table, TargetError, TargetTable};
-pub use trajectory::{frame_count, BuildOptions, ParamSource, Trajectory};
+pub use trajectory::{frame_count, BuildError, BuildOptions, ParamSource, Trajectory};

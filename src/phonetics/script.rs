@@ -387,7 +387,8 @@ pub fn parse_number(text: &str, at: At, expected: &'static str) -> Result<f64, S
 }
 
 /// Reads a phoneme script, choosing the reader from the extension (.ron, .TextGrid, .pho,
-/// .lab); the audio path inside a RON script is resolved relative to the file.
+/// .lab); the audio path inside a RON script is resolved relative to the file, and a script
+/// that names none gets the `.wav` of the same name beside it, if there is one.
 pub fn load_script(path: &Path, opts: &LoadOptions) -> Result<PhonemeScript, ScriptError> {
     let format = ScriptFormat::from_path(path).ok_or_else(|| ScriptError::UnknownFormat {
         path: path.to_path_buf(),
@@ -397,10 +398,17 @@ pub fn load_script(path: &Path, opts: &LoadOptions) -> Result<PhonemeScript, Scr
         source,
     })?;
     let mut script = parse_bytes(format, path, &bytes, opts)?;
-    if let Some(audio) = &script.audio {
-        if audio.is_relative() {
-            let dir = path.parent().unwrap_or(Path::new(""));
-            script.audio = Some(dir.join(audio));
+    let dir = path.parent().unwrap_or(Path::new(""));
+    match &script.audio {
+        Some(audio) if audio.is_relative() => script.audio = Some(dir.join(audio)),
+        Some(_) => {}
+        None => {
+            // TextGrids, .pho and .lab files name no sound; aligners and Praat keep it beside
+            // the labels under the same name.
+            let wav = path.with_extension("wav");
+            if wav.is_file() {
+                script.audio = Some(wav);
+            }
         }
     }
     Ok(script)

@@ -8,7 +8,7 @@
 //! session (DESIGN.md). How strongly each phoneme constrains each parameter is a property of its
 //! class and lives with the coarticulation constants (`coarticulation.rs`).
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 
 use crate::model::speaker::{PhonemeTarget, SpeakerFile};
 use crate::params::{Param, Params, NEUTRAL, N_PARAMS};
@@ -254,6 +254,23 @@ pub enum TargetError {
     NotFinite { sampa: String, params: Params },
 }
 
+/// Warnings about unknown symbols, one per symbol, in the order first met.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Warnings {
+    seen: Vec<String>,
+    pub lines: Vec<String>,
+}
+
+impl Warnings {
+    /// Records `line` unless `key` was warned about already.
+    pub fn once(&mut self, key: &str, line: String) {
+        if !self.seen.iter().any(|k| k == key) {
+            self.seen.push(key.to_string());
+            self.lines.push(line);
+        }
+    }
+}
+
 /// A speaker's targets, completed, with the lookup that scripts use.
 #[derive(Clone, Debug)]
 pub struct TargetTable {
@@ -295,14 +312,15 @@ impl TargetTable {
     }
 
     /// The target of a SAMPA symbol. Pauses are the rest posture. Unknown symbols are an
-    /// error, or under `lenient` a stand-in of the same class, recorded once in `warned`.
+    /// error, or under `lenient` a stand-in of the same class, with one warning per symbol
+    /// added to `warnings` (the caller shows them).
     pub fn resolve(
         &self,
         label: &str,
         sampa: &str,
         time: f64,
         lenient: bool,
-        warned: &mut BTreeSet<String>,
+        warnings: &mut Warnings,
     ) -> Result<Resolved, TargetError> {
         if super::script::is_pause(sampa) {
             return Ok(Resolved {
@@ -329,12 +347,13 @@ impl TargetTable {
             });
         }
         let (stand_in, class) = inventory::lenient_stand_in(sampa);
-        if warned.insert(sampa.to_string()) {
-            log::warn!(
-                "unknown phoneme `{label}` (SAMPA `{sampa}`), first at {time:.3} s: treated as `{stand_in}` ({})",
+        warnings.once(
+            sampa,
+            format!(
+                "unknown phoneme `{label}` (SAMPA `{sampa}`), first at {time:.3} s, treated as `{stand_in}` ({})",
                 class.name()
-            );
-        }
+            ),
+        );
         let params = if class == Class::Pause {
             NEUTRAL
         } else {
@@ -456,7 +475,7 @@ mod tests {
     #[test]
     fn unknown_symbols() {
         let t = TargetTable::default_speaker();
-        let mut warned = BTreeSet::new();
+        let mut warned = Warnings::default();
         let e = t.resolve("ʘ", "ʘ", 1.0, false, &mut warned).unwrap_err();
         assert!(e.to_string().contains("known phonemes are"), "{e}");
         assert!(e.to_string().contains(" p "), "{e}");
@@ -464,7 +483,12 @@ mod tests {
         assert_eq!(r.class, Class::Velar);
         assert_eq!(r.params, t.map["k"].params);
         t.resolve("x", "x", 2.0, true, &mut warned).unwrap();
-        assert_eq!(warned.len(), 1);
+        assert_eq!(warned.lines.len(), 1);
+        assert!(
+            warned.lines[0].contains("treated as `k` (velar)"),
+            "{:?}",
+            warned.lines
+        );
         assert_eq!(
             t.resolve("", "sil", 0.0, false, &mut warned).unwrap().class,
             Class::Pause

@@ -3,15 +3,15 @@
 //! described in `coarticulation.rs`). [`ParamSource`] is what `render`/`play` consume; a
 //! trajectory CSV read back (`csv.rs`) is one too.
 
-use std::collections::BTreeSet;
+use std::path::Path;
 
 use crate::params::{Param, Params, NEUTRAL, N_PARAMS};
 
 use super::alphabet::to_sampa;
 use super::coarticulation::{falloff, smoothstep, CoarticulationModel, REACH_HALVES};
 use super::inventory::{self, Class};
-use super::script::PhonemeScript;
-use super::targets::{TargetError, TargetTable};
+use super::script::{validate, PhonemeScript, ScriptError};
+use super::targets::{TargetError, TargetTable, Warnings};
 
 /// Parameters as a function of time: a trajectory built from a script, or one read from a CSV.
 pub trait ParamSource {
@@ -27,6 +27,24 @@ pub trait ParamSource {
                 (t, self.at(t))
             })
             .collect()
+    }
+}
+
+impl<T: ParamSource + ?Sized> ParamSource for &T {
+    fn at(&self, t: f64) -> Params {
+        (**self).at(t)
+    }
+    fn duration(&self) -> f64 {
+        (**self).duration()
+    }
+}
+
+impl<T: ParamSource + ?Sized> ParamSource for Box<T> {
+    fn at(&self, t: f64) -> Params {
+        (**self).at(t)
+    }
+    fn duration(&self) -> f64 {
+        (**self).duration()
     }
 }
 
@@ -116,8 +134,19 @@ pub struct Label {
 /// How to build a trajectory.
 #[derive(Clone, Debug, Default)]
 pub struct BuildOptions {
-    /// Map unknown phonemes by class (warning once per symbol) instead of failing.
+    /// Map unknown phonemes by class instead of failing; [`Trajectory::warnings`] then holds
+    /// one line per symbol, for the caller to show.
     pub lenient: bool,
+}
+
+/// Why a script cannot become a trajectory.
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    #[error(transparent)]
+    Target(#[from] TargetError),
+    /// A script built in memory that breaks the rules the readers check.
+    #[error(transparent)]
+    Script(#[from] ScriptError),
 }
 
 /// The six parameters over a script's time, evaluated on demand.
@@ -151,8 +180,10 @@ impl Trajectory {
         targets: &TargetTable,
         model: &CoarticulationModel,
         opts: &BuildOptions,
-    ) -> Result<Trajectory, TargetError> {
-        let mut warned = BTreeSet::new();
+    ) -> Result<Trajectory, BuildError> {
+        let lines: Vec<usize> = (1..=script.phones.len()).collect();
+        validate(Path::new("<script in memory>"), &script.phones, &lines)?;
+        let mut warned = Warnings::default();
         let mut raws: Vec<Raw> = Vec::with_capacity(script.phones.len() + 2);
         let mut labels = Vec::with_capacity(script.phones.len());
         let pause = |start: f64, end: f64| Raw {
@@ -206,16 +237,7 @@ impl Trajectory {
             }
             t = t.max(ph.end);
         }
-        let warnings = warned
-            .into_iter()
-            .map(|s| {
-                let (stand_in, class) = inventory::lenient_stand_in(&s);
-                format!(
-                    "unknown phoneme `{s}` treated as `{stand_in}` ({})",
-                    class.name()
-                )
-            })
-            .collect();
+        let warnings = warned.lines;
         Ok(Trajectory::from_raw(raws, labels, warnings, model, t))
     }
 
