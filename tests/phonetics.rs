@@ -323,6 +323,38 @@ fn unknown_phonemes_fail_unless_lenient() {
     assert!(v < -1.4, "{v}");
 }
 
+#[test]
+fn the_smoothness_check_sees_a_kink() {
+    // Negative control for `trajectories_are_c1`: Cohen–Massaro's own exponent c = 1 has a cusp
+    // at each core, which the second-difference measure must catch (the model refuses c = 1).
+    let s = load("papa.pho");
+    let mut model = CoarticulationModel::default();
+    for d in model.classes.values_mut() {
+        d.exponent = 1.0;
+    }
+    assert!(model.check().is_err());
+    let t = Trajectory::new(
+        &s,
+        &TargetTable::default_speaker(),
+        &model,
+        &BuildOptions::default(),
+    )
+    .unwrap();
+    let h = 1e-6;
+    let worst = s
+        .phones
+        .iter()
+        .map(|p| {
+            let c = p.centre();
+            let (a, b, d) = (t.at(c - h), t.at(c), t.at(c + h));
+            (0..6)
+                .map(|i| ((a[i] - 2.0 * b[i] + d[i]) / h).abs())
+                .fold(0.0, f64::max)
+        })
+        .fold(0.0, f64::max);
+    assert!(worst > 0.2, "largest slope jump {worst}");
+}
+
 // ---- properties ----
 
 const SYMBOLS: &[&str] = &[

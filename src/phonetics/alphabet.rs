@@ -50,6 +50,12 @@ const IPA_TO_SAMPA: &[(&str, &str)] = &[
     ("eə", "e@"),
     ("ɛə", "e@"),
     ("ʊə", "U@"),
+    // the Montreal Forced Aligner's English diphthongs
+    ("aj", "aI"),
+    ("ej", "eI"),
+    ("ɔj", "OI"),
+    ("aw", "aU"),
+    ("ow", "@U"),
     // French nasal vowels (combining tilde), and precomposed forms
     ("ɛ\u{303}", "e~"),
     ("ɑ\u{303}", "a~"),
@@ -120,7 +126,20 @@ const IPA_TO_SAMPA: &[(&str, &str)] = &[
     ("ʔ", "?"),
     ("x", "x"),
     ("ç", "C"),
-    // marks that carry no articulatory target here
+    ("ɫ", "l"),
+    ("ʉ", "u"),
+    ("ʋ", "v"),
+    // marks that carry no articulatory target here: stress, syllabicity, tie bars, and the
+    // secondary articulations aligners write (aspiration, palatalisation, labialisation,
+    // voicelessness, dental), which do not change a phoneme's lips and jaw enough to matter
+    ("ʰ", ""),
+    ("ʲ", ""),
+    ("ʷ", ""),
+    ("ˠ", ""),
+    ("\u{325}", ""),
+    ("\u{30a}", ""),
+    ("\u{32a}", ""),
+    ("\u{31a}", ""),
     ("ˈ", ""),
     ("ˌ", ""),
     ("\u{329}", ""),
@@ -272,6 +291,11 @@ mod tests {
             ("θ", "T"),
             ("ɡ", "g"),
             ("ˈa", "a"),
+            ("tʰ", "t"),
+            ("n̩", "n"),
+            ("aj", "aI"),
+            ("ow", "@U"),
+            ("ʉː", "u:"),
         ];
         for (ipa, sampa) in cases {
             assert_eq!(to_sampa(ipa, Alphabet::Ipa), sampa, "{ipa}");

@@ -329,14 +329,18 @@ impl TargetTable {
                 params: NEUTRAL,
             });
         }
-        if let Some(t) = self.map.get(sampa) {
-            let class = inventory::info(sampa)
-                .map_or_else(|| inventory::lenient_stand_in(sampa).1, |i| i.class);
-            return Ok(Resolved {
-                sampa: sampa.to_string(),
-                class,
-                params: t.params,
-            });
+        // A length mark does not change the target: [e:] is [e] where the table has no [e:].
+        let unlengthened = sampa.strip_suffix(':').filter(|b| !b.is_empty());
+        for key in std::iter::once(sampa).chain(unlengthened) {
+            if let Some(t) = self.map.get(key) {
+                let class = inventory::info(key)
+                    .map_or_else(|| inventory::lenient_stand_in(key).1, |i| i.class);
+                return Ok(Resolved {
+                    sampa: key.to_string(),
+                    class,
+                    params: t.params,
+                });
+            }
         }
         if !lenient {
             return Err(TargetError::Unknown {
@@ -483,6 +487,12 @@ mod tests {
         assert_eq!(r.class, Class::Velar);
         assert_eq!(r.params, t.map["k"].params);
         t.resolve("x", "x", 2.0, true, &mut warned).unwrap();
+        assert_eq!(
+            t.resolve("e:", "e:", 0.0, false, &mut warned)
+                .unwrap()
+                .sampa,
+            "e"
+        );
         assert_eq!(warned.lines.len(), 1);
         assert!(
             warned.lines[0].contains("treated as `k` (velar)"),
