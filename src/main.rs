@@ -18,7 +18,14 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    Frame(cli::frame::Args),
     Inspect(cli::inspect::Args),
+    Play(cli::play::Args),
+    #[cfg(feature = "espeak")]
+    Say(cli::say::Args),
+    ImportMakehuman(cli::import_makehuman::Args),
+    Render(cli::render::Args),
+    Experiment(cli::experiment::Args),
     Trajectory(cli::trajectory::Args),
 }
 
@@ -28,11 +35,31 @@ fn main() {
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Frame(args) => cli::frame::run(args),
         Command::Inspect(args) => cli::inspect::run(args),
+        Command::Play(args) => cli::play::run(args),
+        #[cfg(feature = "espeak")]
+        Command::Say(args) => cli::say::run(args),
+        Command::ImportMakehuman(args) => cli::import_makehuman::run(args),
+        Command::Render(args) => cli::render::run(args),
+        Command::Experiment(args) => cli::experiment::run(args),
         Command::Trajectory(args) => cli::trajectory::run(args),
     };
     if let Err(e) = result {
-        eprintln!("error: {e:#}");
+        eprintln!("error: {}", one_sentence(&e));
         std::process::exit(1);
     }
+}
+
+/// The error and its causes as one line, without repeating a cause its parent already quotes.
+fn one_sentence(e: &anyhow::Error) -> String {
+    let mut msg = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.contains(&c) {
+            msg.push_str(": ");
+            msg.push_str(&c);
+        }
+    }
+    msg
 }

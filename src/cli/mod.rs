@@ -1,4 +1,12 @@
 //! One module per subcommand: its clap arguments and its `run`.
 
+pub mod experiment;
+pub mod frame;
+pub mod import_makehuman;
 pub mod inspect;
+pub mod render;
+pub mod play;
+pub mod playback;
+#[cfg(feature = "espeak")]
+pub mod say;
 pub mod trajectory;
