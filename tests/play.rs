@@ -5,10 +5,12 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use talkinghead::model::test_clone::write_test_clone;
+use talkinghead::model::SpeakerClone;
 use talkinghead::params::NAMES;
 use talkinghead::player::audio::Pcm;
-use talkinghead::player::offscreen::Offscreen;
-use talkinghead::player::window::{CameraControl, ClearScene, FrameState, SceneFactory};
+use talkinghead::player::scene::BACKGROUND;
+use talkinghead::render::{AdapterChoice, FrameRenderer, GpuContext, View};
 
 const BIN: &str = env!("CARGO_BIN_EXE_talkinghead");
 
@@ -72,15 +74,19 @@ fn flip_mean(a: &image::RgbaImage, b: &image::RgbaImage) -> f32 {
     nv_flip::FlipPool::from_image(&err).mean()
 }
 
-fn offscreen_of(t: f64, params: [f64; 6], size: (u32, u32)) -> image::RgbaImage {
-    let scene: SceneFactory = Box::new(|_, _, _| Ok(Box::new(ClearScene)));
-    let mut off = Offscreen::new(size, scene).expect("an offscreen adapter");
-    off.frame(&FrameState {
-        time: t,
-        params,
-        camera: CameraControl::default(),
-    })
-    .unwrap()
+/// The test clone, written once per test into `dir/clone`.
+fn clone_in(dir: &Path) -> PathBuf {
+    let d = dir.join("clone");
+    write_test_clone(&d).unwrap();
+    d
+}
+
+fn offscreen_of(clone_dir: &Path, params: [f64; 6], size: (u32, u32)) -> image::RgbaImage {
+    let clone = SpeakerClone::load(clone_dir).unwrap();
+    let ctx = GpuContext::with_choice(AdapterChoice::Cpu).expect("a software adapter");
+    let mut r = FrameRenderer::with_context(ctx, &clone, View::Front, size, BACKGROUND).unwrap();
+    r.set_texture_blend(clone.file.texture_blend);
+    r.frame(&params)
 }
 
 #[test]
@@ -92,12 +98,15 @@ fn window_screenshot_matches_the_offscreen_frame_of_its_time() {
     let dir = temp_dir("window");
     // Long enough that ALSA's null device, which has no clock and takes samples as fast as it
     // can, does not reach the end within 20 frames.
-    let seconds = 30.0;
+    let seconds = 120.0;
     let (csv, wav) = write_ramp(&dir, seconds);
+    let clone = clone_in(&dir);
     let shot = dir.join("s.png");
     let out = Command::new("xvfb-run")
         .args(["-a", "-s", "-screen 0 1024x768x24", BIN, "play"])
         .arg(&csv)
+        .arg("--speaker")
+        .arg(&clone)
         .arg("--audio")
         .arg(&wav)
         .args(["--frames", "20", "--screenshot"])
@@ -118,17 +127,19 @@ fn window_screenshot_matches_the_offscreen_frame_of_its_time() {
     assert!((0.0..=seconds).contains(&t), "{t}");
     let got = image::open(&shot).unwrap().to_rgba8();
     assert_eq!(got.dimensions(), (640, 480));
-    let want = offscreen_of(t, ramp(t), got.dimensions());
+    // Past the last row (t = seconds − 0.01) the trajectory holds that row.
+    let t_row = t.min(seconds - 0.01);
+    let want = offscreen_of(&clone, ramp(t_row), got.dimensions());
     let mean = flip_mean(&want, &got);
     eprintln!("screenshot at t = {t:.4} s: FLIP mean {mean:.5}");
-    assert!(mean < 0.01, "FLIP mean {mean} at t = {t}");
-    // Negative control: a frame 0.1 s away on the wave must not pass.
-    let x = tri(t);
+    assert!(mean < 0.001, "FLIP mean {mean} at t = {t}");
+    // Negative control: the jaw opened 0.2 more (0.1 s away on the wave) must not pass.
+    let x = tri(t_row);
     let x_other = if x > 0.5 { x - 0.1 } else { x + 0.1 };
-    let other = offscreen_of(t, params_of(x_other), got.dimensions());
+    let other = offscreen_of(&clone, params_of(x_other), got.dimensions());
     let wrong = flip_mean(&other, &got);
     eprintln!("negative control (0.1 s away): FLIP mean {wrong:.5}");
-    assert!(wrong > 0.01, "a frame 0.1 s away passes too ({wrong})");
+    assert!(wrong > 0.001, "a frame 0.1 s away passes too ({wrong})");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -140,9 +151,12 @@ fn without_audio_the_clock_is_monotonic_and_says_so() {
     }
     let dir = temp_dir("mono");
     let (csv, _) = write_ramp(&dir, 0.5);
+    let clone = clone_in(&dir);
     let out = Command::new("xvfb-run")
         .args(["-a", BIN, "play"])
         .arg(&csv)
+        .arg("--speaker")
+        .arg(&clone)
         .args(["--frames", "3"])
         .output()
         .unwrap();
@@ -156,9 +170,12 @@ fn without_audio_the_clock_is_monotonic_and_says_so() {
 fn without_a_display_play_says_so_and_points_to_render() {
     let dir = temp_dir("nodisplay");
     let (csv, _) = write_ramp(&dir, 0.2);
+    let clone = clone_in(&dir);
     let out = Command::new(BIN)
         .arg("play")
         .arg(&csv)
+        .arg("--speaker")
+        .arg(&clone)
         .env_remove("DISPLAY")
         .env_remove("WAYLAND_DISPLAY")
         .output()
@@ -176,7 +193,14 @@ fn a_bad_trajectory_is_one_clear_error() {
     let dir = temp_dir("bad");
     let csv = dir.join("bad.csv");
     std::fs::write(&csv, format!("time,{}\n0,1,2,3\n", NAMES.join(","))).unwrap();
-    let out = Command::new(BIN).arg("play").arg(&csv).output().unwrap();
+    let clone = clone_in(&dir);
+    let out = Command::new(BIN)
+        .arg("play")
+        .arg(&csv)
+        .arg("--speaker")
+        .arg(&clone)
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("bad.csv:2"), "{stderr}");
@@ -192,8 +216,11 @@ fn say_to_mp4_has_sound_as_long_as_the_speech() {
     }
     let dir = temp_dir("say");
     let mp4 = dir.join("x.mp4");
+    let clone = clone_in(&dir);
     let out = Command::new(BIN)
-        .args(["say", "bonjour", "--size", "160x120", "-o"])
+        .args(["say", "bonjour", "--size", "160x120", "--speaker"])
+        .arg(&clone)
+        .arg("-o")
         .arg(&mp4)
         .output()
         .unwrap();

@@ -25,9 +25,9 @@ use super::playback::{self, RunOptions};
 pub struct Args {
     /// A phoneme script (.ron), or a trajectory CSV (.csv, header time,jaw_open,...,larynx).
     pub script: PathBuf,
-    /// The speaker clone directory (default: the committed default speaker).
+    /// Speaker clone: a directory, or the name of a bundled speaker (default: assets/speakers/default).
     #[arg(long)]
-    pub speaker: Option<PathBuf>,
+    pub speaker: Option<String>,
     /// A WAV file to play instead of the script's own `audio`.
     #[arg(long)]
     pub audio: Option<PathBuf>,
@@ -46,7 +46,8 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let mut input = playback::load(&args.script, args.speaker.as_deref())?;
+    let clone = playback::load_speaker(args.speaker.as_deref())?;
+    let mut input = playback::load(&args.script, Some(&clone.file))?;
     if let Some(a) = args.audio {
         input.audio = Some(a);
     }
@@ -65,6 +66,7 @@ pub fn run(args: Args) -> Result<()> {
             screenshot: args.screenshot,
             looping: args.looping,
             pcm: None,
+            clone,
         },
     )
 }

@@ -12,11 +12,13 @@ use std::sync::Arc;
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use talkinghead::model::speaker::SpeakerFile;
+use talkinghead::model::{resolve_speaker, SpeakerClone};
 use talkinghead::params::{Params, NAMES, N_PARAMS};
 use talkinghead::player::audio::{self, Pcm};
 use talkinghead::player::clock::{Clock, MonotonicClock, SystemWall};
+use talkinghead::player::scene::HeadScene;
 use talkinghead::player::track::TimedPhone;
-use talkinghead::player::window::{self, ClearScene, SceneFactory, Show, WindowOptions};
+use talkinghead::player::window::{self, Show, WindowOptions};
 
 /// What there is to play.
 pub struct Input {
@@ -55,7 +57,7 @@ struct PhoneRow {
 }
 
 /// Reads a phoneme script (`.ron`) or a trajectory CSV (`.csv`).
-pub fn load(path: &Path, speaker: Option<&Path>) -> Result<Input> {
+pub fn load(path: &Path, speaker: Option<&SpeakerFile>) -> Result<Input> {
     let is_csv = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
@@ -95,7 +97,7 @@ pub fn load(path: &Path, speaker: Option<&Path>) -> Result<Input> {
     }
     let dir = path.parent().unwrap_or(Path::new("."));
     let audio = file.audio.map(|a| dir.join(a));
-    let targets = speaker_targets(speaker)?;
+    let targets = speaker.cloned();
     let duration = phones.last().map_or(0.0, |p| p.end);
     let params = phone_trajectory(phones.clone(), targets);
     Ok(Input {
@@ -106,14 +108,10 @@ pub fn load(path: &Path, speaker: Option<&Path>) -> Result<Input> {
     })
 }
 
-fn speaker_targets(speaker: Option<&Path>) -> Result<Option<SpeakerFile>> {
-    let Some(dir) = speaker else { return Ok(None) };
-    let path = dir.join("speaker.ron");
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("cannot read {}", path.display()))?;
-    let s: SpeakerFile = ron::from_str(&text)
-        .map_err(|e| anyhow::anyhow!("{}:{}: {}", path.display(), e.span.start.line, e.code))?;
-    Ok(Some(s))
+/// The clone `--speaker` names (a directory or a bundled name; none: the default speaker).
+pub fn load_speaker(arg: Option<&str>) -> Result<SpeakerClone> {
+    let dir = resolve_speaker(arg)?;
+    Ok(SpeakerClone::load(&dir)?)
 }
 
 /// Targets by phone class, in the parameter order (jaw_open, jaw_advance, lip_protrusion,
@@ -240,6 +238,7 @@ pub struct RunOptions {
     pub looping: bool,
     /// Sound already in memory (say); else `Input::audio` is loaded.
     pub pcm: Option<Pcm>,
+    pub clone: SpeakerClone,
 }
 
 /// Plays `input` in a window and prints what was measured.
@@ -283,7 +282,7 @@ pub fn play_in_window(input: Input, opts: RunOptions) -> Result<()> {
         phones: input.phones,
         audio: audio_out,
     };
-    let scene: SceneFactory = Box::new(|_, _, _| Ok(Box::new(ClearScene)));
+    let scene = HeadScene::factory(opts.clone);
     let report = window::run(
         show,
         scene,

@@ -1,15 +1,15 @@
 //! `talkinghead say`: text-to-audiovisual speech. espeak-ng gives the sound and the timed
 //! phonemes; they are played in the window, or rendered to a video (or frames + WAV) with `-o`.
 
-use std::io::Write;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
+use talkinghead::experiment::video::{write_png_frame, Mp4Writer};
+use talkinghead::experiment::Fps;
 use talkinghead::player::espeak;
-use talkinghead::player::offscreen::Offscreen;
+use talkinghead::player::scene::BACKGROUND;
 use talkinghead::player::track::TimedPhone;
-use talkinghead::player::window::{CameraControl, ClearScene, FrameState, SceneFactory};
+use talkinghead::render::{FrameRenderer, View};
 
 use super::playback::{self, RunOptions};
 
@@ -33,15 +33,15 @@ pub struct Args {
     /// Render to this video file (.mp4, .mkv, .mov) or directory instead of opening a window.
     #[arg(short, long)]
     pub output: Option<PathBuf>,
-    /// The speaker clone directory (default: the committed default speaker).
+    /// Speaker clone: a directory, or the name of a bundled speaker (default: assets/speakers/default).
     #[arg(long)]
-    pub speaker: Option<PathBuf>,
+    pub speaker: Option<String>,
     /// Frame size in pixels, WIDTHxHEIGHT.
     #[arg(long, default_value = "640x480", value_parser = playback::parse_size)]
     pub size: (u32, u32),
     /// Frames per second of the rendered video.
-    #[arg(long, default_value_t = 50.0)]
-    pub fps: f64,
+    #[arg(long, default_value_t = 50)]
+    pub fps: u32,
     /// In the window: start with looping on.
     #[arg(long = "loop")]
     pub looping: bool,
@@ -54,6 +54,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    let clone = playback::load_speaker(args.speaker.as_deref())?;
     let speech = espeak::synthesize(&args.text, &args.voice)?;
     let shown: Vec<&str> = speech.phones.iter().map(|p| p.phone.as_str()).collect();
     println!(
@@ -75,7 +76,7 @@ pub fn run(args: Args) -> Result<()> {
         let script_path = dir.join("script.ron");
         std::fs::write(&script_path, &script)?;
         speech.pcm.write_wav(&dir.join("speech.wav"))?;
-        let input = playback::load(&script_path, args.speaker.as_deref())?;
+        let input = playback::load(&script_path, Some(&clone.file))?;
         let result = playback::play_in_window(
             input,
             RunOptions {
@@ -85,27 +86,26 @@ pub fn run(args: Args) -> Result<()> {
                 screenshot: args.screenshot,
                 looping: args.looping,
                 pcm: Some(speech.pcm),
+                clone,
             },
         );
         std::fs::remove_dir_all(&dir).ok();
         return result;
     };
-    if !(args.fps > 0.0 && args.fps <= 1000.0) {
-        bail!(
-            "--fps {} is out of range; expected 0 < fps <= 1000",
-            args.fps
-        );
+    if args.fps == 0 || args.fps > 1000 {
+        bail!("--fps {} is out of range; expected 1 to 1000", args.fps);
     }
+    let fps = Fps::new(args.fps);
     let is_video = out
         .extension()
         .and_then(|e| e.to_str())
         .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "mp4" | "mkv" | "mov"));
-    // The script and the sound are written first: rendering reads the script back like `play`.
-    let (dir, temp) = if is_video {
-        let d = std::env::temp_dir().join(format!("talkinghead-say-{}", std::process::id()));
-        (d, true)
+    // The script and the sound are written first: the frames follow the script read back as
+    // `play` reads it.
+    let dir = if is_video {
+        std::env::temp_dir().join(format!("talkinghead-say-{}", std::process::id()))
     } else {
-        (out.clone(), false)
+        out.clone()
     };
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let script_path = dir.join("script.ron");
@@ -113,35 +113,29 @@ pub fn run(args: Args) -> Result<()> {
         .with_context(|| format!("cannot write {}", script_path.display()))?;
     let wav = dir.join("speech.wav");
     speech.pcm.write_wav(&wav)?;
-    let input = playback::load(&script_path, args.speaker.as_deref())?;
+    let input = playback::load(&script_path, Some(&clone.file))?;
     let duration = input.duration.max(speech.pcm.duration());
-    let n = (duration * args.fps).ceil() as u64;
-    let scene: SceneFactory = Box::new(|_, _, _| Ok(Box::new(ClearScene)));
-    let mut off = Offscreen::new(args.size, scene)?;
-    let frame_at = |k: u64| {
-        let t = k as f64 / args.fps;
-        FrameState {
-            time: t,
-            params: (input.params)(t),
-            camera: CameraControl::default(),
-        }
-    };
-    let result = if is_video {
-        encode(&out, &wav, args.size, args.fps, n, |k| {
-            Ok(off.frame(&frame_at(k))?.into_raw())
-        })
-    } else {
-        let frames = dir.join("frames");
-        std::fs::create_dir_all(&frames)?;
-        for k in 0..n {
-            let img = off.frame(&frame_at(k))?;
-            let p = frames.join(format!("{k:05}.png"));
-            img.save(&p)
-                .with_context(|| format!("cannot write {}", p.display()))?;
+    let n = fps.frame_count(duration);
+    let mut renderer = FrameRenderer::new(&clone, View::Front, args.size, BACKGROUND)?;
+    renderer.set_texture_blend(clone.file.texture_blend);
+    let result = (|| -> Result<()> {
+        if is_video {
+            let mut writer = Mp4Writer::start(&out, args.size, fps, Some(&wav))?;
+            for k in 0..n {
+                writer.write(&renderer.frame(&(input.params)(fps.time_of(k))))?;
+            }
+            writer.finish()?;
+        } else {
+            let frames = dir.join("frames");
+            std::fs::create_dir_all(&frames)
+                .with_context(|| format!("cannot create {}", frames.display()))?;
+            for k in 0..n {
+                write_png_frame(&frames, k, &renderer.frame(&(input.params)(fps.time_of(k))))?;
+            }
         }
         Ok(())
-    };
-    if temp {
+    })();
+    if is_video {
         std::fs::remove_dir_all(&dir).ok();
     }
     result?;
@@ -155,62 +149,11 @@ pub fn run(args: Args) -> Result<()> {
         );
     } else {
         println!(
-            "wrote {n} frames to {}/frames, the sound to {} and the script to {}",
-            dir.display(),
+            "wrote {n} frames to {}, the sound to {} and the script to {}",
+            dir.join("frames").display(),
             wav.display(),
             script_path.display()
         );
-    }
-    Ok(())
-}
-
-/// Pipes raw RGBA frames to ffmpeg, muxed with the WAV.
-fn encode(
-    out: &Path,
-    wav: &Path,
-    size: (u32, u32),
-    fps: f64,
-    frames: u64,
-    mut frame: impl FnMut(u64) -> Result<Vec<u8>>,
-) -> Result<()> {
-    if size.0 % 2 == 1 || size.1 % 2 == 1 {
-        bail!(
-            "--size {}x{}: a video needs even sides (yuv420p)",
-            size.0,
-            size.1
-        );
-    }
-    let mut child = Command::new("ffmpeg")
-        .args([
-            "-y",
-            "-loglevel",
-            "error",
-            "-f",
-            "rawvideo",
-            "-pix_fmt",
-            "rgba",
-        ])
-        .args(["-s", &format!("{}x{}", size.0, size.1)])
-        .args(["-framerate", &format!("{fps}"), "-i", "-", "-i"])
-        .arg(wav)
-        .args(["-c:v", "libx264", "-pix_fmt", "yuv420p", "-c:a", "aac"])
-        .arg(out)
-        .stdin(Stdio::piped())
-        .spawn()
-        .context("cannot run ffmpeg (scripts/setup installs it)")?;
-    {
-        let stdin = child.stdin.as_mut().context("ffmpeg has no stdin")?;
-        for k in 0..frames {
-            let data = frame(k)?;
-            stdin
-                .write_all(&data)
-                .context("ffmpeg stopped reading frames")?;
-        }
-    }
-    drop(child.stdin.take());
-    let status = child.wait()?;
-    if !status.success() {
-        bail!("ffmpeg failed ({status}) writing {}", out.display());
     }
     Ok(())
 }

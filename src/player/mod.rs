@@ -4,12 +4,13 @@
 //! - [`clock`]: the clock trait, the audio clock (frames played, corrected by output latency) and
 //!   a monotonic fallback;
 //! - [`audio`]: WAV loading, resampling to the device, cpal playback;
+//! - [`window`]: the winit window, its controls and testing hooks; [`scene`]: the face in it;
 //! - [`espeak`] (feature `espeak`): libespeak-ng synthesis with timed phonemes, mapped to SAMPA.
 
 pub mod audio;
 pub mod clock;
 #[cfg(feature = "espeak")]
 pub mod espeak;
-pub mod offscreen;
+pub mod scene;
 pub mod track;
 pub mod window;

@@ -18,20 +18,13 @@ use super::audio::AudioOutput;
 use super::clock::Clock;
 use super::track::{phone_at, TimedPhone};
 use crate::params::Params;
-
-/// The standard views (keys 1, 2, 3).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ViewKind {
-    Front,
-    Profile,
-    ThreeQuarter,
-}
+use crate::render::{AdapterChoice, GpuContext, View};
 
 /// Where the user has put the camera: a standard view, then an orbit (radians) and a zoom factor
 /// (> 1 is closer) from dragging and the wheel.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CameraControl {
-    pub view: ViewKind,
+    pub view: View,
     pub yaw: f32,
     pub pitch: f32,
     pub zoom: f32,
@@ -40,7 +33,7 @@ pub struct CameraControl {
 impl Default for CameraControl {
     fn default() -> Self {
         CameraControl {
-            view: ViewKind::Front,
+            view: View::Front,
             yaw: 0.0,
             pitch: 0.0,
             zoom: 1.0,
@@ -329,14 +322,15 @@ impl App {
         let surface = instance
             .create_surface(window.clone())
             .map_err(|e| WindowError::Gpu(e.to_string()))?;
-        let adapter = pollster::block_on(pick_adapter(&instance, &surface))?;
-        let info = adapter.get_info();
-        self.report.adapter = format!("{} ({:?})", info.name, info.backend);
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-            label: Some("player"),
-            ..Default::default()
-        }))
-        .map_err(|e| WindowError::Gpu(e.to_string()))?;
+        let ctx = GpuContext::from_instance(instance, AdapterChoice::from_env(), Some(&surface))
+            .map_err(|e| WindowError::Gpu(e.to_string()))?;
+        self.report.adapter = ctx.adapter_description();
+        let GpuContext {
+            adapter,
+            device,
+            queue,
+            ..
+        } = ctx;
         let size = window.inner_size();
         let (w, h) = (size.width.max(1), size.height.max(1));
         let caps = surface.get_capabilities(&adapter);
@@ -540,44 +534,21 @@ impl App {
                 }
                 "r" => clock.seek(0.0),
                 "h" => println!("{CONTROLS}"),
-                "1" => self.set_view(ViewKind::Front),
-                "2" => self.set_view(ViewKind::Profile),
-                "3" => self.set_view(ViewKind::ThreeQuarter),
+                "1" => self.set_view(View::Front),
+                "2" => self.set_view(View::Profile),
+                "3" => self.set_view(View::ThreeQuarter),
                 _ => {}
             },
             _ => {}
         }
     }
 
-    fn set_view(&mut self, view: ViewKind) {
+    fn set_view(&mut self, view: View) {
         self.camera = CameraControl {
             view,
             ..CameraControl::default()
         };
     }
-}
-
-async fn pick_adapter(
-    instance: &wgpu::Instance,
-    surface: &wgpu::Surface<'_>,
-) -> Result<wgpu::Adapter, WindowError> {
-    // WGPU_ADAPTER_NAME (scripts/env.sh pins llvmpipe) picks among the adapters that can present.
-    if let Ok(want) = std::env::var("WGPU_ADAPTER_NAME") {
-        let want = want.to_lowercase();
-        for a in instance.enumerate_adapters(wgpu::Backends::all()).await {
-            if a.is_surface_supported(surface) && a.get_info().name.to_lowercase().contains(&want) {
-                return Ok(a);
-            }
-        }
-        log::warn!("no adapter named like WGPU_ADAPTER_NAME={want} can present; using the default");
-    }
-    instance
-        .request_adapter(&wgpu::RequestAdapterOptions {
-            compatible_surface: Some(surface),
-            ..Default::default()
-        })
-        .await
-        .map_err(|e| WindowError::Gpu(e.to_string()))
 }
 
 /// Maps the readback buffer and returns it as RGBA (surfaces are often BGRA).
@@ -675,53 +646,6 @@ impl ApplicationHandler for App {
                 self.error = Some(e);
             }
         }
-    }
-}
-
-/// A scene that clears the frame to a colour following the parameters (red: jaw opening, green:
-/// lip opening, blue: lip protrusion): the window, clock and controls can be seen working without
-/// a face, and `--screenshot` compared against a colour computed on the CPU.
-pub struct ClearScene;
-
-impl ClearScene {
-    pub fn colour(params: &Params) -> [f64; 3] {
-        let f = |x: f64| 0.5 + 0.5 * (x * 0.7).tanh();
-        [f(params[0]), f(params[3]), f(params[2])]
-    }
-}
-
-impl Scene for ClearScene {
-    fn render(
-        &mut self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        target: &wgpu::TextureView,
-        _size: (u32, u32),
-        frame: &FrameState,
-    ) {
-        let [r, g, b] = Self::colour(&frame.params);
-        let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-            label: Some("clear scene"),
-        });
-        {
-            let _pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("clear"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: target,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a: 1.0 }),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-        }
-        queue.submit([enc.finish()]);
     }
 }
 

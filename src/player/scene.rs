@@ -1,0 +1,115 @@
+//! The face in the window: a [`Scene`] drawing a speaker clone through the renderer's one
+//! `HeadRenderer::render(&TextureView, ..)` path, with the user's camera on top of the standard
+//! views.
+
+use crate::model::clone::SpeakerClone;
+use crate::render::{Camera, FrameParams, HeadRenderer};
+
+use super::window::{CameraControl, FrameState, Scene, SceneFactory};
+
+/// Background of the player and of `say -o`, linear RGBA (the `frame` command's #303338).
+pub const BACKGROUND: [f32; 4] = [0.029556, 0.033105, 0.039546, 1.0];
+
+/// A clone drawn by the renderer.
+pub struct HeadScene {
+    renderer: HeadRenderer,
+    bounds: ([f32; 3], [f32; 3]),
+    background: [f32; 4],
+}
+
+impl HeadScene {
+    pub fn new(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        clone: &SpeakerClone,
+        format: wgpu::TextureFormat,
+    ) -> Self {
+        let mut renderer = HeadRenderer::new(device, queue, clone, format);
+        renderer.set_texture_blend(clone.file.texture_blend);
+        HeadScene {
+            renderer,
+            bounds: head_bounds(clone),
+            background: BACKGROUND,
+        }
+    }
+
+    /// A factory for the window, which knows the surface format only once it is open.
+    pub fn factory(clone: SpeakerClone) -> SceneFactory {
+        Box::new(move |device, queue, format| {
+            Ok(Box::new(HeadScene::new(device, queue, &clone, format)) as Box<dyn Scene>)
+        })
+    }
+}
+
+/// The box the standard views frame: the skin's, as the offscreen renderer frames it.
+pub fn head_bounds(clone: &SpeakerClone) -> ([f32; 3], [f32; 3]) {
+    clone
+        .skin()
+        .bounds()
+        .or_else(|| clone.mesh.bounds())
+        .unwrap_or(([-100.0; 3], [100.0; 3]))
+}
+
+/// The renderer's camera for the user's controls: the standard view, turned and zoomed.
+pub fn camera_for(control: &CameraControl, bounds: ([f32; 3], [f32; 3])) -> Camera {
+    let mut cam = Camera::framing(control.view, bounds);
+    cam.yaw += control.yaw;
+    cam.pitch = (cam.pitch + control.pitch).clamp(-1.45, 1.45);
+    cam.distance /= control.zoom.max(1e-3);
+    cam
+}
+
+impl Scene for HeadScene {
+    fn render(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        target: &wgpu::TextureView,
+        _size: (u32, u32),
+        frame: &FrameState,
+    ) {
+        let fp = FrameParams {
+            params: frame.params,
+            camera: camera_for(&frame.camera, self.bounds),
+            background: self.background,
+        };
+        self.renderer.render(target, queue, device, &fp);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::render::View;
+
+    #[test]
+    fn default_controls_give_the_standard_view() {
+        let b = ([-80.0, -90.0, -180.0], [80.0, 140.0, 20.0]);
+        for v in View::ALL {
+            let c = CameraControl {
+                view: v,
+                ..CameraControl::default()
+            };
+            assert_eq!(camera_for(&c, b), Camera::framing(v, b));
+        }
+        let zoomed = camera_for(
+            &CameraControl {
+                zoom: 2.0,
+                ..CameraControl::default()
+            },
+            b,
+        );
+        assert!((zoomed.distance * 2.0 - Camera::framing(View::Front, b).distance).abs() < 1e-3);
+    }
+
+    #[test]
+    fn background_is_the_frame_commands_default() {
+        let want = crate::render::offscreen::srgb_to_linear([0x30, 0x33, 0x38]);
+        for k in 0..4 {
+            assert!(
+                (BACKGROUND[k] - want[k]).abs() < 1e-5,
+                "{BACKGROUND:?} vs {want:?}"
+            );
+        }
+    }
+}
