@@ -23,7 +23,7 @@ use super::playback::{self, RunOptions};
 #[derive(clap::Args)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
-    /// A phoneme script (.ron), or a trajectory CSV (.csv, header time,jaw_open,...,larynx).
+    /// A phoneme script (.ron, .TextGrid, .pho, .lab), or a trajectory CSV (.csv) with --audio.
     pub script: PathBuf,
     /// Speaker clone: a directory, or the name of a bundled speaker (default: assets/speakers/default).
     #[arg(long)]
@@ -40,6 +40,9 @@ pub struct Args {
     /// Save the last presented frame to this PNG and print the animation time it shows.
     #[arg(long)]
     pub screenshot: Option<PathBuf>,
+    /// Map phonemes the speaker has no target for by class (with a warning) instead of failing.
+    #[arg(long)]
+    pub lenient: bool,
     /// Window size in pixels, WIDTHxHEIGHT.
     #[arg(long, default_value = "640x480", value_parser = playback::parse_size)]
     pub size: (u32, u32),
@@ -47,7 +50,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let clone = playback::load_speaker(args.speaker.as_deref())?;
-    let mut input = playback::load(&args.script, Some(&clone.file))?;
+    let mut input = playback::load(&args.script, &clone, args.lenient)?;
     if let Some(a) = args.audio {
         input.audio = Some(a);
     }

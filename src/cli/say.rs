@@ -6,9 +6,9 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use talkinghead::experiment::video::{write_png_frame, Mp4Writer};
 use talkinghead::experiment::Fps;
+use talkinghead::phonetics::ron_script;
 use talkinghead::player::espeak;
 use talkinghead::player::scene::BACKGROUND;
-use talkinghead::player::track::TimedPhone;
 use talkinghead::render::{FrameRenderer, View};
 
 use super::playback::{self, RunOptions};
@@ -69,14 +69,8 @@ pub fn run(args: Args) -> Result<()> {
         .next()
         .unwrap_or("fr")
         .to_string();
-    let script = script_ron(&lang, &speech.phones, Some("speech.wav"));
     let Some(out) = args.output else {
-        let dir = std::env::temp_dir().join(format!("talkinghead-say-{}", std::process::id()));
-        std::fs::create_dir_all(&dir)?;
-        let script_path = dir.join("script.ron");
-        std::fs::write(&script_path, &script)?;
-        speech.pcm.write_wav(&dir.join("speech.wav"))?;
-        let input = playback::load(&script_path, Some(&clone.file))?;
+        let input = playback::from_script(&speech.script(&lang, None), &clone, true)?;
         let result = playback::play_in_window(
             input,
             RunOptions {
@@ -89,7 +83,6 @@ pub fn run(args: Args) -> Result<()> {
                 clone,
             },
         );
-        std::fs::remove_dir_all(&dir).ok();
         return result;
     };
     if args.fps == 0 || args.fps > 1000 {
@@ -100,8 +93,7 @@ pub fn run(args: Args) -> Result<()> {
         .extension()
         .and_then(|e| e.to_str())
         .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "mp4" | "mkv" | "mov"));
-    // The script and the sound are written first: the frames follow the script read back as
-    // `play` reads it.
+    // The script and the sound are written first (for a directory they are part of the output).
     let dir = if is_video {
         std::env::temp_dir().join(format!("talkinghead-say-{}", std::process::id()))
     } else {
@@ -109,12 +101,12 @@ pub fn run(args: Args) -> Result<()> {
     };
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let script_path = dir.join("script.ron");
-    std::fs::write(&script_path, &script)
-        .with_context(|| format!("cannot write {}", script_path.display()))?;
     let wav = dir.join("speech.wav");
+    let script = speech.script(&lang, Some(wav.clone()));
+    ron_script::write(&script, &script_path)?;
     speech.pcm.write_wav(&wav)?;
-    let input = playback::load(&script_path, Some(&clone.file))?;
-    let duration = input.duration.max(speech.pcm.duration());
+    let input = playback::from_script(&script, &clone, true)?;
+    let duration = input.source.duration().max(speech.pcm.duration());
     let n = fps.frame_count(duration);
     let mut renderer = FrameRenderer::new(&clone, View::Front, args.size, BACKGROUND)?;
     renderer.set_texture_blend(clone.file.texture_blend);
@@ -122,7 +114,7 @@ pub fn run(args: Args) -> Result<()> {
         if is_video {
             let mut writer = Mp4Writer::start(&out, args.size, fps, Some(&wav))?;
             for k in 0..n {
-                writer.write(&renderer.frame(&(input.params)(fps.time_of(k))))?;
+                writer.write(&renderer.frame(&input.source.at(fps.time_of(k))))?;
             }
             writer.finish()?;
         } else {
@@ -130,7 +122,11 @@ pub fn run(args: Args) -> Result<()> {
             std::fs::create_dir_all(&frames)
                 .with_context(|| format!("cannot create {}", frames.display()))?;
             for k in 0..n {
-                write_png_frame(&frames, k, &renderer.frame(&(input.params)(fps.time_of(k))))?;
+                write_png_frame(
+                    &frames,
+                    k,
+                    &renderer.frame(&input.source.at(fps.time_of(k))),
+                )?;
             }
         }
         Ok(())
@@ -156,22 +152,4 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     Ok(())
-}
-
-/// The native phoneme-script form (DESIGN.md, "Phoneme script").
-fn script_ron(language: &str, phones: &[TimedPhone], audio: Option<&str>) -> String {
-    let mut s = format!("PhonemeScript(language: {language:?}, alphabet: Sampa, audio: ");
-    match audio {
-        Some(a) => s.push_str(&format!("Some({a:?}),\n")),
-        None => s.push_str("None,\n"),
-    }
-    s.push_str("  phones: [\n");
-    for p in phones {
-        s.push_str(&format!(
-            "    (phone: {:?}, start: {:.4}, end: {:.4}),\n",
-            p.phone, p.start, p.end
-        ));
-    }
-    s.push_str("  ])\n");
-    s
 }

@@ -9,8 +9,10 @@ use std::cell::RefCell;
 use std::ffi::{c_char, c_int, c_short, c_uint, c_void, CStr, CString};
 use std::sync::Mutex;
 
+use std::path::PathBuf;
+
 use super::audio::Pcm;
-use super::track::TimedPhone;
+use crate::phonetics::{Alphabet, Phone as TimedPhone, PhonemeScript};
 
 mod ffi {
     use super::*;
@@ -96,6 +98,18 @@ pub struct Speech {
     pub phones: Vec<TimedPhone>,
     /// IPA symbols that had no entry in the table and were mapped by class.
     pub warnings: Vec<String>,
+}
+
+impl Speech {
+    /// The native phoneme script of the speech (SAMPA), with `audio` as its sound file.
+    pub fn script(&self, language: &str, audio: Option<PathBuf>) -> PhonemeScript {
+        PhonemeScript {
+            language: language.to_string(),
+            alphabet: Alphabet::Sampa,
+            audio,
+            phones: self.phones.clone(),
+        }
+    }
 }
 
 /// The sample rate espeak-ng was initialised with; the lock serialises all use of the library.

@@ -1,15 +1,21 @@
-//! Timed phones, as the player shows them in the window title and as espeak-ng gives them.
+//! Timed phones, as the player shows them in the window title.
 //!
-//! The phonetics module (`talkinghead::phonetics`) owns the phoneme-script formats and the
-//! trajectories; this is the small shape the player needs from a script: which phone is
-//! sounding at time t.
+//! The phonetics module owns the phoneme-script formats and the trajectories; this is the small
+//! question the player asks of a script: which phone is sounding at time t.
 
-/// One phone of a script: a SAMPA symbol (`_` for silence) over `start..end` seconds.
-#[derive(Clone, Debug, PartialEq)]
-pub struct TimedPhone {
-    pub phone: String,
-    pub start: f64,
-    pub end: f64,
+use crate::phonetics::trajectory::Label;
+pub use crate::phonetics::Phone as TimedPhone;
+
+/// The phones a trajectory was built from, by the SAMPA symbol whose target it used.
+pub fn phones_of_labels(labels: &[Label]) -> Vec<TimedPhone> {
+    labels
+        .iter()
+        .map(|l| TimedPhone {
+            phone: l.sampa.clone(),
+            start: l.start,
+            end: l.end,
+        })
+        .collect()
 }
 
 /// The phone sounding at `t` (the last one whose start is at or before `t`).
