@@ -1,12 +1,13 @@
 //! `talkinghead trajectory`: a phoneme script to the six parameters over time (CSV, and a plot).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result};
+use talkinghead::model::clone;
 use talkinghead::model::speaker::SpeakerFile;
 use talkinghead::phonetics::{
-    load_script, plot, write_csv_file, Alphabet, BuildOptions, CoarticulationModel, LoadOptions,
-    ParamSource, TargetTable, Trajectory,
+    load_script, plot, speaker_model, write_csv_file, Alphabet, BuildOptions, LoadOptions,
+    ParamSource, Trajectory,
 };
 
 /// Turn a timed phoneme script into articulatory parameters: one CSV row per frame, from time 0 to
@@ -23,10 +24,10 @@ use talkinghead::phonetics::{
 pub struct Args {
     /// The phoneme script (.ron, .TextGrid, .pho or .lab).
     pub script: PathBuf,
-    /// Speaker clone directory whose speaker.ron gives the targets (default: the committed
-    /// default speaker, else the built-in default table).
+    /// Speaker clone directory (or bundled speaker name) whose speaker.ron gives the targets and
+    /// coarticulation overrides (default: the bundled default speaker, else the built-in table).
     #[arg(long)]
-    pub speaker: Option<PathBuf>,
+    pub speaker: Option<String>,
     /// Frames per second of the CSV.
     #[arg(long, default_value_t = 100.0)]
     pub fps: f64,
@@ -75,39 +76,20 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
     Ok((w, h))
 }
 
-/// The committed default speaker, once it exists.
-fn default_speaker_dir() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/speakers/default");
-    dir.join("speaker.ron").is_file().then_some(dir)
-}
-
-/// A speaker's targets and coarticulation model (the built-in defaults without a speaker).
-pub fn speaker_model(dir: Option<&Path>) -> Result<(TargetTable, CoarticulationModel)> {
-    let dir = dir.map(Path::to_path_buf).or_else(default_speaker_dir);
-    let Some(dir) = dir else {
-        return Ok((
-            TargetTable::default_speaker(),
-            CoarticulationModel::default(),
-        ));
+/// The speaker's `speaker.ron`: the one named (a directory or a bundled speaker's name), else
+/// the default speaker's when it is there; `None` means the built-in default table.
+fn speaker_file(arg: Option<&str>) -> Result<Option<SpeakerFile>> {
+    let dir = match arg {
+        Some(a) => clone::resolve_speaker(Some(a))?,
+        None => {
+            let d = clone::default_speaker_dir();
+            if !d.join("speaker.ron").is_file() {
+                return Ok(None);
+            }
+            d
+        }
     };
-    let path = dir.join("speaker.ron");
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("cannot read {}", path.display()))?;
-    let speaker: SpeakerFile = ron::from_str(&text).map_err(|e| {
-        anyhow::anyhow!(
-            "{}:{}: {} (expected the speaker.ron of DESIGN.md)",
-            path.display(),
-            e.span.start.line,
-            e.code
-        )
-    })?;
-    let table = TargetTable::from_speaker(&speaker);
-    table
-        .check()
-        .with_context(|| format!("in {}", path.display()))?;
-    let model = CoarticulationModel::with_overrides(speaker.coarticulation.as_ref())
-        .with_context(|| format!("in {}", path.display()))?;
-    Ok((table, model))
+    Ok(Some(clone::read_speaker_file(&dir.join("speaker.ron"))?))
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -120,7 +102,9 @@ pub fn run(args: Args) -> Result<()> {
         language: args.language.clone(),
     };
     let script = load_script(&args.script, &opts)?;
-    let (table, model) = speaker_model(args.speaker.as_deref())?;
+    let speaker = speaker_file(args.speaker.as_deref())?;
+    let (table, model) = speaker_model(speaker.as_ref())
+        .with_context(|| format!("speaker {}", args.speaker.as_deref().unwrap_or("default")))?;
     let traj = Trajectory::new(
         &script,
         &table,
