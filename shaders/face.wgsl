@@ -29,6 +29,7 @@ struct VertexIn {
     @location(2) uv: vec2<f32>,
     @location(3) color: vec4<f32>,
     @location(4) kind: u32,
+    @location(5) cavity: f32,
 }
 
 struct VertexOut {
@@ -38,6 +39,8 @@ struct VertexOut {
     @location(2) uv: vec2<f32>,
     @location(3) color: vec4<f32>,
     @location(4) @interpolate(flat) kind: u32,
+    // 0 in open air, 1 deep inside the mouth, where little light arrives.
+    @location(5) cavity: f32,
 }
 
 @vertex
@@ -49,6 +52,7 @@ fn vs_main(v: VertexIn) -> VertexOut {
     out.uv = v.uv;
     out.color = v.color;
     out.kind = v.kind;
+    out.cavity = v.cavity;
     return out;
 }
 
@@ -88,13 +92,15 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) ve
     }
     let n = normalize(in.normal);
     var color: vec3<f32>;
+    let occlusion = mix(1.0, 0.04, in.cavity);
     if (in.kind == SKIN) {
-        color = shade(skin_albedo(in.uv), n, v, 20.0, 0.07, 0.35);
+        // The inside of the mouth is wet mucosa: redder than the skin texture there.
+        let albedo = mix(skin_albedo(in.uv), vec3<f32>(0.35, 0.08, 0.08), in.cavity);
+        color = shade(albedo, n, v, 20.0, 0.07 * (1.0 - in.cavity), 0.35) * occlusion;
     } else if (in.kind == TEETH || in.kind == TONGUE) {
-        // Inside the mouth little light arrives: darken with depth behind the incisors (z = 0).
-        let occlusion = mix(0.25, 1.0, smoothstep(-45.0, 2.0, in.world.z));
         let shiny = select(0.1, 0.3, in.kind == TEETH);
-        color = shade(in.color.rgb, n, v, 40.0, shiny, 0.2) * occlusion;
+        // Even the incisors sit in the lips' shade.
+        color = shade(in.color.rgb, n, v, 40.0, shiny, 0.2) * 0.8 * mix(1.0, 0.1, in.cavity);
     } else if (in.kind == EYES) {
         // Sclera, with an iris and pupil where the eyeball faces forward.
         let forward = n.z;

@@ -5,6 +5,7 @@
 //! offscreen texture; only the frame loop around it differs.
 
 pub mod camera;
+pub mod cavity;
 pub mod context;
 pub mod deform;
 pub mod offscreen;

@@ -31,6 +31,8 @@ struct StaticVertex {
     uv: [f32; 2],
     color: [u8; 4],
     kind: u32,
+    /// 0 in open air, 1 deep inside the mouth (see `cavity.rs`).
+    cavity: f32,
 }
 
 #[repr(C)]
@@ -114,6 +116,7 @@ impl HeadRenderer {
     ) -> HeadRenderer {
         let data = DeformData::from_mesh(&clone.mesh);
         let deform = GpuDeform::new(device, &data);
+        let cavity = super::cavity::cavity_factors(&clone.mesh);
         let mut statics = Vec::with_capacity(data.vertex_count());
         for part in &clone.mesh.parts {
             let kind = material_kind(part);
@@ -125,6 +128,7 @@ impl HeadRenderer {
                     uv: part.uvs.get(v).copied().unwrap_or([0.0, 0.0]),
                     color: c,
                     kind,
+                    cavity: cavity[statics.len()],
                 });
             }
         }
@@ -447,6 +451,11 @@ fn face_pipeline(
             format: wgpu::VertexFormat::Uint32,
             offset: 12,
             shader_location: 4,
+        },
+        wgpu::VertexAttribute {
+            format: wgpu::VertexFormat::Float32,
+            offset: 16,
+            shader_location: 5,
         },
     ];
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {

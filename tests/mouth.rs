@@ -1,0 +1,54 @@
+//! An open mouth reads as one: the dark area of the mouth grows with jaw_open (test clone, and
+//! the default speaker when it is there).
+
+use talkinghead::model::test_clone::write_test_clone;
+use talkinghead::model::{default_speaker_dir, SpeakerClone};
+use talkinghead::render::{AdapterChoice, FrameRenderer, GpuContext, View};
+
+/// Pixels of the face (not the background) darker than a third of the face's median luminance.
+fn dark_pixels(img: &image::RgbaImage, background: [u8; 3]) -> usize {
+    let lum =
+        |p: &image::Rgba<u8>| 0.2126 * p[0] as f32 + 0.7152 * p[1] as f32 + 0.0722 * p[2] as f32;
+    let face: Vec<f32> = img
+        .pixels()
+        .filter(|p| [p[0], p[1], p[2]] != background)
+        .map(lum)
+        .collect();
+    let mut sorted = face.clone();
+    sorted.sort_by(f32::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    face.iter().filter(|&&l| l < median / 3.0).count()
+}
+
+fn check(clone: &SpeakerClone, who: &str) {
+    let ctx = GpuContext::with_choice(AdapterChoice::Cpu).unwrap();
+    // A background bright enough not to count as dark, and exactly representable.
+    let mut r =
+        FrameRenderer::with_context(ctx, clone, View::Front, (192, 192), [1.0, 1.0, 1.0, 1.0])
+            .unwrap();
+    let counts: Vec<usize> = [0.0, 0.75, 1.5]
+        .iter()
+        .map(|&a| dark_pixels(&r.frame(&[a, 0.0, 0.0, 0.0, 0.0, 0.0]), [255, 255, 255]))
+        .collect();
+    println!("{who}: dark mouth pixels at jaw_open 0, 0.75, 1.5: {counts:?}");
+    assert!(
+        counts[0] < counts[1] && counts[1] < counts[2],
+        "{who}: {counts:?}"
+    );
+    assert!(
+        counts[2] >= counts[0] + 20,
+        "{who}: the mouth hardly darkens: {counts:?}"
+    );
+}
+
+#[test]
+fn the_dark_mouth_grows_with_jaw_open() {
+    let dir = std::env::temp_dir().join(format!("th-mouth-{}", std::process::id()));
+    write_test_clone(&dir).unwrap();
+    check(&SpeakerClone::load(&dir).unwrap(), "test clone");
+    let _ = std::fs::remove_dir_all(&dir);
+    let default = default_speaker_dir();
+    if default.join("speaker.ron").is_file() {
+        check(&SpeakerClone::load(&default).unwrap(), "default speaker");
+    }
+}
