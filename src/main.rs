@@ -24,7 +24,10 @@ enum Command {
     #[cfg(feature = "espeak")]
     Say(cli::say::Args),
     ImportMakehuman(cli::import_makehuman::Args),
+    Render(cli::render::Args),
+    Experiment(cli::experiment::Args),
     Trajectory(cli::trajectory::Args),
+    Rig(cli::rig::Args),
 }
 
 fn main() {
@@ -39,10 +42,26 @@ fn main() {
         #[cfg(feature = "espeak")]
         Command::Say(args) => cli::say::run(args),
         Command::ImportMakehuman(args) => cli::import_makehuman::run(args),
+        Command::Render(args) => cli::render::run(args),
+        Command::Experiment(args) => cli::experiment::run(args),
         Command::Trajectory(args) => cli::trajectory::run(args),
+        Command::Rig(args) => cli::rig::run(args),
     };
     if let Err(e) = result {
-        eprintln!("error: {e:#}");
+        eprintln!("error: {}", one_sentence(&e));
         std::process::exit(1);
     }
+}
+
+/// The error and its causes as one line, without repeating a cause its parent already quotes.
+fn one_sentence(e: &anyhow::Error) -> String {
+    let mut msg = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.contains(&c) {
+            msg.push_str(": ");
+            msg.push_str(&c);
+        }
+    }
+    msg
 }
