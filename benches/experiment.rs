@@ -7,7 +7,7 @@
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use image::{Rgba, RgbaImage};
 use talkinghead::experiment::stimulus::{render_stimulus, Conditions, Output};
-use talkinghead::experiment::{ExperimentError, Fps, FrameSource, ParamTrack};
+use talkinghead::experiment::{ExperimentError, Fps, FrameSource, ParamSource};
 use talkinghead::Params;
 
 const FRAMES: u64 = 50;
@@ -30,7 +30,7 @@ impl FrameSource for Replay {
 
 struct Second;
 
-impl ParamTrack for Second {
+impl ParamSource for Second {
     fn at(&self, t: f64) -> Params {
         [(t * 12.0).sin(), 0.0, 0.3 * (t * 7.0).sin(), 0.0, 0.0, 0.0]
     }

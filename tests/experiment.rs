@@ -13,7 +13,7 @@ use talkinghead::experiment::manifest::Manifest;
 use talkinghead::experiment::merge::merge;
 use talkinghead::experiment::stimuli::{read_list, Defaults};
 use talkinghead::experiment::video::decode_audio;
-use talkinghead::experiment::{sha256_file, ExperimentError, FrameSource, ParamTrack};
+use talkinghead::experiment::{sha256_file, ExperimentError, FrameSource, ParamSource};
 use talkinghead::Params;
 
 /// A head-shaped rectangle whose mouth (a dark bar) opens with jaw_open.
@@ -49,7 +49,7 @@ impl FrameSource for FakeFace {
 /// jaw_open = sin(2π·2t) for `duration` seconds.
 struct Wave(f64);
 
-impl ParamTrack for Wave {
+impl ParamSource for Wave {
     fn at(&self, t: f64) -> Params {
         [
             (2.0 * std::f64::consts::PI * 2.0 * t).sin(),
@@ -417,7 +417,7 @@ impl FrameSource for Recorder {
 /// jaw_open = t: the frame shows its own time.
 struct Clock(f64);
 
-impl ParamTrack for Clock {
+impl ParamSource for Clock {
     fn at(&self, t: f64) -> Params {
         [t, 0.0, 0.0, 0.0, 0.0, 0.0]
     }

@@ -32,6 +32,13 @@ fn workdir(tag: &str) -> PathBuf {
         w.write_sample((v * 8000.0) as i16).unwrap();
     }
     w.finalize().unwrap();
+    std::fs::write(
+        dir.join("pa.ron"),
+        r#"PhonemeScript(language: "fr", alphabet: Sampa, audio: Some("tone.wav"), phones: [
+            (phone: "_", start: 0.0, end: 0.1), (phone: "p", start: 0.1, end: 0.18),
+            (phone: "a", start: 0.18, end: 0.34), (phone: "_", start: 0.34, end: 0.4)])"#,
+    )
+    .unwrap();
     dir
 }
 
@@ -156,6 +163,7 @@ fn experiment_reports_bad_rows_and_jobs_agree() {
         d.join("list.csv"),
         "id,script,audio,speaker,size,fps,mask,av_offset_ms\n\
          plain,traj.csv,tone.wav,clone,64x48,25,,\n\
+         script,pa.ron,,clone,64x48,25,,\n\
          masked,traj.csv,tone.wav,clone,64x48,25,mouth,40\n\
          upper,traj.csv,,clone,64x48,25,upper-face,\n\
          nobody,traj.csv,tone.wav,no-such-speaker,64x48,25,,\n\
@@ -166,21 +174,32 @@ fn experiment_reports_bad_rows_and_jobs_agree() {
     let one = talkinghead(&d, &["experiment", "list.csv", "-o", "j1", "--jobs", "1"]);
     assert_eq!(one.status.code(), Some(1));
     let err = String::from_utf8_lossy(&one.stderr);
-    assert!(err.contains("row 4 (line 5), id nobody"), "{err}");
-    assert!(err.contains("row 5 (line 6), id negfps"), "{err}");
+    assert!(err.contains("row 5 (line 6), id nobody"), "{err}");
+    assert!(err.contains("row 6 (line 7), id negfps"), "{err}");
     assert!(
-        err.contains("row 6 (line 7), id oddsize") && err.contains("even"),
+        err.contains("row 7 (line 8), id oddsize") && err.contains("even"),
         "{err}"
     );
-    assert!(err.contains("3 of 6 stimuli failed"), "{err}");
+    assert!(err.contains("3 of 7 stimuli failed"), "{err}");
     let out = String::from_utf8_lossy(&one.stdout);
-    assert!(out.contains("3 rendered"), "{out}");
+    assert!(out.contains("4 rendered"), "{out}");
     let two = talkinghead(&d, &["experiment", "list.csv", "-o", "j2", "--jobs", "2"]);
     assert_eq!(two.status.code(), Some(1));
     let m1 = Manifest::read(&d.join("j1")).unwrap().unwrap();
     let m2 = Manifest::read(&d.join("j2")).unwrap().unwrap();
-    assert_eq!(m1.entries.len(), 3);
+    assert_eq!(m1.entries.len(), 4);
+    // A phoneme script brings its own sound; its 0.4 s are 10 frames at 25 fps.
+    let sc = m1.entries.iter().find(|e| e.id == "script").unwrap();
+    assert_eq!(
+        (sc.audio_source.as_str(), sc.audio.as_str(), sc.frames),
+        ("script", "tone.wav", 10)
+    );
+    let v = d.join("j1/script.mp4");
+    assert_eq!(probe(&v, "v:0", "stream=nb_read_frames"), "10");
+    assert_eq!(probe(&v, "a:0", "stream=codec_name"), "aac");
+    assert_eq!(m2.entries.len(), 4, "{:?}", m2.failed);
     for (a, b) in m1.entries.iter().zip(&m2.entries) {
+        assert_eq!(a.id, b.id);
         assert_eq!(a.frames_sha256, b.frames_sha256, "{}", a.id);
         assert_eq!(a.file_sha256, b.file_sha256, "{}", a.id);
     }

@@ -69,6 +69,10 @@ pub struct Args {
     /// Background for rows with an empty `background` cell, #rrggbb.
     #[arg(long, value_parser = parse_color)]
     pub background: Option<[u8; 3]>,
+    /// A phoneme the speaker has no target for takes one of its class (with a warning) instead
+    /// of failing.
+    #[arg(long)]
+    pub lenient: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -126,7 +130,9 @@ pub fn run(args: Args) -> Result<()> {
         background: args.background.unwrap_or(DEFAULT_BACKGROUND),
     };
     let list = read_list(list_path, &defaults)?;
-    let backend = GpuBackend;
+    let backend = GpuBackend {
+        lenient: args.lenient,
+    };
     let summary = run_batch(
         &list,
         &backend,

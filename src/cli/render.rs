@@ -70,13 +70,19 @@ pub struct Args {
     /// Seed of the noise (the same seed gives the same noise).
     #[arg(long, default_value_t = 1)]
     pub noise_seed: u64,
+    /// A phoneme the speaker has no target for takes one of its class (with a warning) instead
+    /// of failing.
+    #[arg(long)]
+    pub lenient: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
     if args.fps.as_f64() <= 0.0 {
         anyhow::bail!("--fps must be positive");
     }
-    let backend = GpuBackend;
+    let backend = GpuBackend {
+        lenient: args.lenient,
+    };
     let speaker = backend
         .speaker(args.speaker.as_deref())
         .map_err(anyhow::Error::msg)?;

@@ -1,6 +1,7 @@
 //! The real [`Backend`]: speakers from `model::resolve_speaker`, frames from the wgpu
-//! `render::FrameRenderer` (one GPU context per job), and motion from trajectory CSVs (phoneme
-//! scripts through `phonetics` once it is there).
+//! `render::FrameRenderer` (one GPU context per job), and motion from `phonetics`: a phoneme
+//! script (RON, TextGrid, .pho, .lab) becomes a trajectory with the speaker's targets and
+//! coarticulation model; a trajectory CSV is read as it is.
 
 use std::path::Path;
 
@@ -8,16 +9,23 @@ use glam::{Vec3, Vec4};
 use image::RgbaImage;
 
 use super::batch::{Backend, Loaded, Speaker};
-use super::{csv, ExperimentError, FrameSource, ParamTrack};
-use crate::model::clone::SpeakerClone;
+use super::{ExperimentError, FrameSource};
+use crate::model::clone::{read_speaker_file, SpeakerClone};
 use crate::model::resolve_speaker;
-use crate::params::{Params, NAMES, N_PARAMS};
+use crate::params::{Params, N_PARAMS};
+use crate::phonetics::{
+    load_script, read_csv, BuildOptions, CoarticulationModel, LoadOptions, TargetTable, Trajectory,
+};
 use crate::render::offscreen::srgb_to_linear;
 use crate::render::{FrameRenderer, View};
 
 /// Speakers, scripts and renderers of the program itself.
 #[derive(Clone, Debug, Default)]
-pub struct GpuBackend;
+pub struct GpuBackend {
+    /// Phonemes the speaker has no target for take one of the same class (with a warning)
+    /// instead of failing the stimulus.
+    pub lenient: bool,
+}
 
 impl Backend for GpuBackend {
     fn speaker(&self, name: Option<&str>) -> Result<Speaker, String> {
@@ -35,22 +43,39 @@ impl Backend for GpuBackend {
         parse_view(view).map(|_| ())
     }
 
-    fn load(&self, script: &Path, _speaker: &Speaker) -> Result<Loaded, String> {
+    fn load(&self, script: &Path, speaker: &Speaker) -> Result<Loaded, String> {
         let is_csv = script
             .extension()
             .and_then(|e| e.to_str())
             .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
         if is_csv {
-            let t = CsvTrack::read(script).map_err(|e| e.to_string())?;
+            let t = read_csv(script).map_err(|e| e.to_string())?;
             return Ok(Loaded {
                 track: Box::new(t),
                 audio: None,
             });
         }
-        Err(format!(
-            "{}: phoneme scripts are read by the phonetics module, not in this build yet; give a trajectory CSV",
-            script.display()
-        ))
+        let s = load_script(script, &LoadOptions::default()).map_err(|e| e.to_string())?;
+        let ron = speaker.dir.join("speaker.ron");
+        let file = read_speaker_file(&ron).map_err(|e| e.to_string())?;
+        let table = TargetTable::from_speaker(&file);
+        table
+            .check()
+            .map_err(|e| format!("{}: {e}", ron.display()))?;
+        let model = CoarticulationModel::with_overrides(file.coarticulation.as_ref())
+            .map_err(|e| format!("{}: {e}", ron.display()))?;
+        let opts = BuildOptions {
+            lenient: self.lenient,
+        };
+        let traj = Trajectory::new(&s, &table, &model, &opts)
+            .map_err(|e| format!("{}: {e}", script.display()))?;
+        for w in traj.warnings() {
+            log::warn!("{}: {w}", script.display());
+        }
+        Ok(Loaded {
+            track: Box::new(traj),
+            audio: s.audio.clone(),
+        })
     }
 
     fn renderer(
@@ -126,92 +151,5 @@ impl FrameSource for GpuSource {
             out.push((name.clone(), [(x + 1.0) * 0.5 * w, (1.0 - y) * 0.5 * h]));
         }
         Some(out)
-    }
-}
-
-/// A trajectory CSV (`time,jaw_open,…,larynx`, rows at increasing times), linearly interpolated
-/// and held at its ends. Its duration is one frame period past the last row: rows k = 0…n−1 at
-/// k/fps describe n frames.
-pub struct CsvTrack {
-    pub times: Vec<f64>,
-    pub values: Vec<Params>,
-}
-
-impl CsvTrack {
-    pub fn read(path: &Path) -> Result<CsvTrack, ExperimentError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ExperimentError::io(path, e))?;
-        let err = |line, reason: String| ExperimentError::Csv {
-            path: path.into(),
-            line,
-            reason,
-        };
-        let recs = csv::parse(&text).map_err(|(l, r)| err(l, r))?;
-        let Some((head, rows)) = recs.split_first() else {
-            return Err(err(
-                1,
-                "empty file: expected a header `time,jaw_open,...`".into(),
-            ));
-        };
-        let expected: Vec<&str> = std::iter::once("time").chain(NAMES).collect();
-        if head.cells != expected {
-            return Err(err(
-                head.line,
-                format!(
-                    "the header is `{}`; expected `{}`",
-                    head.cells.join(","),
-                    expected.join(",")
-                ),
-            ));
-        }
-        let mut times = Vec::new();
-        let mut values = Vec::new();
-        for r in rows {
-            if r.cells.len() != 7 {
-                return Err(err(r.line, format!("{} cells, expected 7", r.cells.len())));
-            }
-            let mut v = [0.0; 7];
-            for (i, c) in r.cells.iter().enumerate() {
-                v[i] = c
-                    .parse::<f64>()
-                    .ok()
-                    .filter(|x| x.is_finite())
-                    .ok_or_else(|| err(r.line, format!("`{c}` is not a number")))?;
-            }
-            if times.last().is_some_and(|&t| v[0] <= t) {
-                return Err(err(r.line, format!("time {} does not increase", v[0])));
-            }
-            times.push(v[0]);
-            values.push([v[1], v[2], v[3], v[4], v[5], v[6]]);
-        }
-        if times.is_empty() {
-            return Err(err(head.line, "no rows after the header".into()));
-        }
-        Ok(CsvTrack { times, values })
-    }
-}
-
-impl ParamTrack for CsvTrack {
-    fn at(&self, t: f64) -> Params {
-        let i = self.times.partition_point(|&x| x <= t);
-        if i == 0 {
-            return self.values[0];
-        }
-        if i == self.times.len() {
-            return self.values[i - 1];
-        }
-        let (t0, t1) = (self.times[i - 1], self.times[i]);
-        let f = (t - t0) / (t1 - t0);
-        let (a, b) = (self.values[i - 1], self.values[i]);
-        std::array::from_fn(|k| a[k] + f * (b[k] - a[k]))
-    }
-
-    fn duration(&self) -> f64 {
-        let n = self.times.len();
-        let step = if n >= 2 {
-            (self.times[n - 1] - self.times[0]) / (n - 1) as f64
-        } else {
-            0.0
-        };
-        self.times[n - 1] + step
     }
 }

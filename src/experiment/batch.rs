@@ -13,11 +13,11 @@ use super::manifest::{dir_sha256, Entry, Failure, Manifest};
 use super::stimuli::{Modality, RowError, Stimulus, StimulusList};
 use super::stimulus::{render_stimulus, Conditions, Output};
 use super::video::{decoded_hashes, X264_CRF, X264_PARAMS, X264_PRESET};
-use super::{sha256_file, ExperimentError, FrameSource, ParamTrack, TOOL_VERSION};
+use super::{sha256_file, ExperimentError, FrameSource, ParamSource, TOOL_VERSION};
 
 /// A script loaded for a speaker.
 pub struct Loaded {
-    pub track: Box<dyn ParamTrack>,
+    pub track: Box<dyn ParamSource>,
     /// The script's own sound, if it names one.
     pub audio: Option<PathBuf>,
 }

@@ -4,7 +4,7 @@
 //!
 //! The pieces that draw and that move the face are reached through two small traits, so the batch
 //! logic here is tested with fakes and the GPU renderer and the phonetics plug in from outside:
-//! [`FrameSource`] gives an image for a set of parameters, [`ParamTrack`] gives parameters at a time.
+//! [`FrameSource`] gives an image for a set of parameters, [`ParamSource`] parameters at a time.
 
 pub mod audio;
 pub mod backend;
@@ -41,22 +41,17 @@ pub trait FrameSource {
     }
 }
 
-/// Something that gives the six parameters at a time: a trajectory built from a script, or read
-/// from a CSV.
-pub trait ParamTrack {
-    /// Parameters at `t` seconds.
-    fn at(&self, t: f64) -> Params;
-    /// Length in seconds.
-    fn duration(&self) -> f64;
-}
+/// Something that gives the six parameters at a time: a trajectory built from a script, or one
+/// read from a CSV (the phonetics module's trait).
+pub use crate::phonetics::ParamSource;
 
 /// A track scaled around rest (a = 0): `articulation_gain` < 1 hypo-, > 1 hyper-articulation.
 pub struct Gained<'a> {
-    pub inner: &'a dyn ParamTrack,
+    pub inner: &'a dyn ParamSource,
     pub gain: f64,
 }
 
-impl ParamTrack for Gained<'_> {
+impl ParamSource for Gained<'_> {
     fn at(&self, t: f64) -> Params {
         self.inner.at(t).map(|v| v * self.gain)
     }
@@ -70,7 +65,7 @@ pub struct Still {
     pub duration: f64,
 }
 
-impl ParamTrack for Still {
+impl ParamSource for Still {
     fn at(&self, _t: f64) -> Params {
         crate::params::NEUTRAL
     }

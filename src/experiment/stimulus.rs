@@ -8,7 +8,7 @@ use super::audio::{Audio, NoiseKind};
 use super::conditions::{apply_mask, blur, foreground_bbox, foreground_mean, FaceLayout, Mask};
 use super::stimuli::Modality;
 use super::video::{write_png_frame, Mp4Writer};
-use super::{ExperimentError, Fps, FrameSource, Gained, ParamTrack, Still};
+use super::{ExperimentError, Fps, FrameSource, Gained, ParamSource, Still};
 
 /// The conditions under which a stimulus is made.
 #[derive(Clone, Debug, PartialEq)]
@@ -88,7 +88,7 @@ pub const SILENCE_RATE: u32 = 48_000;
 /// with the number of frames done after each frame.
 pub fn render_stimulus(
     source: &mut dyn FrameSource,
-    track: &dyn ParamTrack,
+    track: &dyn ParamSource,
     sound: Option<Audio>,
     fps: Fps,
     cond: &Conditions,
@@ -140,7 +140,7 @@ pub fn render_stimulus(
     let still = Still {
         duration: track.duration(),
     };
-    let motion: &dyn ParamTrack = if cond.modality == Modality::AudioOnly {
+    let motion: &dyn ParamSource = if cond.modality == Modality::AudioOnly {
         &still
     } else {
         &gained

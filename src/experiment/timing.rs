@@ -27,14 +27,11 @@ impl Fps {
         (k as f64 * self.den as f64) / self.num as f64
     }
 
-    /// Number of frames for `duration` seconds: ⌈duration·fps⌉ (a hair of tolerance so that
-    /// 0.4 s at 25 fps is 10 frames and not 11 through rounding).
+    /// Number of frames for `duration` seconds: ⌈duration·fps⌉, by the same rule as the
+    /// trajectory CSV's rows (`phonetics::frame_count`: 0.4 s at 25 fps is 10 frames, not 11
+    /// through rounding).
     pub fn frame_count(self, duration: f64) -> u64 {
-        let x = duration * self.num as f64 / self.den as f64;
-        if x <= 0.0 {
-            return 0;
-        }
-        (x - 1e-9).ceil().max(0.0) as u64
+        crate::phonetics::frame_count(duration, self.as_f64()) as u64
     }
 
     /// Duration of `frames` frames, in seconds.
