@@ -10,3 +10,4 @@ pub mod render;
 #[cfg(feature = "espeak")]
 pub mod say;
 pub mod trajectory;
+pub mod rig;

@@ -6,6 +6,7 @@ pub mod glb;
 pub mod makehuman;
 pub mod mesh;
 pub mod raster;
+pub mod rig;
 pub mod speaker;
 pub mod test_clone;
 
