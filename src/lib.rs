@@ -7,5 +7,6 @@ pub mod params;
 pub mod phonetics;
 pub mod player;
 pub mod render;
+pub mod session;
 
 pub use params::{Param, Params, N_PARAMS};
