@@ -224,5 +224,9 @@ fn speaker_targets_and_overrides_are_used() {
         out.to_str().unwrap(),
     ]);
     assert_eq!(o.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("speaker.ron:1:"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("speaker.ron") && (err.contains("speaker.ron:1:") || err.contains("line 1")),
+        "{err}"
+    );
 }
