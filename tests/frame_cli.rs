@@ -14,12 +14,15 @@ fn workdir(tag: &str) -> PathBuf {
     dir
 }
 
+/// Runs `talkinghead frame` on the test clone in `dir`, or on the default speaker when `dir`
+/// holds a file `use-default`.
 fn frame(dir: &Path, out: &str, extra: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_talkinghead"))
-        .arg("frame")
-        .arg("--speaker")
-        .arg(dir.join("clone"))
-        .args(["--size", "128x128", "-o"])
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_talkinghead"));
+    cmd.arg("frame");
+    if !dir.join("use-default").exists() {
+        cmd.arg("--speaker").arg(dir.join("clone"));
+    }
+    cmd.args(["--size", "128x128", "-o"])
         .arg(dir.join(out))
         .args(extra)
         .env("TALKINGHEAD_ADAPTER", "cpu")
@@ -52,7 +55,25 @@ fn diff_rows(a: &Path, b: &Path, rows: std::ops::Range<u32>) -> f64 {
 
 #[test]
 fn frames_are_deterministic_and_respond_to_the_parameters() {
-    let dir = workdir("ok");
+    responds(&workdir("ok"));
+}
+
+#[test]
+fn default_speaker_frames_respond_to_the_parameters() {
+    if !talkinghead::model::default_speaker_dir()
+        .join("speaker.ron")
+        .is_file()
+    {
+        println!("skipped: no default speaker");
+        return;
+    }
+    let dir = workdir("default");
+    std::fs::write(dir.join("use-default"), "").unwrap();
+    responds(&dir);
+}
+
+fn responds(dir: &Path) {
+    let dir = dir.to_path_buf();
     ok(&frame(&dir, "a.png", &[]));
     ok(&frame(&dir, "b.png", &[]));
     assert_eq!(
@@ -62,9 +83,9 @@ fn frames_are_deterministic_and_respond_to_the_parameters() {
     );
     ok(&frame(&dir, "open.png", &["--params", "jaw_open=1.5"]));
     let (n, open) = (dir.join("a.png"), dir.join("open.png"));
-    // Rows 0..40 of 128 are the forehead, 64..100 the mouth and chin in the front view.
-    let forehead = diff_rows(&n, &open, 0..40);
-    let lower = diff_rows(&n, &open, 64..100);
+    // Rows 0..38 of 128 are the forehead, 62..100 the mouth and chin in the front view.
+    let forehead = diff_rows(&n, &open, 0..38);
+    let lower = diff_rows(&n, &open, 62..100);
     println!(
         "jaw_open=1.5: forehead differs by {forehead:.3}, lower face by {lower:.3} (mean |ΔRGB|)"
     );
