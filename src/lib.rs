@@ -8,5 +8,6 @@ pub mod phonetics;
 pub mod player;
 pub mod render;
 pub mod session;
+pub mod synth;
 
 pub use params::{Param, Params, N_PARAMS};

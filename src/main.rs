@@ -27,6 +27,7 @@ enum Command {
     Render(cli::render::Args),
     Experiment(cli::experiment::Args),
     Trajectory(cli::trajectory::Args),
+    Synth(cli::synth::Args),
 }
 
 fn main() {
@@ -44,6 +45,7 @@ fn main() {
         Command::Render(args) => cli::render::run(args),
         Command::Experiment(args) => cli::experiment::run(args),
         Command::Trajectory(args) => cli::trajectory::run(args),
+        Command::Synth(args) => cli::synth::run(args),
     };
     if let Err(e) = result {
         eprintln!("error: {}", one_sentence(&e));

@@ -4,9 +4,10 @@ pub mod experiment;
 pub mod frame;
 pub mod import_makehuman;
 pub mod inspect;
-pub mod render;
 pub mod play;
 pub mod playback;
+pub mod render;
 #[cfg(feature = "espeak")]
 pub mod say;
+pub mod synth;
 pub mod trajectory;

@@ -1,0 +1,476 @@
+//! `talkinghead synth`: from a spec to a session directory (session.ron, markers.c3d/.trc,
+//! photos/) and its ground truth (truth/), deterministic from the spec's seed.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::clone::CloneTextures;
+use crate::model::generic::GenericHead;
+use crate::model::glb::write_glb;
+use crate::model::mesh::{MeshSet, MorphTarget};
+use crate::model::read_glb;
+use crate::model::speaker::{PhonemeTarget, Provenance, SpeakerFile};
+use crate::params::{Params, NAMES, N_PARAMS};
+use crate::phonetics::targets::default_table;
+use crate::session::{write_c3d, write_trc, BitePlane, Configuration, MarkerData, Session, Units};
+
+use super::appearance::{blend, blend_matrix, mask_at, Skin};
+use super::markers::{place, Layout};
+use super::photos::{front_camera, PhotoRenderer};
+use super::rng::Rng;
+use super::spec::{HeadMotion, SynthSpec};
+use super::truth::TrueSpeaker;
+
+/// How a consonant's parameters move from its vowel context towards its own target (Öhman's
+/// coarticulation: 1 = fully the consonant's, 0 = fully the vowel's).
+pub const CONSONANT_WEIGHT: Params = [0.6, 0.7, 0.45, 0.85, 0.9, 0.6];
+
+/// What can go wrong generating a session.
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    #[error(transparent)]
+    Spec(#[from] super::spec::SpecError),
+    #[error(transparent)]
+    Generic(#[from] crate::model::generic::GenericError),
+    #[error(transparent)]
+    Glb(#[from] crate::model::GlbError),
+    #[error(transparent)]
+    C3d(#[from] crate::session::C3dError),
+    #[error(transparent)]
+    Trc(#[from] crate::session::TrcError),
+    #[error(transparent)]
+    Render(#[from] crate::render::RenderError),
+    #[error("cannot write {path}: {why}")]
+    Write { path: PathBuf, why: String },
+    #[error("cannot read {path}: {why}")]
+    Read { path: PathBuf, why: String },
+}
+
+/// `truth/truth.ron`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TruthFile {
+    pub speaker: String,
+    /// One unit of each parameter (its σ over the corpus) in the phonetic table's units.
+    pub param_sigma_table_units: Params,
+    /// 1 − ‖X − (M + A·a)‖² / ‖X − X̄‖² over the configurations, for the noise-free markers
+    /// (bite-plane frame) and for every skin vertex.
+    pub variance_explained_markers: f64,
+    pub variance_explained_skin: f64,
+    pub noise_mm: f64,
+    pub head_motion: HeadMotion,
+    pub configurations: Vec<TruthConfiguration>,
+}
+
+/// One configuration's truth.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TruthConfiguration {
+    pub label: String,
+    pub frame: usize,
+    /// True parameters (unit σ over the corpus, neutral 0).
+    pub params: Params,
+    /// Head motion applied to the markers: p' = Rz·Ry·Rx·p + t; degrees and mm.
+    pub head_rotation_deg: [f64; 3],
+    pub head_translation_mm: [f64; 3],
+}
+
+/// What a run produced, for the summary line.
+#[derive(Clone, Debug)]
+pub struct Summary {
+    pub markers: usize,
+    pub frames: usize,
+    pub variance_explained_markers: f64,
+    pub variance_explained_skin: f64,
+    pub seconds: f64,
+}
+
+/// Table parameters of a label: a vowel's target, or a consonant drawn towards its context.
+fn table_params(label: &str, table: &BTreeMap<String, PhonemeTarget>) -> Params {
+    let get = |p: &str| table.get(p).map(|t| t.params).unwrap_or([0.0; N_PARAMS]);
+    match label.split_once('_') {
+        _ if label == "neutral" => [0.0; N_PARAMS],
+        Some((c, v)) => {
+            let (c, v) = (get(c), get(v));
+            std::array::from_fn(|k| v[k] + CONSONANT_WEIGHT[k] * (c[k] - v[k]))
+        }
+        None => get(label),
+    }
+}
+
+fn rotation(deg: [f64; 3]) -> [[f64; 3]; 3] {
+    let [a, b, c] = deg.map(f64::to_radians);
+    let rx = [[1.0, 0.0, 0.0], [0.0, a.cos(), -a.sin()], [0.0, a.sin(), a.cos()]];
+    let ry = [[b.cos(), 0.0, b.sin()], [0.0, 1.0, 0.0], [-b.sin(), 0.0, b.cos()]];
+    let rz = [[c.cos(), -c.sin(), 0.0], [c.sin(), c.cos(), 0.0], [0.0, 0.0, 1.0]];
+    let mul = |x: [[f64; 3]; 3], y: [[f64; 3]; 3]| {
+        std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| x[i][k] * y[k][j]).sum()))
+    };
+    mul(rz, mul(ry, rx))
+}
+
+fn write(path: &Path, bytes: impl AsRef<[u8]>) -> Result<(), SynthError> {
+    std::fs::write(path, bytes).map_err(|e| SynthError::Write { path: path.into(), why: e.to_string() })
+}
+
+fn save(img: &image::RgbaImage, path: &Path) -> Result<(), SynthError> {
+    img.save(path).map_err(|e| SynthError::Write { path: path.into(), why: e.to_string() })
+}
+
+/// Generates the session of `spec` (read from `spec_path`) into `out`, using the generic head in
+/// `generic_dir`. `progress(done, total, what)` is called as work proceeds.
+pub fn generate(
+    spec: &SynthSpec,
+    spec_path: &Path,
+    generic_dir: &Path,
+    out: &Path,
+    progress: &mut dyn FnMut(u64, u64, &str),
+) -> Result<Summary, SynthError> {
+    let start = Instant::now();
+    let generic = GenericHead::load(generic_dir)?;
+    let anatomy = read_glb(&generic_dir.join("anatomy.glb"))?;
+    let mask_path = generic_dir.join("masks/lips.png");
+    let mask = image::open(&mask_path)
+        .map_err(|e| SynthError::Read { path: mask_path.clone(), why: e.to_string() })?
+        .to_luma8();
+    let table = default_table();
+    let names = |m: &MeshSet| -> Vec<String> {
+        let mut v: Vec<String> = m.parts.iter().flat_map(|p| p.targets.iter().map(|t| t.name.clone())).collect();
+        v.sort();
+        v.dedup();
+        v
+    };
+    let phonemes: Vec<String> = table.keys().cloned().collect();
+    spec.validate(spec_path, &names(&anatomy), &names(&generic.mesh), &phonemes)?;
+    let corpus = spec.corpus();
+    let total = corpus.len() as u64 * if spec.appearance.photos { 2 } else { 1 } + 3;
+    let mut done = 0;
+    progress(done, total, "building the speaker");
+
+    let speaker = TrueSpeaker::build(spec, &generic, &anatomy);
+    let si = speaker.skin_index();
+    let mut rng = Rng::new(spec.seed);
+    let table_a: Vec<Params> = corpus
+        .iter()
+        .map(|l| {
+            let mut a = table_params(l, &table);
+            if l != "neutral" {
+                a.iter_mut().for_each(|v| *v += spec.jitter * rng.gauss());
+            }
+            a
+        })
+        .collect();
+    let configs: Vec<_> = corpus
+        .iter()
+        .zip(&table_a)
+        .map(|(label, a)| {
+            done += 1;
+            progress(done, total, label);
+            speaker.configure(a)
+        })
+        .collect();
+    // One unit of each parameter is its σ over the corpus (DESIGN.md), neutral stays 0.
+    let n = corpus.len() as f64;
+    let sigma: Params = std::array::from_fn(|k| {
+        let mean = table_a.iter().map(|a| a[k]).sum::<f64>() / n;
+        let var = table_a.iter().map(|a| (a[k] - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+        if var > 1e-12 { var.sqrt() } else { 1.0 }
+    });
+    let true_a: Vec<Params> = table_a.iter().map(|a| std::array::from_fn(|k| a[k] / sigma[k])).collect();
+    let models: Vec<Vec<Vec<[f64; 3]>>> = (0..speaker.neutral.parts.len())
+        .map(|pi| {
+            speaker.part_model(pi).into_iter().zip(sigma).map(|(d, s)| d.into_iter().map(|v| v.map(|c| c * s)).collect()).collect()
+        })
+        .collect();
+
+    // Markers.
+    let lip_mask = |uv: [f32; 2]| mask_at(&mask, uv) > 0.5;
+    let layout: Layout = place(&generic, &spec.markers, spec.seed, &lip_mask);
+    let all = layout.all();
+    let labels: Vec<String> = all.iter().map(|m| m.label.clone()).collect();
+    let true_markers: Vec<Vec<[f64; 3]>> = configs
+        .iter()
+        .map(|c| all.iter().map(|m| m.position(&c.positions[m.part])).collect())
+        .collect();
+    // Variance explained by the true linear model.
+    let marker_model: Vec<Vec<[f64; 3]>> = (0..N_PARAMS)
+        .map(|k| {
+            all.iter()
+                .map(|m| {
+                    let mut d = [0.0; 3];
+                    for (c, w) in m.corners.iter().zip(m.weights) {
+                        for x in 0..3 {
+                            d[x] += w * models[m.part][k][*c as usize][x];
+                        }
+                    }
+                    d
+                })
+                .collect()
+        })
+        .collect();
+    let neutral_markers: Vec<[f64; 3]> = all.iter().map(|m| m.position(&speaker.neutral.parts[m.part].positions)).collect();
+    let explained = |truth: &[Vec<[f64; 3]>], base: &[[f64; 3]], model: &dyn Fn(usize, usize) -> [f64; 3]| {
+        let count = base.len();
+        let mut mean = vec![[0.0; 3]; count];
+        for t in truth {
+            for (m, p) in mean.iter_mut().zip(t) {
+                (0..3).for_each(|x| m[x] += p[x] / truth.len() as f64);
+            }
+        }
+        let (mut res, mut var) = (0.0, 0.0);
+        for (c, t) in truth.iter().enumerate() {
+            for i in 0..count {
+                let d = model(c, i);
+                for x in 0..3 {
+                    res += (t[i][x] - base[i][x] - d[x]).powi(2);
+                    var += (t[i][x] - mean[i][x]).powi(2);
+                }
+            }
+        }
+        if var > 0.0 { 1.0 - res / var } else { 1.0 }
+    };
+    let ve_markers = explained(&true_markers, &neutral_markers, &|c, i| {
+        let mut d = [0.0; 3];
+        for k in 0..N_PARAMS {
+            (0..3).for_each(|x| d[x] += marker_model[k][i][x] * true_a[c][k]);
+        }
+        d
+    });
+    let skin_truth: Vec<Vec<[f64; 3]>> = configs.iter().map(|c| c.positions[si].iter().map(|p| p.map(|v| v as f64)).collect()).collect();
+    let skin_base: Vec<[f64; 3]> = speaker.neutral.parts[si].positions.iter().map(|p| p.map(|v| v as f64)).collect();
+    let ve_skin = explained(&skin_truth, &skin_base, &|c, i| {
+        let mut d = [0.0; 3];
+        for k in 0..N_PARAMS {
+            (0..3).for_each(|x| d[x] += models[si][k][i][x] * true_a[c][k]);
+        }
+        d
+    });
+
+    // Head motion and noise.
+    let mut truth_configs = Vec::new();
+    let mut frames = Vec::new();
+    for (c, label) in corpus.iter().enumerate() {
+        let deg: [f64; 3] = std::array::from_fn(|_| spec.head_motion.degrees * rng.gauss());
+        let t: [f64; 3] = std::array::from_fn(|_| spec.head_motion.mm * rng.gauss());
+        let r = rotation(deg);
+        frames.push(
+            true_markers[c]
+                .iter()
+                .map(|p| std::array::from_fn(|i| (0..3).map(|k| r[i][k] * p[k]).sum::<f64>() + t[i] + spec.noise_mm * rng.gauss()))
+                .collect(),
+        );
+        truth_configs.push(TruthConfiguration { label: label.clone(), frame: c, params: true_a[c], head_rotation_deg: deg, head_translation_mm: t });
+    }
+    let data = MarkerData { labels: labels.clone(), rate: 1.0, units: "mm".into(), frames };
+    let mkdir = |p: &Path| std::fs::create_dir_all(p).map_err(|e| SynthError::Write { path: p.into(), why: e.to_string() });
+    mkdir(out)?;
+    mkdir(&out.join("truth/clone/textures"))?;
+    mkdir(&out.join("truth/textures"))?;
+    write_c3d(&data, &out.join("markers.c3d"))?;
+    write_trc(&data, &out.join("markers.trc"))?;
+    done += 1;
+    progress(done, total, "markers written");
+
+    // Appearance: textures of [u], [a], [i] as the articulation leaves them, and B.
+    let skin_look = Skin::new(&speaker.neutral.parts[si], &mask, &spec.appearance, spec.seed);
+    let zeros = vec![0.0; skin_base.len()];
+    let neutral_tex = skin_look.texture(&zeros, &zeros);
+    let vowel = |v: &str| -> (Params, image::RgbaImage) {
+        let a_table = table_params(v, &table);
+        let c = speaker.configure(&a_table);
+        (std::array::from_fn(|k| a_table[k] / sigma[k]), skin_look.texture(&c.compression, &c.stretch))
+    };
+    let (au, tu) = vowel("u");
+    let (aa, ta) = vowel("a");
+    let (ai, ti) = vowel("i");
+    let b = blend_matrix(&au, &aa, &ai);
+    let textures = CloneTextures { neutral: neutral_tex, u: tu, a: ta, i: ti };
+    for (stem, img) in CloneTextures::NAMES.iter().zip(textures.all()) {
+        save(img, &out.join(format!("truth/clone/textures/{stem}.png")))?;
+    }
+
+    // The true linear model as a clone (loadable by SpeakerClone::load and the renderer).
+    let mut clone_mesh = speaker.neutral.clone();
+    for (pi, part) in clone_mesh.parts.iter_mut().enumerate() {
+        let moves = models[pi].iter().any(|d| d.iter().any(|v| v.iter().any(|c| c.abs() > 1e-9)));
+        if pi == si || moves {
+            part.targets = NAMES
+                .iter()
+                .zip(&models[pi])
+                .map(|(name, d)| MorphTarget { name: name.to_string(), deltas: d.iter().map(|v| v.map(|c| c as f32)).collect() })
+                .collect();
+        }
+    }
+    let mut ranges = BTreeMap::new();
+    for (k, name) in NAMES.iter().enumerate() {
+        let lo = true_a.iter().map(|a| a[k]).fold(f64::INFINITY, f64::min);
+        let hi = true_a.iter().map(|a| a[k]).fold(f64::NEG_INFINITY, f64::max);
+        ranges.insert(name.to_string(), (lo, hi));
+    }
+    let mut targets = BTreeMap::new();
+    let mut by_phoneme: BTreeMap<String, Vec<Params>> = BTreeMap::new();
+    for (label, a) in corpus.iter().zip(&true_a) {
+        if label != "neutral" {
+            let ph = label.split('_').next().unwrap_or(label).to_string();
+            by_phoneme.entry(ph).or_default().push(*a);
+        }
+    }
+    for (ph, list) in by_phoneme {
+        let mean = std::array::from_fn(|k| list.iter().map(|a| a[k]).sum::<f64>() / list.len() as f64);
+        targets.insert(ph, PhonemeTarget { params: mean, derived: false });
+    }
+    let file = SpeakerFile {
+        name: spec.name.clone(),
+        ranges,
+        texture_blend: b,
+        targets,
+        coarticulation: None,
+        feature_points: generic.file.feature_points.clone(),
+        fapu: Some(generic.file.fapu),
+        provenance: Provenance::HandRigged { recipe: format!("synthetic truth of {}", spec_path.display()) },
+    };
+    write_glb(&clone_mesh, &out.join("truth/clone/clone.glb"))?;
+    let pretty = ron::ser::PrettyConfig::new().depth_limit(2).struct_names(true);
+    let speaker_ron = ron::ser::to_string_pretty(&file, pretty.clone()).map_err(|e| SynthError::Write { path: out.join("truth/clone/speaker.ron"), why: e.to_string() })?;
+    write(&out.join("truth/clone/speaker.ron"), speaker_ron)?;
+
+    // The true meshes: the neutral with one morph target per configuration.
+    let mut config_mesh = speaker.neutral.clone();
+    for (pi, part) in config_mesh.parts.iter_mut().enumerate() {
+        part.targets = corpus
+            .iter()
+            .zip(&configs)
+            .map(|(label, c)| MorphTarget {
+                name: label.clone(),
+                deltas: c.positions[pi].iter().zip(&part.positions).map(|(p, q)| [p[0] - q[0], p[1] - q[1], p[2] - q[2]]).collect(),
+            })
+            .collect();
+    }
+    write_glb(&config_mesh, &out.join("truth/configurations.glb"))?;
+    let mut csv = format!("frame,label,{}\n", NAMES.join(","));
+    for t in &truth_configs {
+        let _ = writeln!(csv, "{},{},{}", t.frame, t.label, t.params.map(|v| format!("{v:.6}")).join(","));
+    }
+    write(&out.join("truth/params.csv"), csv)?;
+    let truth = TruthFile {
+        speaker: spec.name.clone(),
+        param_sigma_table_units: sigma,
+        variance_explained_markers: ve_markers,
+        variance_explained_skin: ve_skin,
+        noise_mm: spec.noise_mm,
+        head_motion: spec.head_motion.clone(),
+        configurations: truth_configs.clone(),
+    };
+    let truth_ron = ron::ser::to_string_pretty(&truth, pretty.depth_limit(2)).map_err(|e| SynthError::Write { path: out.join("truth/truth.ron"), why: e.to_string() })?;
+    write(&out.join("truth/truth.ron"), truth_ron)?;
+    for (c, label) in corpus.iter().enumerate() {
+        let tex = blend(&textures.neutral, [&textures.u, &textures.a, &textures.i], &b, &true_a[c]);
+        let _ = label;
+        save(&tex, &out.join(format!("truth/textures/{c:04}.png")))?;
+    }
+    write(&out.join("truth/README.md"), readme(spec, &corpus, labels.len(), ve_markers, ve_skin, &sigma))?;
+    done += 1;
+    progress(done, total, "truth written");
+
+    // Photos.
+    let mut camera = None;
+    let mut photo_paths = vec![None; corpus.len()];
+    if spec.appearance.photos {
+        mkdir(&out.join("photos"))?;
+        let bounds = speaker.neutral.parts[si].bounds().unwrap_or(([-100.0; 3], [100.0; 3]));
+        let (cam, calib) = front_camera(bounds, spec.appearance.photo_size);
+        let mut renderer = PhotoRenderer::new(&speaker.neutral, &file, &textures, cam, spec.appearance.photo_size)?;
+        for (c, label) in corpus.iter().enumerate() {
+            let mut mesh = speaker.neutral.clone();
+            for (part, pos) in mesh.parts.iter_mut().zip(&configs[c].positions) {
+                part.positions = pos.clone();
+                part.normals = crate::model::mesh::Part::compute_normals(&part.positions, &part.indices);
+            }
+            let w = crate::model::clone::texture_weights(&b, &true_a[c]);
+            let img = renderer.photo(&mesh, &file, &textures, w);
+            let rel = format!("photos/{c:04}.png");
+            save(&img, &out.join(&rel))?;
+            photo_paths[c] = Some(rel);
+            done += 1;
+            progress(done, total, label);
+        }
+        camera = Some(calib);
+    }
+
+    let session = Session {
+        speaker: spec.name.clone(),
+        markers: "markers.c3d".into(),
+        units: Units::Millimetre,
+        skull: layout.skull.iter().map(|m| m.label.clone()).collect(),
+        teeth: layout.teeth.iter().map(|m| m.label.clone()).collect(),
+        lips: layout.lips.iter().map(|m| m.label.clone()).collect(),
+        beads: layout.beads.iter().map(|m| m.label.clone()).collect(),
+        throat: layout.throat.clone(),
+        bite_plane: BitePlane { incisor: "UT1".into(), left_molar: "UT2".into(), right_molar: "UT3".into() },
+        configurations: corpus
+            .iter()
+            .enumerate()
+            .map(|(c, label)| Configuration { frame: c, label: label.clone(), texture: photo_paths[c].clone() })
+            .collect(),
+        feature_points: layout.feature_points.clone(),
+        camera,
+    };
+    let session_path = out.join("session.ron");
+    session.validate(&session_path).map_err(|e| SynthError::Write { path: session_path.clone(), why: e.to_string() })?;
+    let text = session.to_ron().map_err(|e| SynthError::Write { path: session_path.clone(), why: e.to_string() })?;
+    write(&session_path, text)?;
+    done += 1;
+    progress(done, total, "session written");
+    Ok(Summary {
+        markers: labels.len(),
+        frames: corpus.len(),
+        variance_explained_markers: ve_markers,
+        variance_explained_skin: ve_skin,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+fn readme(spec: &SynthSpec, corpus: &[String], markers: usize, vm: f64, vs: f64, sigma: &Params) -> String {
+    format!(
+        "# Ground truth of the synthetic session `{name}`\n\n\
+Written by `talkinghead synth` from its spec (seed {seed}); nothing here is needed to fit the\n\
+session, everything here is what a fit is measured against. Millimetres, bite-plane frame\n\
+(origin between the upper incisors' edges, x to the speaker's left, y up, z forward); glTF\n\
+files in metres as usual. No head motion and no marker noise anywhere in this folder.\n\n\
+- `configurations.glb` — the true high-definition mesh (all parts) of the neutral configuration,\n\
+  with one morph target per configuration named by its label ({n} configurations: the target's\n\
+  deltas give that configuration's true mesh, including what the linear model cannot say).\n\
+- `clone/` — the true six-parameter linear model as a speaker clone (`clone.glb` with the six\n\
+  targets `P = M + A·a` on the skin, lower teeth and tongue; `textures/`; `speaker.ron` with the\n\
+  blend matrix B and per-phoneme targets): `talkinghead frame --speaker truth/clone` renders it.\n\
+- `params.csv` — `frame,label,jaw_open,…,larynx`: the true parameters of each configuration, in\n\
+  DESIGN.md's units (one σ over this corpus; neutral 0). One unit is, in the phonetic table's\n\
+  units: {sigma:?}.\n\
+- `truth.ron` — the same with the head motion applied to each frame's markers\n\
+  (`p' = Rz·Ry·Rx·p + t`, degrees and mm), the noise σ ({noise} mm), and the variance of the true\n\
+  configurations that the true linear model explains: {vm:.4} over the {markers} markers\n\
+  (noise-free), {vs:.4} over the skin vertices.\n\
+- `clone/textures/{{neutral,u,a,i}}.png` — the true shape-free textures (skin UV space);\n\
+  `textures/NNNN.png` — each configuration's true shape-free texture, `neutral + Σ w_k (T_k −\n\
+  neutral)` with `w = B·[1, a]` (frame number NNNN).\n\n\
+Outside the linear model (so that six parameters do not explain everything): lip contact\n\
+saturates when closing (lip_opening below 0 becomes −s·tanh(−a/s), s = {lc}); compressed skin\n\
+bulges along its normal ({comp} mm per unit of area lost); the lower teeth and tongue turn\n\
+rigidly about the jaw pivot (the model has the rotation's tangent). No inverse crime: the\n\
+neutral adds {bumps} smooth Gaussian bumps ({a0}–{a1} mm, radius {r0}–{r1} mm) that no\n\
+MakeHuman target spans.\n",
+        name = spec.name,
+        seed = spec.seed,
+        n = corpus.len(),
+        noise = spec.noise_mm,
+        lc = spec.nonlinear.lip_contact,
+        comp = spec.nonlinear.compression_mm,
+        bumps = spec.bumps.count,
+        a0 = spec.bumps.amplitude_mm.0,
+        a1 = spec.bumps.amplitude_mm.1,
+        r0 = spec.bumps.radius_mm.0,
+        r1 = spec.bumps.radius_mm.1,
+    )
+}
