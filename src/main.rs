@@ -28,6 +28,7 @@ enum Command {
     Experiment(cli::experiment::Args),
     Trajectory(cli::trajectory::Args),
     Rig(cli::rig::Args),
+    Synth(cli::synth::Args),
 }
 
 fn main() {
@@ -46,6 +47,7 @@ fn main() {
         Command::Experiment(args) => cli::experiment::run(args),
         Command::Trajectory(args) => cli::trajectory::run(args),
         Command::Rig(args) => cli::rig::run(args),
+        Command::Synth(args) => cli::synth::run(args),
     };
     if let Err(e) = result {
         eprintln!("error: {}", one_sentence(&e));

@@ -10,4 +10,5 @@ pub mod render;
 pub mod rig;
 #[cfg(feature = "espeak")]
 pub mod say;
+pub mod synth;
 pub mod trajectory;
