@@ -36,11 +36,17 @@ pub fn run(args: Args) -> Result<()> {
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
             .progress_chars("=> "),
     );
-    let summary = generate(&spec, &args.spec, &generic, &args.output, &mut |done, total, what| {
-        bar.set_length(total);
-        bar.set_position(done);
-        bar.set_message(what.to_string());
-    })
+    let summary = generate(
+        &spec,
+        &args.spec,
+        &generic,
+        &args.output,
+        &mut |done, total, what| {
+            bar.set_length(total);
+            bar.set_position(done);
+            bar.set_message(what.to_string());
+        },
+    )
     .with_context(|| format!("cannot make the session of {}", args.spec.display()))?;
     bar.finish_and_clear();
     println!(
