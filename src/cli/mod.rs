@@ -1,5 +1,13 @@
 //! One module per subcommand: its clap arguments and its `run`.
 
+pub mod experiment;
+pub mod frame;
 pub mod import_makehuman;
 pub mod inspect;
+pub mod play;
+pub mod playback;
+pub mod render;
 pub mod rig;
+#[cfg(feature = "espeak")]
+pub mod say;
+pub mod trajectory;
