@@ -24,6 +24,7 @@ enum Command {
     #[cfg(feature = "espeak")]
     Say(cli::say::Args),
     ImportMakehuman(cli::import_makehuman::Args),
+    Rig(cli::rig::Args),
     Render(cli::render::Args),
     Experiment(cli::experiment::Args),
     Trajectory(cli::trajectory::Args),
@@ -43,6 +44,7 @@ fn main() {
         #[cfg(feature = "espeak")]
         Command::Say(args) => cli::say::run(args),
         Command::ImportMakehuman(args) => cli::import_makehuman::run(args),
+        Command::Rig(args) => cli::rig::run(args),
         Command::Render(args) => cli::render::run(args),
         Command::Experiment(args) => cli::experiment::run(args),
         Command::Trajectory(args) => cli::trajectory::run(args),
