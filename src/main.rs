@@ -18,18 +18,20 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    Frame(cli::frame::Args),
-    Inspect(cli::inspect::Args),
-    Play(cli::play::Args),
+    // Speech animation.
     #[cfg(feature = "espeak")]
     Say(cli::say::Args),
-    ImportMakehuman(cli::import_makehuman::Args),
-    Rig(cli::rig::Args),
+    Play(cli::play::Args),
+    // Offscreen stimuli for experiments.
     Render(cli::render::Args),
     Experiment(cli::experiment::Args),
+    Frame(cli::frame::Args),
     Trajectory(cli::trajectory::Args),
-    Rig(cli::rig::Args),
+    // Speakers and meshes.
+    Inspect(cli::inspect::Args),
     Synth(cli::synth::Args),
+    Rig(cli::rig::Args),
+    ImportMakehuman(cli::import_makehuman::Args),
 }
 
 fn main() {
@@ -38,18 +40,17 @@ fn main() {
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Frame(args) => cli::frame::run(args),
-        Command::Inspect(args) => cli::inspect::run(args),
-        Command::Play(args) => cli::play::run(args),
         #[cfg(feature = "espeak")]
         Command::Say(args) => cli::say::run(args),
-        Command::ImportMakehuman(args) => cli::import_makehuman::run(args),
-        Command::Rig(args) => cli::rig::run(args),
+        Command::Play(args) => cli::play::run(args),
         Command::Render(args) => cli::render::run(args),
         Command::Experiment(args) => cli::experiment::run(args),
+        Command::Frame(args) => cli::frame::run(args),
         Command::Trajectory(args) => cli::trajectory::run(args),
-        Command::Rig(args) => cli::rig::run(args),
+        Command::Inspect(args) => cli::inspect::run(args),
         Command::Synth(args) => cli::synth::run(args),
+        Command::Rig(args) => cli::rig::run(args),
+        Command::ImportMakehuman(args) => cli::import_makehuman::run(args),
     };
     if let Err(e) = result {
         eprintln!("error: {}", one_sentence(&e));
