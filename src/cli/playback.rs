@@ -134,15 +134,22 @@ pub fn play_in_window(input: Input, opts: RunOptions) -> Result<()> {
         },
     )?;
     println!(
-        "presented {} frames at {}x{} on {}, present mode {}: mean frame interval {:.2} ms, draw+present {:.2} ms",
+        "presented {} frames at {}x{} on {}, present mode {}: mean frame interval {:.2} ms, acquire+draw+present {:.2} ms (acquire {:.2} ms)",
         report.frames,
         report.size.0,
         report.size.1,
         report.adapter,
         report.present_mode,
         report.mean_interval_ms,
-        report.mean_render_ms
+        report.mean_render_ms,
+        report.mean_acquire_ms
     );
+    if let Some((callbacks, frames, latency)) = report.audio {
+        println!(
+            "sound: {callbacks} callbacks, {frames} frames delivered, output latency reported {:.1} ms (subtracted from the clock)",
+            latency * 1e3
+        );
+    }
     if let Some((path, t)) = report.screenshot {
         println!(
             "screenshot {} shows t = {t:.6} s (copied from the {})",

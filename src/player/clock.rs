@@ -216,6 +216,11 @@ impl StreamShared {
         })
     }
 
+    /// The output latency the host reported for the last buffer that carried sound, seconds.
+    pub fn latency(&self) -> f64 {
+        self.read().latency_ns as f64 * 1e-9
+    }
+
     fn publish(&self, a: Anchor) {
         self.seq.fetch_add(1, Ordering::SeqCst);
         self.anchor_cursor.store(a.cursor, Ordering::SeqCst);
@@ -355,7 +360,7 @@ impl AudioClock {
 
     /// The output latency the host reported for the last buffer, in seconds.
     pub fn latency(&self) -> f64 {
-        self.shared.read().latency_ns as f64 * 1e-9
+        self.shared.latency()
     }
 
     fn rate(&self) -> f64 {

@@ -95,8 +95,10 @@ pub struct PlayReport {
     pub frames: u64,
     /// Mean time between presented frames, ms (after the first 3 frames).
     pub mean_interval_ms: f64,
-    /// Mean time to draw and present a frame, ms (after the first 3 frames).
+    /// Mean time to acquire, draw and present a frame, ms (after the first 3 frames).
     pub mean_render_ms: f64,
+    /// Of which waiting for the surface texture (the display's pace under Fifo), ms.
+    pub mean_acquire_ms: f64,
     pub present_mode: String,
     pub adapter: String,
     pub size: (u32, u32),
@@ -104,6 +106,8 @@ pub struct PlayReport {
     pub screenshot: Option<(PathBuf, f64)>,
     /// How the screenshot was taken: the surface texture itself, or the same frame offscreen.
     pub screenshot_source: &'static str,
+    /// The sound: callbacks, frames delivered and the last output latency the host reported (s).
+    pub audio: Option<(u64, u64, f64)>,
 }
 
 /// What can go wrong in the window.
@@ -177,6 +181,7 @@ pub fn run(
         last_present: None,
         intervals: Vec::new(),
         renders: Vec::new(),
+        acquires: Vec::new(),
         last_title: String::new(),
     };
     event_loop
@@ -195,6 +200,15 @@ pub fn run(
     };
     app.report.mean_interval_ms = mean(&app.intervals);
     app.report.mean_render_ms = mean(&app.renders);
+    if let Some(out) = app.show.audio.as_ref() {
+        use std::sync::atomic::Ordering;
+        app.report.audio = Some((
+            out.shared.callbacks.load(Ordering::SeqCst),
+            out.shared.frames_played.load(Ordering::SeqCst),
+            out.shared.latency(),
+        ));
+    }
+    app.report.mean_acquire_ms = mean(&app.acquires);
     Ok(app.report)
 }
 
@@ -297,6 +311,7 @@ struct App {
     last_present: Option<Instant>,
     intervals: Vec<f64>,
     renders: Vec<f64>,
+    acquires: Vec<f64>,
     last_title: String,
 }
 
@@ -414,12 +429,6 @@ impl App {
 
     fn redraw(&mut self, event_loop: &ActiveEventLoop) {
         let started = Instant::now();
-        let time = self.show.clock.now();
-        let frame = FrameState {
-            time,
-            params: (self.show.params)(time),
-            camera: self.camera,
-        };
         let Some(gpu) = self.gpu.as_mut() else { return };
         let texture = match gpu.surface.get_current_texture() {
             wgpu::CurrentSurfaceTexture::Success(t)
@@ -434,6 +443,15 @@ impl App {
                 log::warn!("surface texture: {other:?}");
                 return;
             }
+        };
+        // The time is read once the texture is ours: acquiring may wait for the display (Fifo),
+        // and the frame should show the time nearest to when it is presented.
+        let acquired = Instant::now();
+        let time = self.show.clock.now();
+        let frame = FrameState {
+            time,
+            params: (self.show.params)(time),
+            camera: self.camera,
         };
         let view = texture
             .texture
@@ -458,6 +476,8 @@ impl App {
         let now = Instant::now();
         self.renders
             .push(now.duration_since(started).as_secs_f64() * 1e3);
+        self.acquires
+            .push(acquired.duration_since(started).as_secs_f64() * 1e3);
         if let Some(prev) = self.last_present {
             self.intervals
                 .push(now.duration_since(prev).as_secs_f64() * 1e3);
