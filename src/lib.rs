@@ -7,5 +7,7 @@ pub mod params;
 pub mod phonetics;
 pub mod player;
 pub mod render;
+pub mod session;
+pub mod synth;
 
 pub use params::{Param, Params, N_PARAMS};

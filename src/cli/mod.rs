@@ -7,6 +7,8 @@ pub mod inspect;
 pub mod play;
 pub mod playback;
 pub mod render;
+pub mod rig;
 #[cfg(feature = "espeak")]
 pub mod say;
+pub mod synth;
 pub mod trajectory;
