@@ -17,7 +17,7 @@ use super::playback::{self, RunOptions};
 /// drag with the left button to orbit, wheel to zoom, 1/2/3 front/profile/three-quarter view,
 /// H prints the controls, Esc quits.
 ///
-/// Example: talkinghead play assets/scripts/bonjour.ron
+/// Example: talkinghead say "Bonjour" -o bonjour && talkinghead play bonjour/script.ron
 ///
 /// Example (testing the window): xvfb-run -a talkinghead play S.ron --frames 20 --screenshot s.png
 #[derive(clap::Args)]
