@@ -132,7 +132,7 @@ fn render(
             None => return None,
         },
     };
-    let bounds = clone.skin().bounds().unwrap();
+    let bounds = clone.framing_bounds();
     renderer.camera = Camera::framing(view, bounds);
     renderer.set_texture_blend(blend.unwrap_or(clone.file.texture_blend));
     Some(renderer.frame(params))

@@ -194,17 +194,42 @@ impl SpeakerClone {
         Ok(())
     }
 
+    /// The box the standard views frame, in mm: the skin's, but cut 30 mm below the chin
+    /// (feature point 2.1, the gnathion) when the clone has it, so that the face, not the neck,
+    /// fills the frame.
+    pub fn framing_bounds(&self) -> ([f32; 3], [f32; 3]) {
+        let (mut lo, hi) = self
+            .skin()
+            .bounds()
+            .or_else(|| self.mesh.bounds())
+            .unwrap_or(([-100.0; 3], [100.0; 3]));
+        let chin = self
+            .file
+            .feature_points
+            .get("2.1")
+            .and_then(|&v| self.skin().positions.get(v as usize));
+        if let Some(chin) = chin {
+            lo[1] = lo[1].max(chin[1] - 30.0).min(hi[1] - 1.0);
+        }
+        (lo, hi)
+    }
+
     /// Texture weights `w = B·[1, a]` for the [u], [a] and [i] textures.
     pub fn texture_weights(&self, params: &Params) -> [f64; 3] {
         texture_weights(&self.file.texture_blend, params)
     }
 }
 
-/// `w = B·[1, a]`: the weights of the [u], [a] and [i] textures for a configuration.
+/// `w = B·[1, a]`, each clamped to [0, 1]: the weights of the [u], [a] and [i] textures.
+///
+/// Each texture is the appearance at one extreme viseme, so a weight is how far the face has gone
+/// towards it. A negative weight would extrapolate away from the viseme (with w_i = −0.5·rounding,
+/// rounding would lighten the nasolabial fold past neutral), and above 1 beyond it: both clamped.
 pub fn texture_weights(blend: &[[f64; 7]; 3], params: &Params) -> [f64; 3] {
     let mut w = [0.0; 3];
     for (row, out) in blend.iter().zip(w.iter_mut()) {
-        *out = row[0] + (0..N_PARAMS).map(|k| row[k + 1] * params[k]).sum::<f64>();
+        let linear = row[0] + (0..N_PARAMS).map(|k| row[k + 1] * params[k]).sum::<f64>();
+        *out = linear.clamp(0.0, 1.0);
     }
     w
 }

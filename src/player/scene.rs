@@ -43,11 +43,7 @@ impl HeadScene {
 
 /// The box the standard views frame: the skin's, as the offscreen renderer frames it.
 pub fn head_bounds(clone: &SpeakerClone) -> ([f32; 3], [f32; 3]) {
-    clone
-        .skin()
-        .bounds()
-        .or_else(|| clone.mesh.bounds())
-        .unwrap_or(([-100.0; 3], [100.0; 3]))
+    clone.framing_bounds()
 }
 
 /// The renderer's camera for the user's controls: the standard view, turned and zoomed.

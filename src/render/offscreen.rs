@@ -144,11 +144,7 @@ impl FrameRenderer {
     ) -> Result<FrameRenderer, RenderError> {
         let offscreen = Offscreen::new(&ctx, width, height)?;
         let renderer = HeadRenderer::new(&ctx.device, &ctx.queue, clone, FORMAT);
-        let bounds = clone
-            .skin()
-            .bounds()
-            .or_else(|| clone.mesh.bounds())
-            .unwrap_or(([-100.0; 3], [100.0; 3]));
+        let bounds = clone.framing_bounds();
         Ok(FrameRenderer {
             ctx,
             renderer,
