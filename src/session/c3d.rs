@@ -188,7 +188,8 @@ pub fn c3d_bytes(data: &MarkerData) -> Result<Vec<u8>, C3dError> {
         params.push(chars(1, &name, labels));
     }
     params.push(scalar_int(2, "USED", 0));
-    params.push(scalar_float(2, "RATE", data.rate as f32));
+    // No analog channels: a rate of 0 keeps ANALOG:RATE / POINT:RATE = 0 samples per frame, as in the header.
+    params.push(scalar_float(2, "RATE", 0.0));
     let encode = |params: &[Param]| {
         let mut section = vec![1u8, 0x50, 0, PROCESSOR_INTEL];
         encode_group(1, "POINT", &mut section);
