@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use talkinghead::model::assets_dir;
 use talkinghead::synth::{generate, SynthSpec};
 
@@ -36,12 +36,17 @@ pub fn run(args: Args) -> Result<()> {
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
             .progress_chars("=> "),
     );
-    let summary = generate(&spec, &args.spec, &generic, &args.output, &mut |done, total, what| {
-        bar.set_length(total);
-        bar.set_position(done);
-        bar.set_message(what.to_string());
-    })
-    .with_context(|| format!("cannot make the session of {}", args.spec.display()))?;
+    let summary = generate(
+        &spec,
+        &args.spec,
+        &generic,
+        &args.output,
+        &mut |done, total, what| {
+            bar.set_length(total);
+            bar.set_position(done);
+            bar.set_message(what.to_string());
+        },
+    )?;
     bar.finish_and_clear();
     println!(
         "{}: {} markers × {} frames; the true six-parameter model explains {:.2} % of the markers' variance ({:.2} % of the skin's); {:.1} s",

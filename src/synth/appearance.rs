@@ -23,21 +23,35 @@ impl UvMap {
         let s = size as f32;
         let mut texels = vec![None; (size * size) as usize];
         for t in skin.indices.chunks_exact(3) {
-            let uv: Vec<[f32; 2]> = t.iter().map(|&i| {
-                let q = skin.uvs[i as usize];
-                [q[0] * s - 0.5, q[1] * s - 0.5]
-            }).collect();
-            let (x0, x1) = (uv.iter().map(|q| q[0]).fold(f32::MAX, f32::min), uv.iter().map(|q| q[0]).fold(f32::MIN, f32::max));
-            let (y0, y1) = (uv.iter().map(|q| q[1]).fold(f32::MAX, f32::min), uv.iter().map(|q| q[1]).fold(f32::MIN, f32::max));
-            let det = (uv[1][0] - uv[0][0]) * (uv[2][1] - uv[0][1]) - (uv[2][0] - uv[0][0]) * (uv[1][1] - uv[0][1]);
+            let uv: Vec<[f32; 2]> = t
+                .iter()
+                .map(|&i| {
+                    let q = skin.uvs[i as usize];
+                    [q[0] * s - 0.5, q[1] * s - 0.5]
+                })
+                .collect();
+            let (x0, x1) = (
+                uv.iter().map(|q| q[0]).fold(f32::MAX, f32::min),
+                uv.iter().map(|q| q[0]).fold(f32::MIN, f32::max),
+            );
+            let (y0, y1) = (
+                uv.iter().map(|q| q[1]).fold(f32::MAX, f32::min),
+                uv.iter().map(|q| q[1]).fold(f32::MIN, f32::max),
+            );
+            let det = (uv[1][0] - uv[0][0]) * (uv[2][1] - uv[0][1])
+                - (uv[2][0] - uv[0][0]) * (uv[1][1] - uv[0][1]);
             if det.abs() < 1e-12 {
                 continue;
             }
             for y in (y0.ceil().max(0.0) as u32)..=(y1.floor().min(s - 1.0).max(0.0) as u32) {
                 for x in (x0.ceil().max(0.0) as u32)..=(x1.floor().min(s - 1.0).max(0.0) as u32) {
                     let (px, py) = (x as f32, y as f32);
-                    let b1 = ((px - uv[0][0]) * (uv[2][1] - uv[0][1]) - (uv[2][0] - uv[0][0]) * (py - uv[0][1])) / det;
-                    let b2 = ((uv[1][0] - uv[0][0]) * (py - uv[0][1]) - (px - uv[0][0]) * (uv[1][1] - uv[0][1])) / det;
+                    let b1 = ((px - uv[0][0]) * (uv[2][1] - uv[0][1])
+                        - (uv[2][0] - uv[0][0]) * (py - uv[0][1]))
+                        / det;
+                    let b2 = ((uv[1][0] - uv[0][0]) * (py - uv[0][1])
+                        - (px - uv[0][0]) * (uv[1][1] - uv[0][1]))
+                        / det;
                     let b0 = 1.0 - b1 - b2;
                     if b0 >= -1e-4 && b1 >= -1e-4 && b2 >= -1e-4 {
                         texels[(y * size + x) as usize] = Some(([t[0], t[1], t[2]], [b0, b1, b2]));
@@ -85,7 +99,14 @@ impl Skin {
         let n = look.texture_size;
         let mut rng = Rng::new(seed ^ 0x5C1);
         let waves: Vec<(f64, f64, f64, f64)> = (0..6)
-            .map(|_| (rng.uniform(2.0, 9.0), rng.uniform(2.0, 9.0), rng.uniform(0.0, 6.3), rng.uniform(0.01, 0.03)))
+            .map(|_| {
+                (
+                    rng.uniform(2.0, 9.0),
+                    rng.uniform(2.0, 9.0),
+                    rng.uniform(0.0, 6.3),
+                    rng.uniform(0.01, 0.03),
+                )
+            })
             .collect();
         let mut lips = Vec::with_capacity((n * n) as usize);
         let mut tone = Vec::with_capacity((n * n) as usize);
@@ -94,11 +115,22 @@ impl Skin {
                 let uv = [(x as f32 + 0.5) / n as f32, (y as f32 + 0.5) / n as f32];
                 lips.push(mask_at(mask, uv) as f64);
                 let (u, v) = (uv[0] as f64, uv[1] as f64);
-                tone.push(waves.iter().map(|(a, b, p, amp)| amp * (a * u * 6.3 + b * v * 6.3 + p).sin()).sum());
+                tone.push(
+                    waves
+                        .iter()
+                        .map(|(a, b, p, amp)| amp * (a * u * 6.3 + b * v * 6.3 + p).sin())
+                        .sum(),
+                );
             }
         }
         let lin = |c: [u8; 3]| c.map(|v| v as f64 / 255.0);
-        Skin { map, lips, tone, skin: lin(look.skin), lip: lin(look.lips) }
+        Skin {
+            map,
+            lips,
+            tone,
+            skin: lin(look.skin),
+            lip: lin(look.lips),
+        }
     }
 
     /// The texture of a configuration whose skin vertices are compressed / stretched so much.
@@ -115,7 +147,9 @@ impl Skin {
             let c: Vec<u8> = (0..3)
                 .map(|k| {
                     let base = self.skin[k] * (1.0 - lip_w) + self.lip[k] * lip_w;
-                    ((base + self.tone[i]) * dark * 255.0).round().clamp(0.0, 255.0) as u8
+                    ((base + self.tone[i]) * dark * 255.0)
+                        .round()
+                        .clamp(0.0, 255.0) as u8
                 })
                 .collect();
             *px = Rgba([c[0], c[1], c[2], 255]);
@@ -162,7 +196,10 @@ pub fn blend(neutral: &RgbaImage, t: [&RgbaImage; 3], b: &[[f64; 7]; 3], a: &Par
     for (i, px) in out.pixels_mut().enumerate() {
         for c in 0..3 {
             let n = neutral.as_raw()[4 * i + c] as f64;
-            let v = n + (0..3).map(|k| w[k] * (t[k].as_raw()[4 * i + c] as f64 - n)).sum::<f64>();
+            let v = n
+                + (0..3)
+                    .map(|k| w[k] * (t[k].as_raw()[4 * i + c] as f64 - n))
+                    .sum::<f64>();
             px[c] = v.round().clamp(0.0, 255.0) as u8;
         }
     }

@@ -102,9 +102,21 @@ fn table_params(label: &str, table: &BTreeMap<String, PhonemeTarget>) -> Params 
 
 fn rotation(deg: [f64; 3]) -> [[f64; 3]; 3] {
     let [a, b, c] = deg.map(f64::to_radians);
-    let rx = [[1.0, 0.0, 0.0], [0.0, a.cos(), -a.sin()], [0.0, a.sin(), a.cos()]];
-    let ry = [[b.cos(), 0.0, b.sin()], [0.0, 1.0, 0.0], [-b.sin(), 0.0, b.cos()]];
-    let rz = [[c.cos(), -c.sin(), 0.0], [c.sin(), c.cos(), 0.0], [0.0, 0.0, 1.0]];
+    let rx = [
+        [1.0, 0.0, 0.0],
+        [0.0, a.cos(), -a.sin()],
+        [0.0, a.sin(), a.cos()],
+    ];
+    let ry = [
+        [b.cos(), 0.0, b.sin()],
+        [0.0, 1.0, 0.0],
+        [-b.sin(), 0.0, b.cos()],
+    ];
+    let rz = [
+        [c.cos(), -c.sin(), 0.0],
+        [c.sin(), c.cos(), 0.0],
+        [0.0, 0.0, 1.0],
+    ];
     let mul = |x: [[f64; 3]; 3], y: [[f64; 3]; 3]| {
         std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| x[i][k] * y[k][j]).sum()))
     };
@@ -112,11 +124,17 @@ fn rotation(deg: [f64; 3]) -> [[f64; 3]; 3] {
 }
 
 fn write(path: &Path, bytes: impl AsRef<[u8]>) -> Result<(), SynthError> {
-    std::fs::write(path, bytes).map_err(|e| SynthError::Write { path: path.into(), why: e.to_string() })
+    std::fs::write(path, bytes).map_err(|e| SynthError::Write {
+        path: path.into(),
+        why: e.to_string(),
+    })
 }
 
 fn save(img: &image::RgbaImage, path: &Path) -> Result<(), SynthError> {
-    img.save(path).map_err(|e| SynthError::Write { path: path.into(), why: e.to_string() })
+    img.save(path).map_err(|e| SynthError::Write {
+        path: path.into(),
+        why: e.to_string(),
+    })
 }
 
 /// Generates the session of `spec` (read from `spec_path`) into `out`, using the generic head in
@@ -133,17 +151,29 @@ pub fn generate(
     let anatomy = read_glb(&generic_dir.join("anatomy.glb"))?;
     let mask_path = generic_dir.join("masks/lips.png");
     let mask = image::open(&mask_path)
-        .map_err(|e| SynthError::Read { path: mask_path.clone(), why: e.to_string() })?
+        .map_err(|e| SynthError::Read {
+            path: mask_path.clone(),
+            why: e.to_string(),
+        })?
         .to_luma8();
     let table = default_table();
     let names = |m: &MeshSet| -> Vec<String> {
-        let mut v: Vec<String> = m.parts.iter().flat_map(|p| p.targets.iter().map(|t| t.name.clone())).collect();
+        let mut v: Vec<String> = m
+            .parts
+            .iter()
+            .flat_map(|p| p.targets.iter().map(|t| t.name.clone()))
+            .collect();
         v.sort();
         v.dedup();
         v
     };
     let phonemes: Vec<String> = table.keys().cloned().collect();
-    spec.validate(spec_path, &names(&anatomy), &names(&generic.mesh), &phonemes)?;
+    spec.validate(
+        spec_path,
+        &names(&anatomy),
+        &names(&generic.mesh),
+        &phonemes,
+    )?;
     let corpus = spec.corpus();
     let total = corpus.len() as u64 * if spec.appearance.photos { 2 } else { 1 } + 3;
     let mut done = 0;
@@ -176,12 +206,24 @@ pub fn generate(
     let sigma: Params = std::array::from_fn(|k| {
         let mean = table_a.iter().map(|a| a[k]).sum::<f64>() / n;
         let var = table_a.iter().map(|a| (a[k] - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-        if var > 1e-12 { var.sqrt() } else { 1.0 }
+        if var > 1e-12 {
+            var.sqrt()
+        } else {
+            1.0
+        }
     });
-    let true_a: Vec<Params> = table_a.iter().map(|a| std::array::from_fn(|k| a[k] / sigma[k])).collect();
+    let true_a: Vec<Params> = table_a
+        .iter()
+        .map(|a| std::array::from_fn(|k| a[k] / sigma[k]))
+        .collect();
     let models: Vec<Vec<Vec<[f64; 3]>>> = (0..speaker.neutral.parts.len())
         .map(|pi| {
-            speaker.part_model(pi).into_iter().zip(sigma).map(|(d, s)| d.into_iter().map(|v| v.map(|c| c * s)).collect()).collect()
+            speaker
+                .part_model(pi)
+                .into_iter()
+                .zip(sigma)
+                .map(|(d, s)| d.into_iter().map(|v| v.map(|c| c * s)).collect())
+                .collect()
         })
         .collect();
 
@@ -192,7 +234,11 @@ pub fn generate(
     let labels: Vec<String> = all.iter().map(|m| m.label.clone()).collect();
     let true_markers: Vec<Vec<[f64; 3]>> = configs
         .iter()
-        .map(|c| all.iter().map(|m| m.position(&c.positions[m.part])).collect())
+        .map(|c| {
+            all.iter()
+                .map(|m| m.position(&c.positions[m.part]))
+                .collect()
+        })
         .collect();
     // Variance explained by the true linear model.
     let marker_model: Vec<Vec<[f64; 3]>> = (0..N_PARAMS)
@@ -210,27 +256,35 @@ pub fn generate(
                 .collect()
         })
         .collect();
-    let neutral_markers: Vec<[f64; 3]> = all.iter().map(|m| m.position(&speaker.neutral.parts[m.part].positions)).collect();
-    let explained = |truth: &[Vec<[f64; 3]>], base: &[[f64; 3]], model: &dyn Fn(usize, usize) -> [f64; 3]| {
-        let count = base.len();
-        let mut mean = vec![[0.0; 3]; count];
-        for t in truth {
-            for (m, p) in mean.iter_mut().zip(t) {
-                (0..3).for_each(|x| m[x] += p[x] / truth.len() as f64);
-            }
-        }
-        let (mut res, mut var) = (0.0, 0.0);
-        for (c, t) in truth.iter().enumerate() {
-            for i in 0..count {
-                let d = model(c, i);
-                for x in 0..3 {
-                    res += (t[i][x] - base[i][x] - d[x]).powi(2);
-                    var += (t[i][x] - mean[i][x]).powi(2);
+    let neutral_markers: Vec<[f64; 3]> = all
+        .iter()
+        .map(|m| m.position(&speaker.neutral.parts[m.part].positions))
+        .collect();
+    let explained =
+        |truth: &[Vec<[f64; 3]>], base: &[[f64; 3]], model: &dyn Fn(usize, usize) -> [f64; 3]| {
+            let count = base.len();
+            let mut mean = vec![[0.0; 3]; count];
+            for t in truth {
+                for (m, p) in mean.iter_mut().zip(t) {
+                    (0..3).for_each(|x| m[x] += p[x] / truth.len() as f64);
                 }
             }
-        }
-        if var > 0.0 { 1.0 - res / var } else { 1.0 }
-    };
+            let (mut res, mut var) = (0.0, 0.0);
+            for (c, t) in truth.iter().enumerate() {
+                for i in 0..count {
+                    let d = model(c, i);
+                    for x in 0..3 {
+                        res += (t[i][x] - base[i][x] - d[x]).powi(2);
+                        var += (t[i][x] - mean[i][x]).powi(2);
+                    }
+                }
+            }
+            if var > 0.0 {
+                1.0 - res / var
+            } else {
+                1.0
+            }
+        };
     let ve_markers = explained(&true_markers, &neutral_markers, &|c, i| {
         let mut d = [0.0; 3];
         for k in 0..N_PARAMS {
@@ -238,8 +292,20 @@ pub fn generate(
         }
         d
     });
-    let skin_truth: Vec<Vec<[f64; 3]>> = configs.iter().map(|c| c.positions[si].iter().map(|p| p.map(|v| v as f64)).collect()).collect();
-    let skin_base: Vec<[f64; 3]> = speaker.neutral.parts[si].positions.iter().map(|p| p.map(|v| v as f64)).collect();
+    let skin_truth: Vec<Vec<[f64; 3]>> = configs
+        .iter()
+        .map(|c| {
+            c.positions[si]
+                .iter()
+                .map(|p| p.map(|v| v as f64))
+                .collect()
+        })
+        .collect();
+    let skin_base: Vec<[f64; 3]> = speaker.neutral.parts[si]
+        .positions
+        .iter()
+        .map(|p| p.map(|v| v as f64))
+        .collect();
     let ve_skin = explained(&skin_truth, &skin_base, &|c, i| {
         let mut d = [0.0; 3];
         for k in 0..N_PARAMS {
@@ -258,35 +324,77 @@ pub fn generate(
         frames.push(
             true_markers[c]
                 .iter()
-                .map(|p| std::array::from_fn(|i| (0..3).map(|k| r[i][k] * p[k]).sum::<f64>() + t[i] + spec.noise_mm * rng.gauss()))
+                .map(|p| {
+                    std::array::from_fn(|i| {
+                        (0..3).map(|k| r[i][k] * p[k]).sum::<f64>()
+                            + t[i]
+                            + spec.noise_mm * rng.gauss()
+                    })
+                })
                 .collect(),
         );
-        truth_configs.push(TruthConfiguration { label: label.clone(), frame: c, params: true_a[c], head_rotation_deg: deg, head_translation_mm: t });
+        truth_configs.push(TruthConfiguration {
+            label: label.clone(),
+            frame: c,
+            params: true_a[c],
+            head_rotation_deg: deg,
+            head_translation_mm: t,
+        });
     }
-    let data = MarkerData { labels: labels.clone(), rate: 1.0, units: "mm".into(), frames };
-    let mkdir = |p: &Path| std::fs::create_dir_all(p).map_err(|e| SynthError::Write { path: p.into(), why: e.to_string() });
+    let data = MarkerData {
+        labels: labels.clone(),
+        rate: 1.0,
+        units: "mm".into(),
+        frames,
+    };
+    let mkdir = |p: &Path| {
+        std::fs::create_dir_all(p).map_err(|e| SynthError::Write {
+            path: p.into(),
+            why: e.to_string(),
+        })
+    };
     mkdir(out)?;
     mkdir(&out.join("truth/clone/textures"))?;
     mkdir(&out.join("truth/textures"))?;
     write_c3d(&data, &out.join("markers.c3d"))?;
     write_trc(&data, &out.join("markers.trc"))?;
+    let clean = MarkerData {
+        labels: labels.clone(),
+        rate: 1.0,
+        units: "mm".into(),
+        frames: true_markers.clone(),
+    };
+    write_trc(&clean, &out.join("truth/markers.trc"))?;
     done += 1;
     progress(done, total, "markers written");
 
     // Appearance: textures of [u], [a], [i] as the articulation leaves them, and B.
-    let skin_look = Skin::new(&speaker.neutral.parts[si], &mask, &spec.appearance, spec.seed);
+    let skin_look = Skin::new(
+        &speaker.neutral.parts[si],
+        &mask,
+        &spec.appearance,
+        spec.seed,
+    );
     let zeros = vec![0.0; skin_base.len()];
     let neutral_tex = skin_look.texture(&zeros, &zeros);
     let vowel = |v: &str| -> (Params, image::RgbaImage) {
         let a_table = table_params(v, &table);
         let c = speaker.configure(&a_table);
-        (std::array::from_fn(|k| a_table[k] / sigma[k]), skin_look.texture(&c.compression, &c.stretch))
+        (
+            std::array::from_fn(|k| a_table[k] / sigma[k]),
+            skin_look.texture(&c.compression, &c.stretch),
+        )
     };
     let (au, tu) = vowel("u");
     let (aa, ta) = vowel("a");
     let (ai, ti) = vowel("i");
     let b = blend_matrix(&au, &aa, &ai);
-    let textures = CloneTextures { neutral: neutral_tex, u: tu, a: ta, i: ti };
+    let textures = CloneTextures {
+        neutral: neutral_tex,
+        u: tu,
+        a: ta,
+        i: ti,
+    };
     for (stem, img) in CloneTextures::NAMES.iter().zip(textures.all()) {
         save(img, &out.join(format!("truth/clone/textures/{stem}.png")))?;
     }
@@ -294,19 +402,27 @@ pub fn generate(
     // The true linear model as a clone (loadable by SpeakerClone::load and the renderer).
     let mut clone_mesh = speaker.neutral.clone();
     for (pi, part) in clone_mesh.parts.iter_mut().enumerate() {
-        let moves = models[pi].iter().any(|d| d.iter().any(|v| v.iter().any(|c| c.abs() > 1e-9)));
+        let moves = models[pi]
+            .iter()
+            .any(|d| d.iter().any(|v| v.iter().any(|c| c.abs() > 1e-9)));
         if pi == si || moves {
             part.targets = NAMES
                 .iter()
                 .zip(&models[pi])
-                .map(|(name, d)| MorphTarget { name: name.to_string(), deltas: d.iter().map(|v| v.map(|c| c as f32)).collect() })
+                .map(|(name, d)| MorphTarget {
+                    name: name.to_string(),
+                    deltas: d.iter().map(|v| v.map(|c| c as f32)).collect(),
+                })
                 .collect();
         }
     }
     let mut ranges = BTreeMap::new();
     for (k, name) in NAMES.iter().enumerate() {
         let lo = true_a.iter().map(|a| a[k]).fold(f64::INFINITY, f64::min);
-        let hi = true_a.iter().map(|a| a[k]).fold(f64::NEG_INFINITY, f64::max);
+        let hi = true_a
+            .iter()
+            .map(|a| a[k])
+            .fold(f64::NEG_INFINITY, f64::max);
         ranges.insert(name.to_string(), (lo, hi));
     }
     let mut targets = BTreeMap::new();
@@ -318,8 +434,15 @@ pub fn generate(
         }
     }
     for (ph, list) in by_phoneme {
-        let mean = std::array::from_fn(|k| list.iter().map(|a| a[k]).sum::<f64>() / list.len() as f64);
-        targets.insert(ph, PhonemeTarget { params: mean, derived: false });
+        let mean =
+            std::array::from_fn(|k| list.iter().map(|a| a[k]).sum::<f64>() / list.len() as f64);
+        targets.insert(
+            ph,
+            PhonemeTarget {
+                params: mean,
+                derived: false,
+            },
+        );
     }
     let file = SpeakerFile {
         name: spec.name.clone(),
@@ -329,11 +452,19 @@ pub fn generate(
         coarticulation: None,
         feature_points: generic.file.feature_points.clone(),
         fapu: Some(generic.file.fapu),
-        provenance: Provenance::HandRigged { recipe: format!("synthetic truth of {}", spec_path.display()) },
+        provenance: Provenance::HandRigged {
+            recipe: format!("synthetic truth of {}", spec_path.display()),
+        },
     };
     write_glb(&clone_mesh, &out.join("truth/clone/clone.glb"))?;
-    let pretty = ron::ser::PrettyConfig::new().depth_limit(2).struct_names(true);
-    let speaker_ron = ron::ser::to_string_pretty(&file, pretty.clone()).map_err(|e| SynthError::Write { path: out.join("truth/clone/speaker.ron"), why: e.to_string() })?;
+    let pretty = ron::ser::PrettyConfig::new()
+        .depth_limit(2)
+        .struct_names(true);
+    let speaker_ron =
+        ron::ser::to_string_pretty(&file, pretty.clone()).map_err(|e| SynthError::Write {
+            path: out.join("truth/clone/speaker.ron"),
+            why: e.to_string(),
+        })?;
     write(&out.join("truth/clone/speaker.ron"), speaker_ron)?;
 
     // The true meshes: the neutral with one morph target per configuration.
@@ -344,14 +475,24 @@ pub fn generate(
             .zip(&configs)
             .map(|(label, c)| MorphTarget {
                 name: label.clone(),
-                deltas: c.positions[pi].iter().zip(&part.positions).map(|(p, q)| [p[0] - q[0], p[1] - q[1], p[2] - q[2]]).collect(),
+                deltas: c.positions[pi]
+                    .iter()
+                    .zip(&part.positions)
+                    .map(|(p, q)| [p[0] - q[0], p[1] - q[1], p[2] - q[2]])
+                    .collect(),
             })
             .collect();
     }
     write_glb(&config_mesh, &out.join("truth/configurations.glb"))?;
     let mut csv = format!("frame,label,{}\n", NAMES.join(","));
     for t in &truth_configs {
-        let _ = writeln!(csv, "{},{},{}", t.frame, t.label, t.params.map(|v| format!("{v:.6}")).join(","));
+        let _ = writeln!(
+            csv,
+            "{},{},{}",
+            t.frame,
+            t.label,
+            t.params.map(|v| format!("{v:.6}")).join(",")
+        );
     }
     write(&out.join("truth/params.csv"), csv)?;
     let truth = TruthFile {
@@ -363,14 +504,27 @@ pub fn generate(
         head_motion: spec.head_motion.clone(),
         configurations: truth_configs.clone(),
     };
-    let truth_ron = ron::ser::to_string_pretty(&truth, pretty.depth_limit(2)).map_err(|e| SynthError::Write { path: out.join("truth/truth.ron"), why: e.to_string() })?;
+    let truth_ron = ron::ser::to_string_pretty(&truth, pretty.depth_limit(2)).map_err(|e| {
+        SynthError::Write {
+            path: out.join("truth/truth.ron"),
+            why: e.to_string(),
+        }
+    })?;
     write(&out.join("truth/truth.ron"), truth_ron)?;
     for (c, label) in corpus.iter().enumerate() {
-        let tex = blend(&textures.neutral, [&textures.u, &textures.a, &textures.i], &b, &true_a[c]);
+        let tex = blend(
+            &textures.neutral,
+            [&textures.u, &textures.a, &textures.i],
+            &b,
+            &true_a[c],
+        );
         let _ = label;
         save(&tex, &out.join(format!("truth/textures/{c:04}.png")))?;
     }
-    write(&out.join("truth/README.md"), readme(spec, &corpus, labels.len(), ve_markers, ve_skin, &sigma))?;
+    write(
+        &out.join("truth/README.md"),
+        readme(spec, &corpus, labels.len(), ve_markers, ve_skin, &sigma),
+    )?;
     done += 1;
     progress(done, total, "truth written");
 
@@ -379,14 +533,23 @@ pub fn generate(
     let mut photo_paths = vec![None; corpus.len()];
     if spec.appearance.photos {
         mkdir(&out.join("photos"))?;
-        let bounds = speaker.neutral.parts[si].bounds().unwrap_or(([-100.0; 3], [100.0; 3]));
+        let bounds = speaker.neutral.parts[si]
+            .bounds()
+            .unwrap_or(([-100.0; 3], [100.0; 3]));
         let (cam, calib) = front_camera(bounds, spec.appearance.photo_size);
-        let mut renderer = PhotoRenderer::new(&speaker.neutral, &file, &textures, cam, spec.appearance.photo_size)?;
+        let mut renderer = PhotoRenderer::new(
+            &speaker.neutral,
+            &file,
+            &textures,
+            cam,
+            spec.appearance.photo_size,
+        )?;
         for (c, label) in corpus.iter().enumerate() {
             let mut mesh = speaker.neutral.clone();
             for (part, pos) in mesh.parts.iter_mut().zip(&configs[c].positions) {
                 part.positions = pos.clone();
-                part.normals = crate::model::mesh::Part::compute_normals(&part.positions, &part.indices);
+                part.normals =
+                    crate::model::mesh::Part::compute_normals(&part.positions, &part.indices);
             }
             let w = crate::model::clone::texture_weights(&b, &true_a[c]);
             let img = renderer.photo(&mesh, &file, &textures, w);
@@ -408,18 +571,34 @@ pub fn generate(
         lips: layout.lips.iter().map(|m| m.label.clone()).collect(),
         beads: layout.beads.iter().map(|m| m.label.clone()).collect(),
         throat: layout.throat.clone(),
-        bite_plane: BitePlane { incisor: "UT1".into(), left_molar: "UT2".into(), right_molar: "UT3".into() },
+        bite_plane: BitePlane {
+            incisor: "UT1".into(),
+            left_molar: "UT2".into(),
+            right_molar: "UT3".into(),
+        },
         configurations: corpus
             .iter()
             .enumerate()
-            .map(|(c, label)| Configuration { frame: c, label: label.clone(), texture: photo_paths[c].clone() })
+            .map(|(c, label)| Configuration {
+                frame: c,
+                label: label.clone(),
+                texture: photo_paths[c].clone(),
+            })
             .collect(),
         feature_points: layout.feature_points.clone(),
         camera,
     };
     let session_path = out.join("session.ron");
-    session.validate(&session_path).map_err(|e| SynthError::Write { path: session_path.clone(), why: e.to_string() })?;
-    let text = session.to_ron().map_err(|e| SynthError::Write { path: session_path.clone(), why: e.to_string() })?;
+    session
+        .validate(&session_path)
+        .map_err(|e| SynthError::Write {
+            path: session_path.clone(),
+            why: e.to_string(),
+        })?;
+    let text = session.to_ron().map_err(|e| SynthError::Write {
+        path: session_path.clone(),
+        why: e.to_string(),
+    })?;
     write(&session_path, text)?;
     done += 1;
     progress(done, total, "session written");
@@ -432,7 +611,14 @@ pub fn generate(
     })
 }
 
-fn readme(spec: &SynthSpec, corpus: &[String], markers: usize, vm: f64, vs: f64, sigma: &Params) -> String {
+fn readme(
+    spec: &SynthSpec,
+    corpus: &[String],
+    markers: usize,
+    vm: f64,
+    vs: f64,
+    sigma: &Params,
+) -> String {
     format!(
         "# Ground truth of the synthetic session `{name}`\n\n\
 Written by `talkinghead synth` from its spec (seed {seed}); nothing here is needed to fit the\n\
@@ -445,6 +631,8 @@ files in metres as usual. No head motion and no marker noise anywhere in this fo
 - `clone/` — the true six-parameter linear model as a speaker clone (`clone.glb` with the six\n\
   targets `P = M + A·a` on the skin, lower teeth and tongue; `textures/`; `speaker.ron` with the\n\
   blend matrix B and per-phoneme targets): `talkinghead frame --speaker truth/clone` renders it.\n\
+- `markers.trc` — the true marker positions (same labels and frames as the session's markers,\n\
+  without head motion or noise).\n\
 - `params.csv` — `frame,label,jaw_open,…,larynx`: the true parameters of each configuration, in\n\
   DESIGN.md's units (one σ over this corpus; neutral 0). One unit is, in the phonetic table's\n\
   units: {sigma:?}.\n\

@@ -64,7 +64,16 @@ fn at_vertex(part: &Part, v: u32) -> Option<([u32; 3], [f64; 3])> {
     part.indices
         .chunks_exact(3)
         .find(|t| t.contains(&v))
-        .map(|t| ([v, if t[0] == v { t[1] } else { t[0] }, if t[2] == v { t[1] } else { t[2] }], [1.0, 0.0, 0.0]))
+        .map(|t| {
+            (
+                [
+                    v,
+                    if t[0] == v { t[1] } else { t[0] },
+                    if t[2] == v { t[1] } else { t[2] },
+                ],
+                [1.0, 0.0, 0.0],
+            )
+        })
 }
 
 fn dist2(a: [f32; 3], b: [f32; 3]) -> f32 {
@@ -73,10 +82,20 @@ fn dist2(a: [f32; 3], b: [f32; 3]) -> f32 {
 
 /// Farthest-point sampling: `count` more points among `candidates` (positions), away from the
 /// `seeds` already placed. Returns candidate indices.
-fn farthest(candidates: &[[f32; 3]], seeds: &[[f32; 3]], count: usize, rng: &mut Rng) -> Vec<usize> {
+fn farthest(
+    candidates: &[[f32; 3]],
+    seeds: &[[f32; 3]],
+    count: usize,
+    rng: &mut Rng,
+) -> Vec<usize> {
     let mut d: Vec<f32> = candidates
         .iter()
-        .map(|c| seeds.iter().map(|s| dist2(*c, *s)).fold(f32::INFINITY, f32::min))
+        .map(|c| {
+            seeds
+                .iter()
+                .map(|s| dist2(*c, *s))
+                .fold(f32::INFINITY, f32::min)
+        })
         .collect();
     let mut out = Vec::new();
     for i in 0..count.min(candidates.len()) {
@@ -119,10 +138,20 @@ fn jittered(rng: &mut Rng) -> [f64; 3] {
 
 /// Places the markers on the generic head (the same surface points on every speaker).
 /// `lip_mask(uv)` says whether a skin texture coordinate is on the lips.
-pub fn place(generic: &GenericHead, counts: &MarkerCounts, seed: u64, lip_mask: &dyn Fn([f32; 2]) -> bool) -> Layout {
+pub fn place(
+    generic: &GenericHead,
+    counts: &MarkerCounts,
+    seed: u64,
+    lip_mask: &dyn Fn([f32; 2]) -> bool,
+) -> Layout {
     let mut rng = Rng::new(seed ^ 0x3A7E);
     let parts = &generic.mesh.parts;
-    let idx = |name: &str| parts.iter().position(|p| p.name == name).expect("the generic head has every part");
+    let idx = |name: &str| {
+        parts
+            .iter()
+            .position(|p| p.name == name)
+            .expect("the generic head has every part")
+    };
     let (si, ui, li) = (idx("skin"), idx("upper_teeth"), idx("lower_teeth"));
     let skin = &parts[si];
     let fdp = &generic.file.feature_points;
@@ -132,18 +161,35 @@ pub fn place(generic: &GenericHead, counts: &MarkerCounts, seed: u64, lip_mask: 
     let mut lip_vertices: Vec<u32> = Vec::new();
     for (name, &v) in fdp.iter().filter(|(k, _)| k.starts_with("8.")) {
         lip_vertices.push(v);
-        layout.feature_points.push((name.clone(), format!("LP{:02}", lip_vertices.len())));
+        layout
+            .feature_points
+            .push((name.clone(), format!("LP{:02}", lip_vertices.len())));
     }
     let lip_candidates: Vec<u32> = (0..skin.vertex_count() as u32)
         .filter(|&v| lip_mask(skin.uvs[v as usize]) && skin.positions[v as usize][2] > -30.0)
         .collect();
-    let cand_pos: Vec<[f32; 3]> = lip_candidates.iter().map(|&v| skin.positions[v as usize]).collect();
-    let seeds: Vec<[f32; 3]> = lip_vertices.iter().map(|&v| skin.positions[v as usize]).collect();
+    let cand_pos: Vec<[f32; 3]> = lip_candidates
+        .iter()
+        .map(|&v| skin.positions[v as usize])
+        .collect();
+    let seeds: Vec<[f32; 3]> = lip_vertices
+        .iter()
+        .map(|&v| skin.positions[v as usize])
+        .collect();
     let more = counts.lips.saturating_sub(lip_vertices.len());
-    lip_vertices.extend(farthest(&cand_pos, &seeds, more, &mut rng).into_iter().map(|i| lip_candidates[i]));
+    lip_vertices.extend(
+        farthest(&cand_pos, &seeds, more, &mut rng)
+            .into_iter()
+            .map(|i| lip_candidates[i]),
+    );
     for (i, &v) in lip_vertices.iter().enumerate() {
         if let Some((corners, weights)) = at_vertex(skin, v) {
-            layout.lips.push(Marker { label: format!("LP{:02}", i + 1), part: si, corners, weights });
+            layout.lips.push(Marker {
+                label: format!("LP{:02}", i + 1),
+                part: si,
+                corners,
+                weights,
+            });
         }
     }
 
@@ -157,13 +203,25 @@ pub fn place(generic: &GenericHead, counts: &MarkerCounts, seed: u64, lip_mask: 
         if in_face(p) && beads.len() < counts.beads {
             if let Some((c, w)) = at_vertex(skin, v) {
                 beads.push((c, w, p));
-                layout.feature_points.push((name.clone(), format!("B{:03}", beads.len())));
+                layout
+                    .feature_points
+                    .push((name.clone(), format!("B{:03}", beads.len())));
             }
         }
     }
-    let on_lips = |c: [f32; 3]| lip_vertices.iter().any(|&v| dist2(skin.positions[v as usize], c) < 9.0);
-    let (tris, cents) = triangles(skin, |c| (in_face(c) && (c[1] >= chin_y - 12.0 || throat_zone(c))) && !on_lips(c));
-    let seeds: Vec<[f32; 3]> = beads.iter().map(|b| b.2).chain(seeds_of(&layout.lips, skin)).collect();
+    let on_lips = |c: [f32; 3]| {
+        lip_vertices
+            .iter()
+            .any(|&v| dist2(skin.positions[v as usize], c) < 9.0)
+    };
+    let (tris, cents) = triangles(skin, |c| {
+        (in_face(c) && (c[1] >= chin_y - 12.0 || throat_zone(c))) && !on_lips(c)
+    });
+    let seeds: Vec<[f32; 3]> = beads
+        .iter()
+        .map(|b| b.2)
+        .chain(seeds_of(&layout.lips, skin))
+        .collect();
     let more = counts.beads.saturating_sub(beads.len());
     for i in farthest(&cents, &seeds, more, &mut rng) {
         beads.push((tris[i], jittered(&mut rng), cents[i]));
@@ -173,28 +231,51 @@ pub fn place(generic: &GenericHead, counts: &MarkerCounts, seed: u64, lip_mask: 
         if throat_zone(p) {
             layout.throat.push(label.clone());
         }
-        layout.beads.push(Marker { label, part: si, corners, weights });
+        layout.beads.push(Marker {
+            label,
+            part: si,
+            corners,
+            weights,
+        });
     }
 
     // Lower teeth: the front of the crowns.
     let lower = &parts[li];
     let (tris, cents) = triangles(lower, |c| c[2] > -22.0);
-    for (i, t) in farthest(&cents, &[], counts.lower_teeth, &mut rng).into_iter().enumerate() {
+    for (i, t) in farthest(&cents, &[], counts.lower_teeth, &mut rng)
+        .into_iter()
+        .enumerate()
+    {
         let w = jittered(&mut rng);
-        layout.teeth.push(Marker { label: format!("LT{:02}", i + 1), part: li, corners: tris[t], weights: w });
+        layout.teeth.push(Marker {
+            label: format!("LT{:02}", i + 1),
+            part: li,
+            corners: tris[t],
+            weights: w,
+        });
     }
 
     // Skull: forehead, temples and a head band (above the brows, where no gesture reaches),
     // then the three upper-teeth markers of the bite plane.
     let (tris, cents) = triangles(skin, |c| c[1] > 85.0 && c[2] > -150.0);
-    for (i, t) in farthest(&cents, &[], counts.skull, &mut rng).into_iter().enumerate() {
+    for (i, t) in farthest(&cents, &[], counts.skull, &mut rng)
+        .into_iter()
+        .enumerate()
+    {
         let w = jittered(&mut rng);
-        layout.skull.push(Marker { label: format!("SK{:02}", i + 1), part: si, corners: tris[t], weights: w });
+        layout.skull.push(Marker {
+            label: format!("SK{:02}", i + 1),
+            part: si,
+            corners: tris[t],
+            weights: w,
+        });
     }
     let upper = &parts[ui];
     let pick = |score: &dyn Fn([f32; 3]) -> f32| {
         (0..upper.vertex_count() as u32)
-            .max_by(|&a, &b| score(upper.positions[a as usize]).total_cmp(&score(upper.positions[b as usize])))
+            .max_by(|&a, &b| {
+                score(upper.positions[a as usize]).total_cmp(&score(upper.positions[b as usize]))
+            })
             .unwrap_or(0)
     };
     let incisor = pick(&|p| -dist2(p, [0.0, 0.0, 0.0]));
@@ -202,12 +283,19 @@ pub fn place(generic: &GenericHead, counts: &MarkerCounts, seed: u64, lip_mask: 
     let right = pick(&|p| -p[2] - 0.5 * p[0] - 2.0 * p[1].abs());
     for (label, v) in [("UT1", incisor), ("UT2", left), ("UT3", right)] {
         if let Some((corners, weights)) = at_vertex(upper, v) {
-            layout.skull.push(Marker { label: label.into(), part: ui, corners, weights });
+            layout.skull.push(Marker {
+                label: label.into(),
+                part: ui,
+                corners,
+                weights,
+            });
         }
     }
     layout
 }
 
 fn seeds_of<'a>(markers: &'a [Marker], skin: &'a Part) -> impl Iterator<Item = [f32; 3]> + 'a {
-    markers.iter().map(move |m| skin.positions[m.corners[0] as usize])
+    markers
+        .iter()
+        .map(move |m| skin.positions[m.corners[0] as usize])
 }

@@ -3,6 +3,9 @@
 //! the clone builder reads (session.ron, C3D/TRC markers, photos) and `truth/`, what it is
 //! measured against.
 
+// Small fixed-size vector algebra reads best with explicit indices.
+#![allow(clippy::needless_range_loop)]
+
 pub mod appearance;
 pub mod generate;
 pub mod markers;

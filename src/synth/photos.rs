@@ -21,7 +21,11 @@ pub fn front_camera(bounds: ([f32; 3], [f32; 3]), size: (u32, u32)) -> (Camera, 
     let view = glam::camera::rh::view::look_at_mat4(cam.eye(), cam.target, Vec3::Y);
     // The renderer looks down −z with y up; a pinhole camera frame has y down and z forward.
     let flip = glam::Mat4::from_diagonal(glam::Vec4::new(1.0, -1.0, -1.0, 1.0));
-    let pose = (flip * view).transpose().to_cols_array().map(|v| v as f64).to_vec();
+    let pose = (flip * view)
+        .transpose()
+        .to_cols_array()
+        .map(|v| v as f64)
+        .to_vec();
     let fy = (size.1 as f64 / 2.0) / (cam.fov_y as f64 / 2.0).tan();
     let calib = CameraCalibration {
         intrinsics: vec![fy, fy, size.0 as f64 / 2.0, size.1 as f64 / 2.0],
@@ -52,13 +56,25 @@ impl PhotoRenderer {
             textures: textures.clone(),
         };
         let ctx = GpuContext::new_headless()?;
-        let mut frame = FrameRenderer::with_context(ctx, &clone, View::Front, size, srgb_to_linear([40, 40, 48]))?;
+        let mut frame = FrameRenderer::with_context(
+            ctx,
+            &clone,
+            View::Front,
+            size,
+            srgb_to_linear([40, 40, 48]),
+        )?;
         frame.camera = camera;
         Ok(PhotoRenderer { frame })
     }
 
     /// The photo of `mesh` with texture weights `w` for the [u], [a], [i] textures.
-    pub fn photo(&mut self, mesh: &MeshSet, file: &SpeakerFile, textures: &CloneTextures, w: [f64; 3]) -> RgbaImage {
+    pub fn photo(
+        &mut self,
+        mesh: &MeshSet,
+        file: &SpeakerFile,
+        textures: &CloneTextures,
+        w: [f64; 3],
+    ) -> RgbaImage {
         let clone = SpeakerClone {
             dir: Path::new(".").to_path_buf(),
             file: file.clone(),

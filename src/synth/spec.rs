@@ -161,7 +161,9 @@ impl Default for Appearance {
 /// The 10 French oral vowels of the corpus.
 pub const VOWELS: [&str; 10] = ["i", "e", "E", "a", "O", "o", "u", "y", "2", "9"];
 /// The 13 consonants, each held in [a], [i] and [u].
-pub const CONSONANTS: [&str; 13] = ["p", "t", "k", "f", "s", "S", "l", "R", "m", "n", "v", "z", "Z"];
+pub const CONSONANTS: [&str; 13] = [
+    "p", "t", "k", "f", "s", "S", "l", "R", "m", "n", "v", "z", "Z",
+];
 
 /// The 50 configurations of the Grenoble corpora: neutral, vowels, consonants × [a i u].
 pub fn default_corpus() -> Vec<String> {
@@ -241,25 +243,40 @@ impl SynthSpec {
                 return Err(bad("anatomy", format!("names `{t}`, which is not an anatomy target of assets/generic/anatomy.glb (e.g. `chin/chin-width-incr`)")));
             }
             if !(0.0..=1.0).contains(&w) {
-                return Err(bad("anatomy", format!("gives `{t}` the weight {w}; anatomy weights lie in 0..=1")));
+                return Err(bad(
+                    "anatomy",
+                    format!("gives `{t}` the weight {w}; anatomy weights lie in 0..=1"),
+                ));
             }
         }
         for (p, units) in &self.gestures {
             if !NAMES.contains(&p.as_str()) {
-                return Err(bad("gestures", format!("names `{p}`, which is not a parameter ({})", NAMES.join(", "))));
+                return Err(bad(
+                    "gestures",
+                    format!(
+                        "names `{p}`, which is not a parameter ({})",
+                        NAMES.join(", ")
+                    ),
+                ));
             }
             for (u, &w) in units {
                 if !face_units.contains(u) {
                     return Err(bad("gestures", format!("recruits `{u}` for {p}, which is not a Face Unit of head.glb (e.g. `jawOpen`)")));
                 }
                 if !(-2.0..=2.0).contains(&w) {
-                    return Err(bad("gestures", format!("gives `{u}` the weight {w} for {p}; weights lie in -2..=2")));
+                    return Err(bad(
+                        "gestures",
+                        format!("gives `{u}` the weight {w} for {p}; weights lie in -2..=2"),
+                    ));
                 }
             }
         }
         let corpus = self.corpus();
         if !corpus.iter().any(|c| c == "neutral") {
-            return Err(bad("corpus", "has no `neutral` configuration (it is required)".into()));
+            return Err(bad(
+                "corpus",
+                "has no `neutral` configuration (it is required)".into(),
+            ));
         }
         let mut seen = std::collections::BTreeSet::new();
         for label in &corpus {
@@ -271,17 +288,26 @@ impl SynthSpec {
             }
             let parts: Vec<&str> = label.split('_').collect();
             if parts.len() > 2 {
-                return Err(bad("corpus", format!("has `{label}`; a label is a phoneme or consonant_vowel")));
+                return Err(bad(
+                    "corpus",
+                    format!("has `{label}`; a label is a phoneme or consonant_vowel"),
+                ));
             }
             for p in &parts {
                 if inventory::info(p).is_none() || !table_phonemes.iter().any(|t| t == p) {
-                    return Err(bad("corpus", format!("has `{label}`: `{p}` is not a known SAMPA phoneme")));
+                    return Err(bad(
+                        "corpus",
+                        format!("has `{label}`: `{p}` is not a known SAMPA phoneme"),
+                    ));
                 }
             }
         }
         let m = &self.markers;
         if m.beads < 20 || m.lips < 8 || m.lower_teeth < 3 || m.skull < 3 {
-            return Err(bad("markers", "needs at least 20 beads, 8 lip points, 3 lower-teeth and 3 skull markers".into()));
+            return Err(bad(
+                "markers",
+                "needs at least 20 beads, 8 lip points, 3 lower-teeth and 3 skull markers".into(),
+            ));
         }
         for (field, v) in [
             ("noise_mm", self.noise_mm),
@@ -294,12 +320,21 @@ impl SynthSpec {
             }
         }
         let b = &self.bumps;
-        if b.amplitude_mm.0 > b.amplitude_mm.1 || b.radius_mm.0 > b.radius_mm.1 || b.radius_mm.0 <= 0.0 {
-            return Err(bad("bumps", "needs ranges (low, high) with low ≤ high and radii > 0".into()));
+        if b.amplitude_mm.0 > b.amplitude_mm.1
+            || b.radius_mm.0 > b.radius_mm.1
+            || b.radius_mm.0 <= 0.0
+        {
+            return Err(bad(
+                "bumps",
+                "needs ranges (low, high) with low ≤ high and radii > 0".into(),
+            ));
         }
         let a = &self.appearance;
         if a.texture_size < 8 || a.photo_size.0 < 8 || a.photo_size.1 < 8 {
-            return Err(bad("appearance", "needs textures and photos of at least 8 pixels a side".into()));
+            return Err(bad(
+                "appearance",
+                "needs textures and photos of at least 8 pixels a side".into(),
+            ));
         }
         Ok(())
     }

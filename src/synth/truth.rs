@@ -6,7 +6,7 @@
 
 use crate::model::generic::GenericHead;
 use crate::model::mesh::{MeshSet, Part};
-use crate::params::{Param, Params, N_PARAMS, NAMES};
+use crate::params::{Param, Params, NAMES, N_PARAMS};
 
 use super::rng::Rng;
 use super::spec::SynthSpec;
@@ -149,7 +149,11 @@ impl TrueSpeaker {
             }
         }
         // Individual bumps on the face and neck skin, along the normal.
-        let skin_i = neutral.parts.iter().position(|p| p.name == "skin").expect("validated");
+        let skin_i = neutral
+            .parts
+            .iter()
+            .position(|p| p.name == "skin")
+            .expect("validated");
         {
             let skin = &mut neutral.parts[skin_i];
             let normals = Part::compute_normals(&skin.positions, &skin.indices);
@@ -230,7 +234,11 @@ impl TrueSpeaker {
     }
 
     pub fn skin_index(&self) -> usize {
-        self.neutral.parts.iter().position(|p| p.name == "skin").expect("validated")
+        self.neutral
+            .parts
+            .iter()
+            .position(|p| p.name == "skin")
+            .expect("validated")
     }
 
     /// The linear model's jaw displacement of `p` per +1 of parameter `k` (the rigid motion's
@@ -238,7 +246,11 @@ impl TrueSpeaker {
     pub fn jaw_delta(&self, k: usize, p: [f32; 3]) -> [f64; 3] {
         let j = self.jaw[k];
         let (y, z) = (p[1] as f64 - self.pivot[1], p[2] as f64 - self.pivot[2]);
-        [j.shift[0], j.shift[1] - j.angle * z, j.shift[2] + j.angle * y]
+        [
+            j.shift[0],
+            j.shift[1] - j.angle * z,
+            j.shift[2] + j.angle * y,
+        ]
     }
 
     /// The true mesh for parameters `a` in the phonetic table's units.
@@ -264,12 +276,24 @@ impl TrueSpeaker {
                 compression = area
                     .iter()
                     .zip(&self.neutral_area)
-                    .map(|(a, n)| if *n > 0.0 { (1.0 - a / n).max(0.0) } else { 0.0 })
+                    .map(|(a, n)| {
+                        if *n > 0.0 {
+                            (1.0 - a / n).max(0.0)
+                        } else {
+                            0.0
+                        }
+                    })
                     .collect();
                 stretch = area
                     .iter()
                     .zip(&self.neutral_area)
-                    .map(|(a, n)| if *n > 0.0 { (a / n - 1.0).max(0.0) } else { 0.0 })
+                    .map(|(a, n)| {
+                        if *n > 0.0 {
+                            (a / n - 1.0).max(0.0)
+                        } else {
+                            0.0
+                        }
+                    })
                     .collect();
                 for ((p, n), c) in pos.iter_mut().zip(&self.neutral_normals).zip(&compression) {
                     let k = self.compression_mm * c;
@@ -316,7 +340,12 @@ impl TrueSpeaker {
             self.skin_model.clone()
         } else if JAW_PARTS.contains(&part.name.as_str()) {
             (0..N_PARAMS)
-                .map(|k| part.positions.iter().map(|&p| self.jaw_delta(k, p)).collect())
+                .map(|k| {
+                    part.positions
+                        .iter()
+                        .map(|&p| self.jaw_delta(k, p))
+                        .collect()
+                })
                 .collect()
         } else {
             vec![vec![[0.0; 3]; part.vertex_count()]; N_PARAMS]
