@@ -358,6 +358,13 @@ pub fn generate(
     mkdir(&out.join("truth/textures"))?;
     write_c3d(&data, &out.join("markers.c3d"))?;
     write_trc(&data, &out.join("markers.trc"))?;
+    let clean = MarkerData {
+        labels: labels.clone(),
+        rate: 1.0,
+        units: "mm".into(),
+        frames: true_markers.clone(),
+    };
+    write_trc(&clean, &out.join("truth/markers.trc"))?;
     done += 1;
     progress(done, total, "markers written");
 
@@ -624,6 +631,8 @@ files in metres as usual. No head motion and no marker noise anywhere in this fo
 - `clone/` — the true six-parameter linear model as a speaker clone (`clone.glb` with the six\n\
   targets `P = M + A·a` on the skin, lower teeth and tongue; `textures/`; `speaker.ron` with the\n\
   blend matrix B and per-phoneme targets): `talkinghead frame --speaker truth/clone` renders it.\n\
+- `markers.trc` — the true marker positions (same labels and frames as the session's markers,\n\
+  without head motion or noise).\n\
 - `params.csv` — `frame,label,jaw_open,…,larynx`: the true parameters of each configuration, in\n\
   DESIGN.md's units (one σ over this corpus; neutral 0). One unit is, in the phonetic table's\n\
   units: {sigma:?}.\n\
