@@ -82,6 +82,41 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    // The real renderer on the default speaker (lavapipe here), rendered and encoded.
+    let clone = talkinghead::model::resolve_speaker(None)
+        .ok()
+        .and_then(|d| talkinghead::model::clone::SpeakerClone::load(&d).ok());
+    if let Some(clone) = clone {
+        for (w, h) in [(640u32, 480u32), (1280, 720)] {
+            let Ok(mut src) = talkinghead::experiment::backend::GpuSource::new(
+                clone.clone(),
+                talkinghead::render::View::Front,
+                (w, h),
+                talkinghead::experiment::stimuli::DEFAULT_BACKGROUND,
+            ) else {
+                eprintln!("no GPU adapter: skipping render+encode");
+                break;
+            };
+            let out = Output::Mp4(dir.join(format!("real-{w}x{h}.mp4")));
+            g.bench_function(format!("render+encode {w}x{h}"), |b| {
+                b.iter(|| {
+                    render_stimulus(
+                        &mut src,
+                        &Second,
+                        None,
+                        Fps::new(FRAMES as u32),
+                        &Conditions {
+                            modality: talkinghead::experiment::stimuli::Modality::VideoOnly,
+                            ..Conditions::default()
+                        },
+                        &out,
+                        &mut |_| {},
+                    )
+                    .unwrap()
+                })
+            });
+        }
+    }
     g.finish();
     let _ = std::fs::remove_dir_all(&dir);
 }

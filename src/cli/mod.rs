@@ -7,7 +7,7 @@ pub mod inspect;
 pub mod play;
 pub mod playback;
 pub mod render;
+pub mod rig;
 #[cfg(feature = "espeak")]
 pub mod say;
 pub mod trajectory;
-pub mod rig;
