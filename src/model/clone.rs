@@ -58,13 +58,8 @@ pub enum CloneError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{path}, line {line}, column {col}: {message}")]
-    Ron {
-        path: PathBuf,
-        line: usize,
-        col: usize,
-        message: String,
-    },
+    #[error(transparent)]
+    Ron(#[from] crate::model::ron_error::RonError),
     #[error(transparent)]
     Glb(#[from] GlbError),
     #[error(
@@ -246,12 +241,7 @@ pub fn read_speaker_file(path: &Path) -> Result<SpeakerFile, CloneError> {
         path: path.to_path_buf(),
         source,
     })?;
-    ron::from_str(&text).map_err(|e: ron::error::SpannedError| CloneError::Ron {
-        path: path.to_path_buf(),
-        line: e.span.start.line,
-        col: e.span.start.col,
-        message: e.code.to_string(),
-    })
+    Ok(crate::model::ron_error::from_ron_str(path, &text)?)
 }
 
 fn not_finite(path: &Path, what: String) -> CloneError {

@@ -7,6 +7,7 @@ pub mod makehuman;
 pub mod mesh;
 pub mod raster;
 pub mod rig;
+pub mod ron_error;
 pub mod speaker;
 pub mod test_clone;
 

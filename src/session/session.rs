@@ -104,13 +104,8 @@ pub enum SessionError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{path}, line {line}, column {col}: {message}")]
-    Ron {
-        path: PathBuf,
-        line: usize,
-        col: usize,
-        message: String,
-    },
+    #[error(transparent)]
+    Ron(#[from] crate::model::ron_error::RonError),
     #[error("{path}: `{field}` {what}")]
     Invalid {
         path: PathBuf,
@@ -142,12 +137,7 @@ impl Session {
             path: path.to_path_buf(),
             source,
         })?;
-        let session: Session = ron::from_str(&text).map_err(|e| SessionError::Ron {
-            path: path.to_path_buf(),
-            line: e.span.start.line,
-            col: e.span.start.col,
-            message: e.code.to_string(),
-        })?;
+        let session: Session = crate::model::ron_error::from_ron_str(path, &text)?;
         session.validate(path)?;
         Ok(session)
     }

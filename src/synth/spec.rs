@@ -185,13 +185,8 @@ pub enum SpecError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{path}, line {line}, column {col}: {message}")]
-    Ron {
-        path: PathBuf,
-        line: usize,
-        col: usize,
-        message: String,
-    },
+    #[error(transparent)]
+    Ron(#[from] crate::model::ron_error::RonError),
     #[error("{path}: `{field}` {what}")]
     Invalid {
         path: PathBuf,
@@ -211,12 +206,7 @@ impl SynthSpec {
     }
 
     pub fn parse(text: &str, path: &Path) -> Result<SynthSpec, SpecError> {
-        ron::from_str(text).map_err(|e| SpecError::Ron {
-            path: path.to_path_buf(),
-            line: e.span.start.line,
-            col: e.span.start.col,
-            message: e.code.to_string(),
-        })
+        Ok(crate::model::ron_error::from_ron_str(path, text)?)
     }
 
     /// The corpus labels.
