@@ -36,8 +36,8 @@ fn stderr(o: &Output) -> String {
 
 /// The script's trajectory on the default speaker, sampled at `fps`.
 fn trajectory(fps: f64) -> Vec<Params> {
-    let file = read_speaker_file(&default_speaker_dir().join("speaker.ron")).unwrap();
-    let src = phonetics::open(&script(), &LoadOptions::default(), Some(&file), false).unwrap();
+    let speaker = phonetics::SpeakerModel::load(&default_speaker_dir()).unwrap();
+    let src = phonetics::open(&script(), &LoadOptions::default(), Some(&speaker), false).unwrap();
     src.params.sample(fps).into_iter().map(|(_, a)| a).collect()
 }
 

@@ -266,3 +266,64 @@ fn bad_specs_are_clear_errors() {
         assert_eq!(err.trim().lines().count(), 1, "{name}: one line: {err}");
     }
 }
+
+/// The true configurations do what their labels say, on every stock speaker: the neutral rests
+/// with the lips lightly closed, bilabials close in contact, labiodentals put the lower lip on
+/// the upper incisors, open vowels open as people do, nothing of the teeth shows through a lip.
+#[test]
+fn true_configurations_make_their_contacts() {
+    use talkinghead::model::generic::GenericHead;
+    use talkinghead::synth::generate::{articulate, is_labiodental};
+    use talkinghead::synth::truth::TrueSpeaker;
+    let generic_dir = repo().join("assets/generic");
+    let generic = GenericHead::load(&generic_dir).unwrap();
+    let anatomy = read_glb(&generic_dir.join("anatomy.glb")).unwrap();
+    let table = talkinghead::phonetics::default_table();
+    let mut failures = Vec::new();
+    for stock in ["f1.ron", "f2.ron", "m1.ron", "m2.ron"] {
+        let spec = small(stock, None, false);
+        let speaker = TrueSpeaker::build(&spec, &generic, &anatomy);
+        let idx = |n: &str| speaker.neutral.parts.iter().position(|p| p.name == n);
+        for label in [
+            "neutral", "p_a", "m_i", "b_u", "f_a", "v_i", "a", "u", "o", "y",
+        ] {
+            let a = match label.split_once('_') {
+                Some((c, v)) => {
+                    let (c, v) = (table[c].params, table[v].params);
+                    std::array::from_fn(|k| v[k] + 0.8 * (c[k] - v[k]))
+                }
+                None if label == "neutral" => [0.0; 6],
+                None => table[label].params,
+            };
+            let a = articulate(&speaker, &spec.nonlinear, label, a);
+            let c = speaker.configure_as(&a, is_labiodental(label));
+            let m = speaker.measure(&c);
+            let skin = &c.positions[idx("skin").unwrap()];
+            let mut teeth = c.positions[idx("upper_teeth").unwrap()].clone();
+            teeth.extend(&c.positions[idx("lower_teeth").unwrap()]);
+            let hits = speaker.lips.rig.intrusions(skin, &teeth);
+            let out = hits.len();
+            if let Some(&i) = hits.first() {
+                println!("  first tooth point out: {:?}", teeth[i]);
+            }
+            println!(
+                "{stock} {label}: inner gap {:.2}, pair min {:.2}, lip-incisor {:.2}, teeth out {out}",
+                m.inner_gap, m.min_pair_gap, m.lip_to_incisor
+            );
+            let bad = match label {
+                "neutral" => m.inner_gap.abs() > 0.3,
+                "p_a" | "m_i" | "b_u" => m.inner_gap.abs() > 0.3,
+                "f_a" | "v_i" => m.lip_to_incisor > 1.0,
+                "a" => m.inner_gap < 12.0,
+                _ => false,
+            };
+            if bad || m.min_pair_gap < -0.3 || out > 0 {
+                failures.push(format!(
+                    "{stock} {label}: inner gap {:.2}, pair min {:.2}, lip-incisor {:.2}, {out} teeth vertices out",
+                    m.inner_gap, m.min_pair_gap, m.lip_to_incisor
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

@@ -112,8 +112,8 @@ fn sampled(
     lenient: bool,
     fps: f64,
 ) -> Result<Vec<(f64, talkinghead::Params)>> {
-    let file = clone::read_speaker_file(&dir.join("speaker.ron"))?;
-    let source = phonetics::open(script, &LoadOptions::default(), Some(&file), lenient)
+    let speaker = phonetics::SpeakerModel::load(dir)?;
+    let source = phonetics::open(script, &LoadOptions::default(), Some(&speaker), lenient)
         .with_context(|| format!("cannot read {}", script.display()))?;
     for w in &source.warnings {
         eprintln!("warning: {}: {w}", script.display());

@@ -5,13 +5,15 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use talkinghead::model::{resolve_speaker, SpeakerClone};
 use talkinghead::params::{parse_assignments, NEUTRAL};
+use talkinghead::phonetics::articulation::realise;
+use talkinghead::phonetics::SpeakerModel;
 use talkinghead::render::offscreen::srgb_to_linear;
 use talkinghead::render::{FrameRenderer, View};
 
 /// Render one frame of a speaker clone to a PNG file.
 ///
 /// The face is set by --params (parameters not named stay at 0, the neutral face) or by
-/// --phoneme (the target speaker.ron gives that phoneme).
+/// --phoneme (the phoneme as the speaker says it alone: its target, coarticulation and contacts).
 ///
 /// Example: talkinghead frame --params jaw_open=1.5,lip_protrusion=-0.5 --view three-quarter -o open.png
 #[derive(clap::Args)]
@@ -22,7 +24,7 @@ pub struct Args {
     /// Parameter values, e.g. jaw_open=1,lip_protrusion=-0.5 (1 = one standard deviation).
     #[arg(long, conflicts_with = "phoneme")]
     pub params: Option<String>,
-    /// A phoneme (SAMPA) whose target in speaker.ron sets the parameters, e.g. a, i, u, p.
+    /// A phoneme (SAMPA) said alone sets the parameters (lips closed for p b m), e.g. a, i, u, p.
     #[arg(long)]
     pub phoneme: Option<String>,
     /// Camera: front, profile (from the speaker's left) or three-quarter.
@@ -75,17 +77,17 @@ pub fn run(args: Args) -> Result<()> {
     let clone = SpeakerClone::load(&dir)?;
     let params = match (&args.params, &args.phoneme) {
         (Some(text), _) => parse_assignments(text).context("in --params")?,
-        (None, Some(ph)) => match clone.file.targets.get(ph) {
-            Some(t) => t.params,
-            None => {
-                let known: Vec<&str> = clone.file.targets.keys().map(String::as_str).collect();
+        (None, Some(ph)) => {
+            let speaker = SpeakerModel::of_clone(&clone.file, &clone.mesh)?;
+            if !speaker.table.map.contains_key(ph.as_str()) {
                 bail!(
                     "{} has no target for the phoneme `{ph}` (it has: {})",
                     dir.join("speaker.ron").display(),
-                    known.join(" ")
+                    speaker.table.known()
                 );
             }
-        },
+            realise(&speaker, ph)?
+        }
         (None, None) => NEUTRAL,
     };
     if args.check_range {

@@ -6,6 +6,7 @@ use anyhow::Result;
 use talkinghead::model::speaker::Provenance;
 use talkinghead::model::{read_glb, MeshSet, SpeakerClone};
 use talkinghead::params::NAMES;
+use talkinghead::phonetics::SpeakerModel;
 
 /// Print what a mesh (.glb) or a speaker clone directory holds.
 ///
@@ -13,21 +14,88 @@ use talkinghead::params::NAMES;
 /// directory (clone.glb + textures/ + speaker.ron), after checking it: name, provenance,
 /// parameter ranges, phoneme targets, texture sizes, feature points, then its mesh.
 ///
-/// Example: talkinghead inspect assets/speakers/default
+/// With --articulation, for a clone: every phoneme said alone, at its centre, measured on the
+/// speaker's own mesh in mm (inner-lip gap, smallest gap across the mouth, mouth width,
+/// protrusion, lower lip to the upper incisors, jaw opening), saying which targets the session
+/// measured and which were derived; and a contact sheet of its visemes (front and profile).
+///
+/// Examples:
+///   talkinghead inspect assets/speakers/default
+///   talkinghead inspect default --articulation --sheet default-visemes.png
 #[derive(clap::Args)]
 pub struct Args {
-    /// A .glb file or a speaker clone directory.
+    /// A .glb file, a speaker clone directory or a bundled speaker's name.
     pub file: PathBuf,
+    /// Measure every phoneme as the speaker articulates it (a clone only).
+    #[arg(long)]
+    pub articulation: bool,
+    /// With --articulation: where to write the contact sheet of the visemes (PNG).
+    #[arg(long, default_value = "visemes.png", requires = "articulation")]
+    pub sheet: PathBuf,
 }
 
+/// The visemes a contact sheet shows: rest, then bilabial, labiodental, open, spread, rounded.
+pub const SHEET_PHONEMES: [&str; 6] = ["_", "p", "f", "a", "i", "u"];
+
 pub fn run(args: Args) -> Result<()> {
-    if args.file.is_dir() {
-        let clone = SpeakerClone::load(&args.file)?;
+    let as_dir = if args.file.is_dir() {
+        Some(args.file.clone())
+    } else if !args.file.exists() && args.file.extension().is_none() {
+        Some(talkinghead::model::resolve_speaker(args.file.to_str())?)
+    } else {
+        None
+    };
+    if let Some(dir) = as_dir {
+        let clone = SpeakerClone::load(&dir)?;
+        if args.articulation {
+            return articulation(&clone, &args.sheet);
+        }
         print!("{}", describe_clone(&clone));
         return Ok(());
     }
+    if args.articulation {
+        anyhow::bail!(
+            "--articulation needs a speaker clone directory, not the mesh {}",
+            args.file.display()
+        );
+    }
     let set = read_glb(&args.file)?;
     print!("{}", describe(&set));
+    Ok(())
+}
+
+/// The articulation report of a clone, and its contact sheet.
+fn articulation(clone: &SpeakerClone, sheet: &std::path::Path) -> Result<()> {
+    use talkinghead::phonetics::articulation::{format_report, realise, report};
+    use talkinghead::render::{offscreen::srgb_to_linear, FrameRenderer, View};
+    let speaker = SpeakerModel::of_clone(&clone.file, &clone.mesh)?;
+    let (neutral, rows) = report(&speaker, &clone.mesh).map_err(anyhow::Error::msg)?;
+    print!("{}", format_report(&clone.file.name, &neutral, &rows));
+    let mut cells = Vec::new();
+    for view in [View::Front, View::Profile] {
+        let mut r = FrameRenderer::new(clone, view, (256, 256), srgb_to_linear([48, 51, 56]))?;
+        for ph in SHEET_PHONEMES {
+            let a = if ph == "_" {
+                talkinghead::params::NEUTRAL
+            } else {
+                realise(&speaker, ph)?
+            };
+            let label = if ph == "_" {
+                "rest".to_string()
+            } else {
+                format!("[{ph}]")
+            };
+            cells.push((format!("{label} {}", view.name()), r.frame(&a)));
+        }
+    }
+    talkinghead::render::sheet::contact_sheet(
+        &format!("{}: visemes as spoken (front, profile)", clone.file.name),
+        &cells,
+        SHEET_PHONEMES.len(),
+        sheet,
+    )
+    .map_err(anyhow::Error::msg)?;
+    println!("contact sheet: {}", sheet.display());
     Ok(())
 }
 

@@ -8,8 +8,7 @@ use std::sync::Arc;
 use anyhow::{Context, Result};
 use talkinghead::model::{resolve_speaker, SpeakerClone};
 use talkinghead::phonetics::{
-    load_script, read_csv, BuildOptions, CoarticulationModel, LoadOptions, ParamSource,
-    PhonemeScript, TargetTable, Trajectory,
+    load_script, read_csv, LoadOptions, ParamSource, PhonemeScript, SpeakerModel,
 };
 use talkinghead::player::audio::{self, Pcm};
 use talkinghead::player::clock::{Clock, MonotonicClock, SystemWall};
@@ -49,14 +48,9 @@ pub fn load(path: &Path, clone: &SpeakerClone, lenient: bool) -> Result<Input> {
 
 /// The trajectory of a script with the clone's targets and coarticulation model.
 pub fn from_script(script: &PhonemeScript, clone: &SpeakerClone, lenient: bool) -> Result<Input> {
-    let ron = clone.dir.join("speaker.ron");
-    let table = TargetTable::from_speaker(&clone.file);
-    table
-        .check()
-        .with_context(|| format!("in {}", ron.display()))?;
-    let model = CoarticulationModel::with_overrides(clone.file.coarticulation.as_ref())
-        .with_context(|| format!("in {}", ron.display()))?;
-    let traj = Trajectory::new(script, &table, &model, &BuildOptions { lenient })?;
+    let speaker = SpeakerModel::of_clone(&clone.file, &clone.mesh)
+        .with_context(|| format!("speaker {}", clone.dir.display()))?;
+    let traj = speaker.trajectory(script, lenient)?;
     for w in traj.warnings() {
         eprintln!("warning: {w}");
     }

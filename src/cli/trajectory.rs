@@ -4,10 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use talkinghead::model::clone;
-use talkinghead::model::speaker::SpeakerFile;
 use talkinghead::phonetics::{
-    load_script, plot, speaker_model, write_csv_file, Alphabet, BuildOptions, LoadOptions,
-    ParamSource, Trajectory,
+    load_script, plot, write_csv_file, Alphabet, LoadOptions, ParamSource, SpeakerModel,
 };
 
 /// Turn a timed phoneme script into articulatory parameters: one CSV row per frame, from time 0 to
@@ -78,18 +76,14 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
 
 /// The speaker's `speaker.ron`: the one named (a directory or a bundled speaker's name), else
 /// the default speaker's when it is there; `None` means the built-in default table.
-fn speaker_file(arg: Option<&str>) -> Result<Option<SpeakerFile>> {
-    let dir = match arg {
-        Some(a) => clone::resolve_speaker(Some(a))?,
+fn speaker_dir(arg: Option<&str>) -> Result<Option<std::path::PathBuf>> {
+    match arg {
+        Some(a) => Ok(Some(clone::resolve_speaker(Some(a))?)),
         None => {
             let d = clone::default_speaker_dir();
-            if !d.join("speaker.ron").is_file() {
-                return Ok(None);
-            }
-            d
+            Ok(d.join("speaker.ron").is_file().then_some(d))
         }
-    };
-    Ok(Some(clone::read_speaker_file(&dir.join("speaker.ron"))?))
+    }
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -102,18 +96,15 @@ pub fn run(args: Args) -> Result<()> {
         language: args.language.clone(),
     };
     let script = load_script(&args.script, &opts)?;
-    let speaker = speaker_file(args.speaker.as_deref())?;
-    let (table, model) = speaker_model(speaker.as_ref())
-        .with_context(|| format!("speaker {}", args.speaker.as_deref().unwrap_or("default")))?;
-    let traj = Trajectory::new(
-        &script,
-        &table,
-        &model,
-        &BuildOptions {
-            lenient: args.lenient,
-        },
-    )
-    .with_context(|| format!("in {}", args.script.display()))?;
+    let speaker = match speaker_dir(args.speaker.as_deref())? {
+        Some(dir) => {
+            SpeakerModel::load(&dir).with_context(|| format!("speaker {}", dir.display()))?
+        }
+        None => SpeakerModel::default_table(),
+    };
+    let traj = speaker
+        .trajectory(&script, args.lenient)
+        .with_context(|| format!("in {}", args.script.display()))?;
     for w in traj.warnings() {
         eprintln!("warning: {}: {w}", args.script.display());
     }

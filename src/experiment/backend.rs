@@ -10,12 +10,10 @@ use image::RgbaImage;
 
 use super::batch::{Backend, Loaded, Speaker};
 use super::{ExperimentError, FrameSource};
-use crate::model::clone::{read_speaker_file, SpeakerClone};
+use crate::model::clone::SpeakerClone;
 use crate::model::resolve_speaker;
 use crate::params::{Params, N_PARAMS};
-use crate::phonetics::{
-    load_script, read_csv, BuildOptions, CoarticulationModel, LoadOptions, TargetTable, Trajectory,
-};
+use crate::phonetics::{load_script, read_csv, LoadOptions, SpeakerModel};
 use crate::render::offscreen::srgb_to_linear;
 use crate::render::{FrameRenderer, View};
 
@@ -56,18 +54,10 @@ impl Backend for GpuBackend {
             });
         }
         let s = load_script(script, &LoadOptions::default()).map_err(|e| e.to_string())?;
-        let ron = speaker.dir.join("speaker.ron");
-        let file = read_speaker_file(&ron).map_err(|e| e.to_string())?;
-        let table = TargetTable::from_speaker(&file);
-        table
-            .check()
-            .map_err(|e| format!("{}: {e}", ron.display()))?;
-        let model = CoarticulationModel::with_overrides(file.coarticulation.as_ref())
-            .map_err(|e| format!("{}: {e}", ron.display()))?;
-        let opts = BuildOptions {
-            lenient: self.lenient,
-        };
-        let traj = Trajectory::new(&s, &table, &model, &opts)
+        let model = SpeakerModel::load(&speaker.dir)
+            .map_err(|e| format!("speaker {}: {e}", speaker.dir.display()))?;
+        let traj = model
+            .trajectory(&s, self.lenient)
             .map_err(|e| format!("{}: {e}", script.display()))?;
         for w in traj.warnings() {
             log::warn!("{}: {w}", script.display());

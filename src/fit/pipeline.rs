@@ -173,6 +173,85 @@ fn subsets(al: &Aligned) -> Result<Vec<Subset>, String> {
     ])
 }
 
+/// Lip fleshpoints anchored on their own lip. Where the neutral rests with the lips closed, a
+/// marker on one lip may lie closest to the other lip's surface; anchored there, it would drag
+/// the wrong lip when the mouth opens. A marker's lip is told by how it moves: in the
+/// configuration where the lower teeth drop most, a lower-lip marker drops with them and an
+/// upper-lip marker does not. A marker anchored on the other lip is projected again onto its
+/// own lip's triangles (the lips of the generic head, whose mouth is open).
+fn lip_sided(
+    al: &Aligned,
+    generic: &GenericHead,
+    si: usize,
+    neutral: &[[f64; 3]],
+    mut anchors: Vec<Anchor>,
+) -> Vec<Anchor> {
+    use crate::model::mouth::{closest_on_triangle, MouthRig};
+    let Ok(rig) = MouthRig::find_in(&generic.mesh, &generic.file.feature_points) else {
+        return anchors;
+    };
+    let skin = &generic.mesh.parts[si];
+    let sides = rig.lip_sides(&skin.positions);
+    let teeth = al.indices(|g| g == Group::LowerTeeth);
+    if teeth.is_empty() {
+        return anchors;
+    }
+    let q0 = al.neutral_markers();
+    let drop = |c: &super::align::AlignedConfiguration, i: usize| c.markers[i][1] - q0[i][1];
+    let Some(open) = al.configurations.iter().min_by(|a, b| {
+        let ma: f64 = teeth.iter().map(|&i| drop(a, i)).sum();
+        let mb: f64 = teeth.iter().map(|&i| drop(b, i)).sum();
+        ma.total_cmp(&mb)
+    }) else {
+        return anchors;
+    };
+    let teeth_drop = teeth.iter().map(|&i| drop(open, i)).sum::<f64>() / teeth.len() as f64;
+    if teeth_drop > -2.0 {
+        return anchors;
+    }
+    let tri_side = |t: usize| -> i8 {
+        let s: i32 = skin.indices[3 * t..3 * t + 3]
+            .iter()
+            .map(|&v| sides[v as usize] as i32)
+            .sum();
+        s.signum() as i8
+    };
+    for a in &mut anchors {
+        let side = tri_side(a.triangle as usize);
+        if side == 0 {
+            continue;
+        }
+        let own = if drop(open, a.marker) < 0.5 * teeth_drop {
+            -1
+        } else {
+            1
+        };
+        if own == side {
+            continue;
+        }
+        let p = q0[a.marker];
+        let best = (0..skin.indices.len() / 3)
+            .filter(|&t| tri_side(t) == own)
+            .map(|t| {
+                let v = &skin.indices[3 * t..3 * t + 3];
+                let (q, w) = closest_on_triangle(
+                    p,
+                    neutral[v[0] as usize],
+                    neutral[v[1] as usize],
+                    neutral[v[2] as usize],
+                );
+                let d: f64 = (0..3).map(|k| (q[k] - p[k]).powi(2)).sum();
+                (d, t, w)
+            })
+            .min_by(|x, y| x.0.total_cmp(&y.0));
+        if let Some((_, t, w)) = best {
+            a.triangle = t as u32;
+            a.barycentric = w;
+        }
+    }
+    anchors
+}
+
 fn f32s(p: &[[f64; 3]]) -> Vec<[f32; 3]> {
     p.iter().map(|v| v.map(|c| c as f32)).collect()
 }
@@ -324,6 +403,7 @@ pub fn fit(
         })
         .collect();
     let skin_part = &generic.mesh.parts[si];
+    let anchors = lip_sided(&al, &generic, si, &neutral_pos[si], anchors);
     let field = SkinField::new(&neutral_pos[si], &skin_part.indices, anchors, opts.smooth)?;
     let jaw_parts: Vec<usize> = ["lower_teeth", "tongue"]
         .iter()

@@ -5,6 +5,7 @@ pub mod generic;
 pub mod glb;
 pub mod makehuman;
 pub mod mesh;
+pub mod mouth;
 pub mod raster;
 pub mod rig;
 pub mod ron_error;

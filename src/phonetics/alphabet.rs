@@ -13,6 +13,9 @@ use serde::{Deserialize, Serialize};
 pub enum Alphabet {
     Sampa,
     Ipa,
+    /// CMU ARPABET, as the Montreal Forced Aligner's English models write it (`AA1`, `B`,
+    /// `CH`…, stress digits allowed on vowels).
+    Arpabet,
 }
 
 impl std::str::FromStr for Alphabet {
@@ -21,7 +24,10 @@ impl std::str::FromStr for Alphabet {
         match s.to_ascii_lowercase().as_str() {
             "sampa" | "x-sampa" | "xsampa" => Ok(Alphabet::Sampa),
             "ipa" => Ok(Alphabet::Ipa),
-            _ => Err(format!("unknown alphabet `{s}`: expected sampa or ipa")),
+            "arpabet" | "cmu" => Ok(Alphabet::Arpabet),
+            _ => Err(format!(
+                "unknown alphabet `{s}`: expected sampa, ipa or arpabet"
+            )),
         }
     }
 }
@@ -148,12 +154,83 @@ const IPA_TO_SAMPA: &[(&str, &str)] = &[
     ("\u{35c}", ""),
 ];
 
+/// ARPABET (CMU dictionary, stress digits removed) and the English SAMPA of each symbol.
+const ARPABET_TO_SAMPA: &[(&str, &str)] = &[
+    ("AA", "A:"),
+    ("AE", "{"),
+    ("AH", "V"),
+    ("AO", "O:"),
+    ("AW", "aU"),
+    ("AX", "@"),
+    ("AXR", "@"),
+    ("AY", "aI"),
+    ("EH", "e"),
+    ("ER", "3:"),
+    ("EY", "eI"),
+    ("IH", "I"),
+    ("IX", "I"),
+    ("IY", "i:"),
+    ("OW", "@U"),
+    ("OY", "OI"),
+    ("UH", "U"),
+    ("UW", "u:"),
+    ("UX", "u:"),
+    ("B", "b"),
+    ("CH", "tS"),
+    ("D", "d"),
+    ("DH", "D"),
+    ("DX", "4"),
+    ("EL", "l"),
+    ("EM", "m"),
+    ("EN", "n"),
+    ("F", "f"),
+    ("G", "g"),
+    ("HH", "h"),
+    ("JH", "dZ"),
+    ("K", "k"),
+    ("L", "l"),
+    ("M", "m"),
+    ("N", "n"),
+    ("NG", "N"),
+    ("NX", "N"),
+    ("P", "p"),
+    ("Q", "?"),
+    ("R", "r"),
+    ("S", "s"),
+    ("SH", "S"),
+    ("T", "t"),
+    ("TH", "T"),
+    ("V", "v"),
+    ("W", "w"),
+    ("WH", "w"),
+    ("Y", "j"),
+    ("Z", "z"),
+    ("ZH", "Z"),
+];
+
+/// An ARPABET symbol's SAMPA, with its stress digit (0, 1, 2) removed; `None` if it is not one.
+pub fn arpabet_to_sampa(label: &str) -> Option<&'static str> {
+    let l = label.trim();
+    let base = l.strip_suffix(['0', '1', '2']).unwrap_or(l);
+    let upper = base.to_ascii_uppercase();
+    if base != upper {
+        return None;
+    }
+    ARPABET_TO_SAMPA
+        .iter()
+        .find(|(a, _)| *a == upper)
+        .map(|(_, s)| *s)
+}
+
 /// The SAMPA spelling of a label written in `alphabet`. IPA characters without a SAMPA
 /// equivalent are kept as they are (the target lookup then reports them as unknown).
 pub fn to_sampa(label: &str, alphabet: Alphabet) -> String {
     let label = label.trim();
     match alphabet {
         Alphabet::Sampa => label.to_string(),
+        Alphabet::Arpabet => {
+            arpabet_to_sampa(label).map_or_else(|| label.to_string(), str::to_string)
+        }
         Alphabet::Ipa => {
             let mut out = String::new();
             let mut rest = label;
@@ -212,8 +289,28 @@ fn is_sampa_marker(c: char) -> bool {
     c.is_ascii_uppercase() || c.is_ascii_digit() || matches!(c, '@' | '{' | '}' | '~' | ':' | '&')
 }
 
-/// Which alphabet labels are in; `Err` lists examples when they mix both.
+/// Labels that only ARPABET writes: two-letter codes and stressed vowels (`AA1`, `CH`, `IY0`).
+fn is_arpabet_marker(label: &str) -> bool {
+    let l = label.trim();
+    let stressed = l.ends_with(['0', '1', '2']);
+    arpabet_to_sampa(l).is_some() && (stressed || (l.len() >= 2 && l != "AX"))
+}
+
+/// Which alphabet labels are in; `Err` lists examples when they mix IPA and SAMPA. Labels that
+/// are all ARPABET symbols, some of them ones SAMPA does not write (`AA1`, `CH`, `IY`), are
+/// ARPABET.
 pub fn detect(labels: &[&str]) -> Result<Alphabet, String> {
+    let speech: Vec<&str> = labels
+        .iter()
+        .copied()
+        .filter(|l| !super::script::is_pause(l))
+        .collect();
+    if !speech.is_empty()
+        && speech.iter().all(|l| arpabet_to_sampa(l).is_some())
+        && speech.iter().any(|l| is_arpabet_marker(l))
+    {
+        return Ok(Alphabet::Arpabet);
+    }
     let ipa: Vec<&str> = labels
         .iter()
         .copied()

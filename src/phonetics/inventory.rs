@@ -234,6 +234,11 @@ pub const INVENTORY: &[PhonemeInfo] = &[
     ph("r", RoundedGlide, English, "red"),
     ph("tS", Postalveolar, English, "chin"),
     ph("dZ", Postalveolar, English, "gin"),
+    // sounds aligners and text-to-speech write for other languages and dialects
+    ph("4", Alveolar, Both, "butter (US) / pero"),
+    ph("?", Glottal, Both, "uh-oh"),
+    ph("x", Velar, Both, "loch / jamón / ach"),
+    ph("C", Palatal, Both, "ich / huge"),
 ];
 
 /// The inventory entry of a SAMPA symbol.

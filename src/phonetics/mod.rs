@@ -14,6 +14,7 @@
 //! ```
 
 pub mod alphabet;
+pub mod articulation;
 pub mod coarticulation;
 pub mod csv;
 pub mod inventory;
@@ -31,6 +32,6 @@ pub use alphabet::Alphabet;
 pub use coarticulation::{CoarticulationModel, ModelError};
 pub use csv::{read_csv, write_csv, write_csv_file, CsvError, CsvTrajectory};
 pub use script::{load_script, LoadOptions, Phone, PhonemeScript, ScriptError, ScriptFormat};
-pub use source::{open, speaker_model, Source, SourceError};
+pub use source::{open, Source, SourceError, SpeakerModel};
 pub use targets::{default_table, TargetError, TargetTable};
 pub use trajectory::{frame_count, BuildError, BuildOptions, ParamSource, Trajectory};

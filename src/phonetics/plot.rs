@@ -23,7 +23,7 @@ pub enum PlotError {
     Empty,
 }
 
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The font is part of the program; if it could not be parsed, text would be missing and

@@ -4,12 +4,16 @@
 //! phones (for titles and labels) and the sound file when the script names one.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
+use crate::model::clone::read_speaker_file;
+use crate::model::mouth::ContactModel;
 use crate::model::speaker::SpeakerFile;
+use crate::model::{read_glb, CloneError, GlbError, MeshSet};
 
 use super::coarticulation::{CoarticulationModel, ModelError};
 use super::csv::{read_csv, CsvError};
-use super::script::{load_script, LoadOptions, Phone, ScriptError};
+use super::script::{load_script, LoadOptions, Phone, PhonemeScript, ScriptError};
 use super::targets::{TargetError, TargetTable};
 use super::trajectory::{BuildError, BuildOptions, ParamSource, Trajectory};
 
@@ -30,6 +34,10 @@ pub enum SourceError {
     Model(#[from] ModelError),
     #[error(transparent)]
     Target(#[from] TargetError),
+    #[error(transparent)]
+    Clone(#[from] CloneError),
+    #[error(transparent)]
+    Glb(#[from] GlbError),
 }
 
 /// The parameters over time, and what came with them.
@@ -43,30 +51,81 @@ pub struct Source {
     pub warnings: Vec<String>,
 }
 
-/// A speaker's targets (completed by class) and coarticulation constants (the defaults with
-/// the speaker's overrides); the default table and constants without a speaker.
-pub fn speaker_model(
-    speaker: Option<&SpeakerFile>,
-) -> Result<(TargetTable, CoarticulationModel), SourceError> {
-    match speaker {
-        None => Ok((
-            TargetTable::default_speaker(),
-            CoarticulationModel::default(),
-        )),
-        Some(s) => {
-            let table = TargetTable::from_speaker(s);
-            table.check()?;
-            let model = CoarticulationModel::with_overrides(s.coarticulation.as_ref())?;
-            Ok((table, model))
+/// What a speaker brings to a trajectory: its targets (completed from its own measured
+/// phonemes), its coarticulation constants (the defaults with its overrides) and, for a clone
+/// with a mesh, its contacts solved on its own geometry.
+#[derive(Clone, Debug)]
+pub struct SpeakerModel {
+    pub table: TargetTable,
+    pub model: CoarticulationModel,
+    pub contacts: Option<Arc<ContactModel>>,
+}
+
+impl SpeakerModel {
+    /// The hand-written table and default constants, with no geometry (so no contacts).
+    pub fn default_table() -> SpeakerModel {
+        SpeakerModel {
+            table: TargetTable::default_speaker(),
+            model: CoarticulationModel::default(),
+            contacts: None,
         }
+    }
+
+    /// A speaker's table and constants from `speaker.ron` alone (no contacts).
+    pub fn of_file(file: &SpeakerFile) -> Result<SpeakerModel, SourceError> {
+        let table = TargetTable::from_speaker(file);
+        table.check()?;
+        let model = CoarticulationModel::with_overrides(file.coarticulation.as_ref())?;
+        Ok(SpeakerModel {
+            table,
+            model,
+            contacts: None,
+        })
+    }
+
+    /// A clone's table, constants and contacts (from its `speaker.ron` and mesh).
+    /// A clone whose mesh has no mouth to solve contacts on (no teeth, or not the generic
+    /// head's feature points) gets no contacts, and a warning saying why.
+    pub fn of_clone(file: &SpeakerFile, mesh: &MeshSet) -> Result<SpeakerModel, SourceError> {
+        let mut m = SpeakerModel::of_file(file)?;
+        match ContactModel::new(mesh, &file.feature_points) {
+            Ok(c) => m.contacts = Some(Arc::new(c)),
+            Err(e) => log::warn!(
+                "speaker `{}`: no lip contacts ({e}); its phonemes play as their targets",
+                file.name
+            ),
+        }
+        Ok(m)
+    }
+
+    /// The clone in `dir` (its `speaker.ron` and `clone.glb`, not its textures).
+    pub fn load(dir: &Path) -> Result<SpeakerModel, SourceError> {
+        let file = read_speaker_file(&dir.join("speaker.ron"))?;
+        let glb = dir.join("clone.glb");
+        let mesh = read_glb(&glb)?;
+        SpeakerModel::of_clone(&file, &mesh)
+    }
+
+    /// The trajectory of `script` for this speaker.
+    pub fn trajectory(
+        &self,
+        script: &PhonemeScript,
+        lenient: bool,
+    ) -> Result<Trajectory, BuildError> {
+        let traj = Trajectory::new(script, &self.table, &self.model, &BuildOptions { lenient })?;
+        Ok(match &self.contacts {
+            Some(c) => traj.with_contacts(c.clone()),
+            None => traj,
+        })
     }
 }
 
-/// Opens a script or a trajectory CSV (by extension, `.csv`).
+/// Opens a script or a trajectory CSV (by extension, `.csv`); a script is timed with `speaker`
+/// (the hand table without one).
 pub fn open(
     path: &Path,
     load: &LoadOptions,
-    speaker: Option<&SpeakerFile>,
+    speaker: Option<&SpeakerModel>,
     lenient: bool,
 ) -> Result<Source, SourceError> {
     let is_csv = path
@@ -84,13 +143,19 @@ pub fn open(
         });
     }
     let script = load_script(path, load)?;
-    let (table, model) = speaker_model(speaker)?;
-    let traj =
-        Trajectory::new(&script, &table, &model, &BuildOptions { lenient }).map_err(|source| {
-            SourceError::Build {
-                path: path.to_path_buf(),
-                source,
-            }
+    let fallback;
+    let speaker = match speaker {
+        Some(s) => s,
+        None => {
+            fallback = SpeakerModel::default_table();
+            &fallback
+        }
+    };
+    let traj = speaker
+        .trajectory(&script, lenient)
+        .map_err(|source| SourceError::Build {
+            path: path.to_path_buf(),
+            source,
         })?;
     let warnings = traj.warnings().to_vec();
     Ok(Source {

@@ -180,53 +180,217 @@ const RULES: &[Rule] = &[
         sources: &[("tS", 1.0)],
         shift: VOICED,
     },
+    // A flap is a short [d]; a glottal stop has the lips and jaw of [h].
+    Rule {
+        target: "4",
+        sources: &[("d", 1.0)],
+        shift: NONE,
+    },
+    Rule {
+        target: "?",
+        sources: &[("h", 1.0)],
+        shift: NONE,
+    },
+    // Dorsal fricatives: [x] at the place of [k], [ç] at the place of [j].
+    Rule {
+        target: "x",
+        sources: &[("k", 1.0)],
+        shift: NONE,
+    },
+    Rule {
+        target: "C",
+        sources: &[("j", 1.0)],
+        shift: NONE,
+    },
 ];
 
-/// Adds to `table` every inventory phoneme it lacks, derived by class (marked `derived`).
-/// A rule whose source is missing too takes the default table's value for the missing phoneme.
-/// Returns the symbols added.
+/// Nasal vowels and the oral vowel each is derived from when a session lacks it: the nasal
+/// keeps the speaker's own oral articulation and adds the table's (mapped) difference.
+const NASAL_ANCHORS: &[(&str, &str)] = &[("a~", "a"), ("o~", "o"), ("e~", "E"), ("9~", "9")];
+
+/// A map from the default table's units to a speaker's: `speaker ≈ offset + linear · table`,
+/// fitted by least squares on the phonemes both have measured.
+#[derive(Clone, Debug, PartialEq)]
+pub struct UnitMap {
+    pub offset: Params,
+    /// Row k: how each table parameter contributes to the speaker's parameter k.
+    pub linear: [Params; N_PARAMS],
+    /// The phonemes it was fitted on.
+    pub shared: usize,
+}
+
+impl UnitMap {
+    /// The identity (a speaker in the table's own units).
+    pub fn identity() -> UnitMap {
+        UnitMap {
+            offset: NEUTRAL,
+            linear: std::array::from_fn(|k| std::array::from_fn(|j| (j == k) as u8 as f64)),
+            shared: 0,
+        }
+    }
+
+    /// Fits the map on the measured phonemes of `speaker` that `defaults` has. With fewer than
+    /// 10 shared phonemes each parameter gets its own scale and offset; with more, the full
+    /// affine map (a fitted speaker's parameters mix the table's: its lip opening and raising
+    /// are rotated against the table's). A small ridge keeps a badly spanned map close to a
+    /// per-parameter scale.
+    pub fn fit(speaker: &TargetMap, defaults: &TargetMap) -> UnitMap {
+        let pairs: Vec<(Params, Params)> = speaker
+            .iter()
+            .filter(|(_, t)| !t.derived)
+            .filter_map(|(k, t)| defaults.get(k).map(|d| (d.params, t.params)))
+            .collect();
+        let n = pairs.len();
+        if n < 3 {
+            return UnitMap::identity();
+        }
+        let full = n >= 10;
+        let mut map = UnitMap::identity();
+        map.shared = n;
+        for k in 0..N_PARAMS {
+            // Unknowns: offset, then the coefficients of the table parameters used.
+            let cols: Vec<usize> = if full {
+                (0..N_PARAMS).collect()
+            } else {
+                vec![k]
+            };
+            let m = cols.len() + 1;
+            let mut ata = vec![vec![0.0; m]; m];
+            let mut atb = vec![0.0; m];
+            for (x, y) in &pairs {
+                let row: Vec<f64> = std::iter::once(1.0)
+                    .chain(cols.iter().map(|&j| x[j]))
+                    .collect();
+                for i in 0..m {
+                    atb[i] += row[i] * y[k];
+                    for j in 0..m {
+                        ata[i][j] += row[i] * row[j];
+                    }
+                }
+            }
+            // Ridge towards 0 on the off-diagonal coefficients only.
+            for (i, &j) in cols.iter().enumerate() {
+                if j != k {
+                    ata[i + 1][i + 1] += 0.05 * n as f64;
+                }
+            }
+            let Some(sol) = solve(ata, atb) else {
+                continue;
+            };
+            map.offset[k] = sol[0];
+            map.linear[k] = NEUTRAL;
+            for (i, &j) in cols.iter().enumerate() {
+                map.linear[k][j] = sol[i + 1];
+            }
+        }
+        map
+    }
+
+    /// A table value in the speaker's units.
+    pub fn apply(&self, table: &Params) -> Params {
+        std::array::from_fn(|k| self.offset[k] + self.vector(table)[k])
+    }
+
+    /// A table difference (no offset) in the speaker's units.
+    pub fn vector(&self, d: &Params) -> Params {
+        std::array::from_fn(|k| (0..N_PARAMS).map(|j| self.linear[k][j] * d[j]).sum())
+    }
+}
+
+/// Gaussian elimination with partial pivoting; `None` when singular.
+fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+    let n = b.len();
+    for c in 0..n {
+        let p = (c..n).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+        if a[p][c].abs() < 1e-12 {
+            return None;
+        }
+        a.swap(c, p);
+        b.swap(c, p);
+        for r in c + 1..n {
+            let f = a[r][c] / a[c][c];
+            for k in c..n {
+                a[r][k] -= f * a[c][k];
+            }
+            b[r] -= f * b[c];
+        }
+    }
+    let mut x = vec![0.0; n];
+    for c in (0..n).rev() {
+        let s: f64 = (c + 1..n).map(|k| a[c][k] * x[k]).sum();
+        x[c] = (b[c] - s) / a[c][c];
+    }
+    Some(x)
+}
+
+/// Adds to `table` every inventory phoneme it lacks, derived from the speaker's own measured
+/// phonemes (marked `derived`):
+/// - a nasal vowel is the speaker's oral counterpart plus the table's difference between the two;
+/// - a phoneme with a rule (b from p, English vowels from French ones…) mixes its sources as the
+///   speaker has them, plus the rule's shift;
+/// - anything else is the table's value;
+///
+/// where every table value and shift is first carried into the speaker's units by a
+/// [`UnitMap`] fitted on the phonemes both have. Returns the symbols added.
 pub fn complete(table: &mut TargetMap) -> Vec<String> {
     let mut added = Vec::new();
     let defaults = default_table();
-    for rule in RULES {
-        if table.contains_key(rule.target) {
-            continue;
-        }
-        let mut params = rule.shift;
-        for (source, w) in rule.sources {
-            let src = table
-                .get(*source)
-                .or_else(|| defaults.get(*source))
-                .map_or(NEUTRAL, |t| t.params);
-            for (p, s) in params.iter_mut().zip(src) {
-                *p += w * s;
-            }
-        }
+    let map = UnitMap::fit(table, &defaults);
+    let mut insert = |table: &mut TargetMap, key: &str, params: Params| {
         table.insert(
-            rule.target.to_string(),
+            key.to_string(),
             PhonemeTarget {
                 params,
                 derived: true,
             },
         );
-        added.push(rule.target.to_string());
+        added.push(key.to_string());
+    };
+    for &(nasal, oral) in NASAL_ANCHORS {
+        if table.contains_key(nasal) {
+            continue;
+        }
+        let (Some(o), Some(dn), Some(doral)) =
+            (table.get(oral), defaults.get(nasal), defaults.get(oral))
+        else {
+            continue;
+        };
+        let diff: Params = std::array::from_fn(|k| dn.params[k] - doral.params[k]);
+        let shift = map.vector(&diff);
+        let params = std::array::from_fn(|k| o.params[k] + shift[k]);
+        insert(table, nasal, params);
     }
-    // Phonemes without a rule (the base vowels and consonants of the session's corpus): the
-    // default speaker's values, so that every inventory phoneme has a target.
+    // Phonemes without a rule: the table's values in the speaker's units. First, so that rules
+    // whose sources are among them ([h] from [@]) find them.
+    let ruled: Vec<&str> = RULES.iter().map(|r| r.target).collect();
     for p in INVENTORY {
-        if p.parts.is_some() || p.class == Class::Pause || table.contains_key(p.sampa) {
+        if p.parts.is_some()
+            || p.class == Class::Pause
+            || table.contains_key(p.sampa)
+            || ruled.contains(&p.sampa)
+        {
             continue;
         }
         if let Some(t) = defaults.get(p.sampa) {
-            table.insert(
-                p.sampa.to_string(),
-                PhonemeTarget {
-                    params: t.params,
-                    derived: true,
-                },
-            );
-            added.push(p.sampa.to_string());
+            insert(table, p.sampa, map.apply(&t.params));
         }
+    }
+    for rule in RULES {
+        if table.contains_key(rule.target) {
+            continue;
+        }
+        let mut params = map.vector(&rule.shift);
+        for (source, w) in rule.sources {
+            let src = table
+                .get(*source)
+                .map(|t| t.params)
+                .or_else(|| defaults.get(*source).map(|t| map.apply(&t.params)))
+                .unwrap_or(NEUTRAL);
+            for (p, s) in params.iter_mut().zip(src) {
+                *p += w * s;
+            }
+        }
+        insert(table, rule.target, params);
     }
     added
 }
@@ -289,8 +453,17 @@ impl TargetTable {
         TargetTable { map }
     }
 
+    /// A speaker's table: its measured targets, and everything else derived from them (entries
+    /// that `speaker.ron` marks derived are derived again, so that an older file's copies of
+    /// the default table in the table's units are not used as they are).
     pub fn from_speaker(speaker: &SpeakerFile) -> TargetTable {
-        TargetTable::from_map(speaker.targets.clone())
+        let measured = speaker
+            .targets
+            .iter()
+            .filter(|(_, t)| !t.derived)
+            .map(|(k, t)| (k.clone(), t.clone()))
+            .collect();
+        TargetTable::from_map(measured)
     }
 
     /// Every target value must be finite.

@@ -558,3 +558,54 @@ item []:
         assert!(matches!(e, ScriptError::Syntax { .. }), "{e}");
     }
 }
+
+#[cfg(test)]
+mod mfa_tests {
+    use super::*;
+    use crate::phonetics::alphabet::to_sampa;
+    use crate::phonetics::Alphabet;
+
+    /// What the Montreal Forced Aligner writes for English with its ARPABET models: a `words`
+    /// tier and a `phones` tier, stress digits on the vowels, empty intervals for silence.
+    const MFA_ARPABET: &str = "File type = \"ooTextFile\"\nObject class = \"TextGrid\"\n\nxmin = 0 \nxmax = 0.9 \ntiers? <exists> \nsize = 2 \nitem []: \n    item [1]:\n        class = \"IntervalTier\" \n        name = \"words\" \n        xmin = 0 \n        xmax = 0.9 \n        intervals: size = 2 \n        intervals [1]:\n            xmin = 0 \n            xmax = 0.5 \n            text = \"bob\" \n        intervals [2]:\n            xmin = 0.5 \n            xmax = 0.9 \n            text = \"\" \n    item [2]:\n        class = \"IntervalTier\" \n        name = \"phones\" \n        xmin = 0 \n        xmax = 0.9 \n        intervals: size = 5 \n        intervals [1]:\n            xmin = 0 \n            xmax = 0.1 \n            text = \"sil\" \n        intervals [2]:\n            xmin = 0.1 \n            xmax = 0.2 \n            text = \"B\" \n        intervals [3]:\n            xmin = 0.2 \n            xmax = 0.4 \n            text = \"AA1\" \n        intervals [4]:\n            xmin = 0.4 \n            xmax = 0.5 \n            text = \"B\" \n        intervals [5]:\n            xmin = 0.5 \n            xmax = 0.9 \n            text = \"sp\" \n";
+
+    #[test]
+    fn mfa_arpabet_textgrids_read_as_they_come() {
+        let s = parse(
+            Path::new("mfa.TextGrid"),
+            MFA_ARPABET,
+            &LoadOptions::default(),
+        )
+        .unwrap();
+        assert_eq!(s.alphabet, Alphabet::Arpabet);
+        assert_eq!(s.language, "en");
+        let sampa: Vec<String> = s
+            .phones
+            .iter()
+            .map(|p| to_sampa(&p.phone, s.alphabet))
+            .collect();
+        assert!(sampa.contains(&"A:".to_string()), "{sampa:?}");
+        assert_eq!(sampa.iter().filter(|p| *p == "b").count(), 2, "{sampa:?}");
+    }
+
+    #[test]
+    fn mfa_ipa_phones_map_to_targets() {
+        // The English MFA IPA set, as its dictionaries spell it.
+        for (ipa, sampa) in [
+            ("tʰ", "t"),
+            ("aj", "aI"),
+            ("ow", "@U"),
+            ("ɾ", "4"),
+            ("ʔ", "?"),
+            ("ɚ", "@"),
+            ("ɫ", "l"),
+            ("ç", "C"),
+        ] {
+            assert_eq!(to_sampa(ipa, Alphabet::Ipa), sampa, "{ipa}");
+        }
+        let table = crate::phonetics::TargetTable::default_speaker();
+        for s in ["4", "?", "C", "x"] {
+            assert!(table.map.contains_key(s), "{s}");
+        }
+    }
+}

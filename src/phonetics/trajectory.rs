@@ -4,7 +4,9 @@
 //! trajectory CSV read back (`csv.rs`) is one too.
 
 use std::path::Path;
+use std::sync::Arc;
 
+use crate::model::mouth::ContactModel;
 use crate::params::{Param, Params, NEUTRAL, N_PARAMS};
 
 use super::alphabet::to_sampa;
@@ -162,7 +164,27 @@ pub struct Trajectory {
     duration: f64,
     labels: Vec<Label>,
     warnings: Vec<String>,
+    /// Cores of the segments whose contact the speaker's geometry enforces, per kind.
+    contact_spans: [Vec<Enforced>; 3],
+    contacts: Option<Arc<ContactModel>>,
 }
+
+/// The contacts a segment can ask of the mouth.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Contact {
+    /// [p b m]: the lips closed, slightly compressed.
+    Lips = 0,
+    /// [f v]: the lower lip on the upper incisors' edge.
+    LabioDental = 1,
+    /// A pause long enough to rest in: the lips lightly closed (unless the neutral is open).
+    Rest = 2,
+}
+
+/// Pauses at least this long (s) close the lips lightly.
+pub const REST_PAUSE: f64 = 0.15;
+
+/// A neutral whose midline gap is wider than this (mm) was recorded open: rest keeps it so.
+pub const OPEN_NEUTRAL_MM: f64 = 2.5;
 
 /// A segment before its dominance is set up.
 struct Raw {
@@ -335,6 +357,46 @@ impl Trajectory {
                 });
             }
         }
+        let mut contact_spans: [Vec<Enforced>; 3] = Default::default();
+        let kind = |r: &Raw| match r.class {
+            Class::Bilabial => Some(Contact::Lips),
+            Class::Labiodental => Some(Contact::LabioDental),
+            Class::Pause if r.end - r.start >= REST_PAUSE => Some(Contact::Rest),
+            _ => None,
+        };
+        for c in [Contact::Lips, Contact::LabioDental, Contact::Rest] {
+            let list: Vec<(f64, f64)> = raws
+                .iter()
+                .zip(&segments)
+                .filter(|(r, _)| kind(r) == Some(c))
+                .map(|(r, s)| {
+                    if c == Contact::Rest {
+                        // A pause rests only in its middle, away from the phones around it.
+                        let m = 0.5 * (r.start + r.end);
+                        let h = (0.5 * (r.end - r.start) - 0.08).max(0.0);
+                        (m - h, m + h)
+                    } else {
+                        let i = Param::LipOpening.index();
+                        (s.lo[i], s.hi[i])
+                    }
+                })
+                .collect();
+            for (k, &(lo, hi)) in list.iter().enumerate() {
+                let mut reach = model.enforce_reach;
+                if k > 0 {
+                    reach = reach.min(lo - list[k - 1].1);
+                }
+                if k + 1 < list.len() {
+                    reach = reach.min(list[k + 1].0 - hi);
+                }
+                contact_spans[c as usize].push(Enforced {
+                    lo,
+                    hi,
+                    target: 0.0,
+                    reach: reach.max(1e-6),
+                });
+            }
+        }
         Trajectory {
             segments,
             reach_before,
@@ -345,7 +407,36 @@ impl Trajectory {
             duration,
             labels,
             warnings,
+            contact_spans,
+            contacts: None,
         }
+    }
+
+    /// The same trajectory with the speaker's contacts solved on its own geometry: at the core
+    /// of every [p b m] the lips meet, at every [f v] the lower lip reaches the upper incisors,
+    /// long pauses rest with the lips lightly closed, and the lips never cross.
+    pub fn with_contacts(mut self, contacts: Arc<ContactModel>) -> Trajectory {
+        self.contacts = Some(contacts);
+        self
+    }
+
+    /// The speaker contact model in use, if any.
+    pub fn contacts(&self) -> Option<&ContactModel> {
+        self.contacts.as_deref()
+    }
+
+    /// The pull of a contact kind at `t` (1 on a core, fading over the reach).
+    fn contact_weight(&self, c: Contact, t: f64) -> f64 {
+        let list = &self.contact_spans[c as usize];
+        let j0 = list.partition_point(|e| e.hi < t - self.enforce_reach);
+        let mut k = 0.0;
+        for e in &list[j0..] {
+            if e.lo > t + self.enforce_reach {
+                break;
+            }
+            k += e.weight(t);
+        }
+        k.min(1.0)
     }
 
     /// The script's labelled intervals (as written, with the SAMPA key used).
@@ -411,6 +502,15 @@ impl ParamSource for Trajectory {
                     acc / k_sum
                 };
             }
+        }
+        if let Some(c) = &self.contacts {
+            let rest = self.contact_weight(Contact::Rest, t);
+            if rest > 0.0 && c.neutral_gap <= OPEN_NEUTRAL_MM {
+                x = c.close_lips(&x, rest, Some(0.0));
+            }
+            x = c.close_lips(&x, self.contact_weight(Contact::Lips, t), None);
+            x = c.labiodental(&x, self.contact_weight(Contact::LabioDental, t));
+            x = c.uncross(&x);
         }
         x
     }

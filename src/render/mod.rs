@@ -10,6 +10,7 @@ pub mod context;
 pub mod deform;
 pub mod offscreen;
 pub mod scene;
+pub mod sheet;
 
 pub use camera::{Camera, View};
 pub use context::{AdapterChoice, ContextError, GpuContext};

@@ -14,7 +14,8 @@ use crate::model::glb::write_glb;
 use crate::model::mesh::{MeshSet, MorphTarget};
 use crate::model::read_glb;
 use crate::model::speaker::{ranges_of, targets_of, PhonemeTarget, Provenance, SpeakerFile};
-use crate::params::{Params, NAMES, N_PARAMS};
+use crate::params::{Param, Params, NAMES, N_PARAMS};
+use crate::phonetics::inventory::Class;
 use crate::phonetics::targets::default_table;
 use crate::session::{write_c3d, write_trc, BitePlane, Configuration, MarkerData, Session, Units};
 
@@ -98,6 +99,71 @@ fn table_params(label: &str, table: &BTreeMap<String, PhonemeTarget>) -> Params 
         }
         None => get(label),
     }
+}
+
+/// Whether a configuration's label is a labiodental consonant ([f v] in some vowel context).
+pub fn is_labiodental(label: &str) -> bool {
+    let phoneme = label.split('_').next().unwrap_or(label);
+    crate::phonetics::inventory::info(phoneme).is_some_and(|i| i.class == Class::Labiodental)
+}
+
+/// The parameters (table units) with which a configuration does what its label says: the
+/// lips of a bilabial closed, pressed by `closure_overlap_mm` (the linear mix passes one lip
+/// that far through the other, and the contact flattens them); the lower lip of a labiodental
+/// raised onto the upper incisors' edge.
+pub fn articulate(
+    speaker: &TrueSpeaker,
+    nonlinear: &crate::synth::spec::Nonlinear,
+    label: &str,
+    mut a: Params,
+) -> Params {
+    let phoneme = label.split('_').next().unwrap_or(label);
+    let class = crate::phonetics::inventory::info(phoneme).map(|i| i.class);
+    let lo = Param::LipOpening.index();
+    match class {
+        Some(Class::Bilabial) => {
+            let gap = speaker.linear_gap(&a);
+            let mut b = a;
+            b[lo] += 1.0;
+            let slope = speaker.linear_gap(&b) - gap;
+            if slope > 1e-6 {
+                let closed = a[lo] + (-nonlinear.closure_overlap_mm - gap) / slope;
+                a[lo] = a[lo].min(closed);
+            }
+        }
+        Some(Class::Labiodental) => {
+            // Greedy descent towards the lower lip on the upper incisors' edge: at each step,
+            // raise the lower lip (lip_raise), lift the upper lip off the edge (lip_opening) or
+            // close the jaw a little (jaw_open), whichever brings the lip closest.
+            let (lr, jo) = (Param::LipRaise.index(), Param::JawOpen.index());
+            let dist = |b: &Params| speaker.measure(&speaker.configure(b)).lip_to_incisor;
+            // The rest is done by the contact itself (TrueSpeaker::configure_as).
+            let mut d = dist(&a);
+            for _ in 0..40 {
+                if d <= nonlinear.labiodental_mm {
+                    break;
+                }
+                let moves = [(lr, 0.2), (lo, 0.25), (jo, -0.25)];
+                let best = moves
+                    .iter()
+                    .map(|&(k, step)| {
+                        let mut b = a;
+                        b[k] += step;
+                        (dist(&b), b)
+                    })
+                    .min_by(|x, y| x.0.total_cmp(&y.0));
+                match best {
+                    Some((db, b)) if db < d - 1e-3 => {
+                        d = db;
+                        a = b;
+                    }
+                    _ => break,
+                }
+            }
+        }
+        _ => {}
+    }
+    a
 }
 
 fn rotation(deg: [f64; 3]) -> [[f64; 3]; 3] {
@@ -192,13 +258,18 @@ pub fn generate(
             a
         })
         .collect();
+    let table_a: Vec<Params> = corpus
+        .iter()
+        .zip(table_a)
+        .map(|(label, a)| articulate(&speaker, &spec.nonlinear, label, a))
+        .collect();
     let configs: Vec<_> = corpus
         .iter()
         .zip(&table_a)
         .map(|(label, a)| {
             done += 1;
             progress(done, total, label);
-            speaker.configure(a)
+            speaker.configure_as(a, is_labiodental(label))
         })
         .collect();
     // One unit of each parameter is its σ over the corpus (DESIGN.md), neutral stays 0.
@@ -622,9 +693,11 @@ files in metres as usual. No head motion and no marker noise anywhere in this fo
 - `clone/textures/{{neutral,u,a,i}}.png` — the true shape-free textures (skin UV space);\n\
   `textures/NNNN.png` — each configuration's true shape-free texture, `neutral + Σ w_k (T_k −\n\
   neutral)` with `w = B·[1, a]` (frame number NNNN).\n\n\
-Outside the linear model (so that six parameters do not explain everything): lip contact\n\
-saturates when closing (lip_opening below 0 becomes −s·tanh(−a/s), s = {lc}); compressed skin\n\
-bulges along its normal ({comp} mm per unit of area lost); the lower teeth and tongue turn\n\
+Outside the linear model (so that six parameters do not explain everything): lips that meet\n\
+flatten against each other instead of crossing (bilabials close with {lc} mm of overlap turned\n\
+into contact; labiodentals raise the lower lip onto the upper incisors), lips stay in front of\n\
+the teeth, the neutral rests with the lips lightly closed; compressed skin bulges along its\n\
+normal ({comp} mm per unit of area lost); the lower teeth and tongue turn\n\
 rigidly about the jaw pivot (the model has the rotation's tangent). No inverse crime: the\n\
 neutral adds {bumps} smooth Gaussian bumps ({a0}–{a1} mm, radius {r0}–{r1} mm) that no\n\
 MakeHuman target spans.\n",
@@ -632,7 +705,7 @@ MakeHuman target spans.\n",
         seed = spec.seed,
         n = corpus.len(),
         noise = spec.noise_mm,
-        lc = spec.nonlinear.lip_contact,
+        lc = spec.nonlinear.closure_overlap_mm,
         comp = spec.nonlinear.compression_mm,
         bumps = spec.bumps.count,
         a0 = spec.bumps.amplitude_mm.0,

@@ -7,6 +7,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod appearance;
+pub mod contact;
 pub mod generate;
 pub mod markers;
 pub mod photos;

@@ -96,18 +96,24 @@ impl Default for HeadMotion {
 
 /// The deformation outside the six-parameter model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Nonlinear {
-    /// Lip closure saturates: lip_opening below 0 becomes `−s·tanh(−a/s)` (table units).
-    pub lip_contact: f64,
     /// Compressed skin bulges along its normal by this much per unit of area lost, mm.
     pub compression_mm: f64,
+    /// At a bilabial closure, how far (mm) the linear mix would pass one lip through the other:
+    /// the contact turns that overlap into lips pressed flat against each other.
+    pub closure_overlap_mm: f64,
+    /// At a labiodental, the lower lip is raised until it is this close (mm) to the upper
+    /// incisors' edge.
+    pub labiodental_mm: f64,
 }
 
 impl Default for Nonlinear {
     fn default() -> Self {
         Nonlinear {
-            lip_contact: 0.7,
             compression_mm: 3.0,
+            closure_overlap_mm: 1.5,
+            labiodental_mm: 0.6,
         }
     }
 }

@@ -6,10 +6,15 @@
 
 use crate::model::generic::GenericHead;
 use crate::model::mesh::{MeshSet, Part};
+use crate::model::mouth::MouthRig;
 use crate::params::{Param, Params, NAMES, N_PARAMS};
 
+use super::contact::Lips;
 use super::rng::Rng;
 use super::spec::SynthSpec;
+
+/// The inner-lip gap (mm) the neutral rests at: lightly closed.
+pub const REST_GAP_MM: f32 = 0.0;
 
 /// Parts moved rigidly by the jaw.
 pub const JAW_PARTS: [&str; 2] = ["lower_teeth", "tongue"];
@@ -31,9 +36,10 @@ pub struct TrueSpeaker {
     /// Jaw motion per +1 of each parameter (table units).
     pub jaw: [JawMotion; N_PARAMS],
     pub pivot: [f64; 3],
+    /// The lips, for contacts (found on the neutral).
+    pub lips: Lips,
     neutral_area: Vec<f64>,
     neutral_normals: Vec<[f32; 3]>,
-    lip_contact: f64,
     compression_mm: f64,
 }
 
@@ -178,6 +184,28 @@ impl TrueSpeaker {
                 }
             }
         }
+        // The lips at rest: lightly closed, and in front of the teeth.
+        let lips = {
+            let part = |name: &str| {
+                neutral.part(name).cloned().unwrap_or_else(|| Part {
+                    name: name.into(),
+                    ..Part::default()
+                })
+            };
+            let (upper, lower) = (part("upper_teeth"), part("lower_teeth"));
+            let skin = &neutral.parts[skin_i];
+            // The lips' vertices are found on the generic head, whose mouth is well formed
+            // (an anatomy or a bump may leave the speaker's lips crossed before they are
+            // closed); the speaker has the same topology.
+            let rig = MouthRig::find_in(&generic.mesh, &generic.file.feature_points)
+                .expect("validated: the generic head has its mouth's feature points and teeth");
+            let lips = Lips::new(skin, &upper, &lower, rig);
+            let skin = &mut neutral.parts[skin_i];
+            lips.close_to(&mut skin.positions, REST_GAP_MM);
+            lips.settle(&mut skin.positions, 0.0);
+            lips.keep_before_teeth(&mut skin.positions, &upper.positions, &lower.positions);
+            lips
+        };
         for part in &mut neutral.parts {
             part.targets.clear();
             part.normals = Part::compute_normals(&part.positions, &part.indices);
@@ -226,9 +254,9 @@ impl TrueSpeaker {
             skin_model,
             jaw,
             pivot,
+            lips,
             neutral_area,
             neutral_normals,
-            lip_contact: spec.nonlinear.lip_contact,
             compression_mm: spec.nonlinear.compression_mm,
         }
     }
@@ -253,59 +281,33 @@ impl TrueSpeaker {
         ]
     }
 
-    /// The true mesh for parameters `a` in the phonetic table's units.
+    /// The true mesh for parameters `a` in the phonetic table's units: the linear mix, then the
+    /// contacts (lips that meet flatten against each other, lips stay in front of the teeth),
+    /// then the bulge of compressed skin, then the contacts again.
     pub fn configure(&self, a: &Params) -> TrueConfiguration {
-        let mut eff = *a;
-        let lo = Param::LipOpening.index();
-        if eff[lo] < 0.0 && self.lip_contact > 0.0 {
-            eff[lo] = -self.lip_contact * (-eff[lo] / self.lip_contact).tanh();
-        }
+        self.configure_as(a, false)
+    }
+
+    /// [`TrueSpeaker::configure`], for a labiodental (`labiodental`) with the lower lip tucked
+    /// onto the upper incisors' edge after the linear mix.
+    pub fn configure_as(&self, a: &Params, labiodental: bool) -> TrueConfiguration {
         let si = self.skin_index();
-        let mut positions = Vec::with_capacity(self.neutral.parts.len());
-        let mut compression = Vec::new();
-        let mut stretch = Vec::new();
+        let mut positions: Vec<Vec<[f32; 3]>> = Vec::with_capacity(self.neutral.parts.len());
         for (pi, part) in self.neutral.parts.iter().enumerate() {
             if pi == si {
                 let mut pos: Vec<[f32; 3]> = part.positions.clone();
                 for (v, p) in pos.iter_mut().enumerate() {
                     for k in 0..N_PARAMS {
-                        *p = add(*p, self.skin_model[k][v], eff[k]);
+                        *p = add(*p, self.skin_model[k][v], a[k]);
                     }
-                }
-                let area = vertex_areas(&pos, &part.indices);
-                compression = area
-                    .iter()
-                    .zip(&self.neutral_area)
-                    .map(|(a, n)| {
-                        if *n > 0.0 {
-                            (1.0 - a / n).max(0.0)
-                        } else {
-                            0.0
-                        }
-                    })
-                    .collect();
-                stretch = area
-                    .iter()
-                    .zip(&self.neutral_area)
-                    .map(|(a, n)| {
-                        if *n > 0.0 {
-                            (a / n - 1.0).max(0.0)
-                        } else {
-                            0.0
-                        }
-                    })
-                    .collect();
-                for ((p, n), c) in pos.iter_mut().zip(&self.neutral_normals).zip(&compression) {
-                    let k = self.compression_mm * c;
-                    *p = add(*p, [n[0] as f64, n[1] as f64, n[2] as f64], k);
                 }
                 positions.push(pos);
             } else if JAW_PARTS.contains(&part.name.as_str()) {
-                let angle: f64 = (0..N_PARAMS).map(|k| self.jaw[k].angle * eff[k]).sum();
+                let angle: f64 = (0..N_PARAMS).map(|k| self.jaw[k].angle * a[k]).sum();
                 let mut shift = [0.0; 3];
                 for k in 0..N_PARAMS {
                     for c in 0..3 {
-                        shift[c] += self.jaw[k].shift[c] * eff[k];
+                        shift[c] += self.jaw[k].shift[c] * a[k];
                     }
                 }
                 let (s, c) = angle.sin_cos();
@@ -326,11 +328,91 @@ impl TrueSpeaker {
                 positions.push(part.positions.clone());
             }
         }
+        let teeth = |name: &str, positions: &[Vec<[f32; 3]>]| -> Vec<[f32; 3]> {
+            self.neutral
+                .parts
+                .iter()
+                .position(|p| p.name == name)
+                .map(|i| positions[i].clone())
+                .unwrap_or_default()
+        };
+        let (upper, lower) = (
+            teeth("upper_teeth", &positions),
+            teeth("lower_teeth", &positions),
+        );
+        let part = &self.neutral.parts[si];
+        let pos = &mut positions[si];
+        if labiodental {
+            // Lips pushed apart where they met undo part of the tuck: tuck again.
+            for _ in 0..3 {
+                self.lips.tuck_under_incisors(pos, &upper);
+                self.lips.settle(pos, 0.0);
+            }
+        }
+        self.lips.settle(pos, 0.0);
+        self.lips.keep_before_teeth(pos, &upper, &lower);
+        let area = vertex_areas(pos, &part.indices);
+        let compression: Vec<f64> = area
+            .iter()
+            .zip(&self.neutral_area)
+            .map(|(a, n)| {
+                if *n > 0.0 {
+                    (1.0 - a / n).max(0.0)
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let stretch: Vec<f64> = area
+            .iter()
+            .zip(&self.neutral_area)
+            .map(|(a, n)| {
+                if *n > 0.0 {
+                    (a / n - 1.0).max(0.0)
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        for ((p, n), c) in pos.iter_mut().zip(&self.neutral_normals).zip(&compression) {
+            let k = self.compression_mm * c;
+            *p = add(*p, [n[0] as f64, n[1] as f64, n[2] as f64], k);
+        }
+        self.lips.settle(pos, 0.0);
+        self.lips.keep_before_teeth(pos, &upper, &lower);
         TrueConfiguration {
             positions,
             compression,
             stretch,
         }
+    }
+
+    /// The midline inner-lip gap (mm) of the linear mix alone at `a` (table units), before
+    /// contacts: negative when the mix would pass one lip through the other.
+    pub fn linear_gap(&self, a: &Params) -> f64 {
+        let skin = &self.neutral.parts[self.skin_index()];
+        let y = |v: usize| {
+            skin.positions[v][1] as f64
+                + (0..N_PARAMS)
+                    .map(|k| self.skin_model[k][v][1] * a[k])
+                    .sum::<f64>()
+        };
+        y(self.lips.rig.upper_mid) - y(self.lips.rig.lower_mid)
+    }
+
+    /// The mouth's measures of a configuration (see [`MouthRig::measure`]).
+    pub fn measure(&self, c: &TrueConfiguration) -> crate::model::mouth::Measures {
+        let get = |name: &str| {
+            self.neutral
+                .parts
+                .iter()
+                .position(|p| p.name == name)
+                .map(|i| c.positions[i].as_slice())
+                .unwrap_or(&[])
+        };
+        self.lips
+            .rig
+            .measure(get("skin"), get("upper_teeth"), get("lower_teeth"))
     }
 
     /// The linear model's deltas for part `pi` per +1 of each parameter (table units).

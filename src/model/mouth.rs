@@ -1,0 +1,877 @@
+//! The mouth measured on a head's own geometry: the inner-lip contour, the gap between the lips
+//! along it, the lower lip against the upper incisors' edge, mouth width, protrusion and jaw
+//! opening, and the contacts that speech needs (lips closed for [p b m], lower lip on the upper
+//! incisors for [f v], lips that never cross).
+//!
+//! # Geometry
+//! Everything is in millimetres in the bite-plane frame (x to the speaker's left, y up, z
+//! forward). A [`MouthRig`] is found once on a neutral mesh from its MPEG-4 feature points:
+//! 2.2 and 2.3 (inner lip, upper and lower midpoints), 8.3 and 8.4 (mouth corners) and 8.1, 8.2
+//! (outer lip midpoints). The mouth slit is the parabola through the corners and the middle of
+//! 2.2–2.3. At a few stations across the mouth width, the *inner-lip pair* is the upper-lip
+//! vertex just above the slit and the lower-lip vertex just below it; the signed gap of a pair is
+//! `y(upper) − y(lower)`, so a negative gap is lips crossed (or compressed, when small). The
+//! upper incisors' edge is the lowest row of front upper-teeth vertices.
+//!
+//! # Contacts as functions of the parameters
+//! A clone is `P = M + A·a`, so every vertex, and every gap, is an affine function of the six
+//! parameters. [`ContactModel`] holds those functions for the mouth's vertices and solves the
+//! contacts in closed form: the smallest change of `a` (in a metric that lets the lips move
+//! freely, the jaw a little and nothing else) that closes the midline gap, brings the lower lip
+//! onto the incisors' edge, or lifts every crossed pair back to contact. The trajectory applies
+//! these corrections, so what the screen shows is also what a trajectory CSV, a FAP stream or a
+//! glTF animation of the same script carries: the clone itself stays linear.
+
+use std::collections::BTreeMap;
+
+use crate::params::{Param, Params, N_PARAMS};
+
+use super::mesh::{MeshSet, Part};
+
+/// Where, across the mouth, inner-lip pairs are taken: fractions of the half-width from the
+/// middle towards each corner.
+pub const STATIONS: [f64; 9] = [-0.75, -0.55, -0.35, -0.15, 0.0, 0.15, 0.35, 0.55, 0.75];
+
+/// How far below zero a pair's gap may go: lips in contact press into each other.
+pub const COMPRESSION_MM: f64 = 0.5;
+
+/// The midline gap aimed at for a bilabial closure: slight compression.
+pub const CLOSURE_GAP_MM: f64 = -0.15;
+
+/// Why a mesh has no usable mouth.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MouthError {
+    #[error("no feature point {0} (needed to find the mouth)")]
+    MissingFeaturePoint(&'static str),
+    #[error("feature point {fdp} is vertex {index}, but the skin has {count} vertices")]
+    BadFeaturePoint {
+        fdp: &'static str,
+        index: u32,
+        count: usize,
+    },
+    #[error("no `{0}` part (needed for the teeth contacts)")]
+    MissingPart(&'static str),
+    #[error("no {side} lip vertex near the mouth slit at {fraction:+.2} of the half-width")]
+    NoLipVertex { side: &'static str, fraction: f64 },
+    #[error("the upper teeth have no front vertices near the midline")]
+    NoIncisors,
+}
+
+/// The mouth's vertices, found on a neutral mesh.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MouthRig {
+    /// Skin vertices of FDP 2.2 and 2.3.
+    pub upper_mid: usize,
+    pub lower_mid: usize,
+    /// Skin vertices of FDP 8.3 and 8.4 (mouth corners).
+    pub corners: [usize; 2],
+    /// Skin vertices of FDP 8.1 and 8.2 (outer lip midpoints).
+    pub outer: [usize; 2],
+    /// Inner-lip pairs (upper, lower skin vertex) at [`STATIONS`].
+    pub pairs: Vec<(usize, usize)>,
+    /// Lower-lip skin vertices near the midline that can meet the upper incisors.
+    pub lower_lip: Vec<usize>,
+    /// Upper-teeth vertices along the incisors' edge.
+    pub incisor_edge: Vec<usize>,
+    /// The lower-teeth vertex at the top of the lower incisors.
+    pub lower_incisor: usize,
+    /// Skin triangles of the lips and the face around the mouth: what a tooth would have to
+    /// pass through to show outside the mouth.
+    pub shield: Vec<[u32; 3]>,
+    /// Vertex counts of the skin, upper and lower teeth it was found on.
+    pub counts: [usize; 3],
+}
+
+/// What the mouth does at one configuration, in mm.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Measures {
+    /// Signed distance between FDP 2.2 and 2.3 (negative: upper below lower).
+    pub inner_gap: f64,
+    /// Smallest and largest signed gap of the inner-lip pairs.
+    pub min_pair_gap: f64,
+    pub max_pair_gap: f64,
+    /// Distance between the mouth corners.
+    pub width: f64,
+    /// z of the outer lip midpoints (mean of 8.1 and 8.2), ahead of the upper incisors' edge.
+    pub protrusion: f64,
+    /// Closest lower-lip vertex to the upper incisors' edge.
+    pub lip_to_incisor: f64,
+    /// Vertical distance from the upper incisors' edge down to the lower incisors' tip.
+    pub jaw_opening: f64,
+}
+
+fn fdp(fp: &BTreeMap<String, u32>, name: &'static str, count: usize) -> Result<usize, MouthError> {
+    let &index = fp.get(name).ok_or(MouthError::MissingFeaturePoint(name))?;
+    if index as usize >= count {
+        return Err(MouthError::BadFeaturePoint {
+            fdp: name,
+            index,
+            count,
+        });
+    }
+    Ok(index as usize)
+}
+
+fn f64s(p: [f32; 3]) -> [f64; 3] {
+    [p[0] as f64, p[1] as f64, p[2] as f64]
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// The mouth slit: y and z as parabolas in x through the two corners and the middle point.
+struct Slit {
+    mid: [f64; 3],
+    half_width: f64,
+    cy: [f64; 2],
+    cz: [f64; 2],
+}
+
+impl Slit {
+    fn new(left: [f64; 3], right: [f64; 3], mid: [f64; 3]) -> Slit {
+        let half_width = 0.5 * (left[0] - right[0]).abs().max(1.0);
+        // y(x) = mid_y + b·u + c·u², u = (x − mid_x) / half_width, through both corners.
+        let (ul, ur) = (
+            (left[0] - mid[0]) / half_width,
+            (right[0] - mid[0]) / half_width,
+        );
+        let fit = |yl: f64, yr: f64, m: f64| {
+            // Solve b·ul + c·ul² = yl − m, b·ur + c·ur² = yr − m.
+            let det = ul * ur * ur - ur * ul * ul;
+            if det.abs() < 1e-9 {
+                return [0.0, 0.0];
+            }
+            let (rl, rr) = (yl - m, yr - m);
+            [
+                (rl * ur * ur - rr * ul * ul) / det,
+                (ul * rr - ur * rl) / det,
+            ]
+        };
+        Slit {
+            mid,
+            half_width,
+            cy: fit(left[1], right[1], mid[1]),
+            cz: fit(left[2], right[2], mid[2]),
+        }
+    }
+
+    fn at(&self, u: f64) -> [f64; 3] {
+        [
+            self.mid[0] + u * self.half_width,
+            self.mid[1] + self.cy[0] * u + self.cy[1] * u * u,
+            self.mid[2] + self.cz[0] * u + self.cz[1] * u * u,
+        ]
+    }
+}
+
+impl MouthRig {
+    /// Finds the mouth on a neutral skin and its teeth, from the skin's feature points.
+    pub fn find(
+        skin: &Part,
+        upper_teeth: &Part,
+        lower_teeth: &Part,
+        feature_points: &BTreeMap<String, u32>,
+    ) -> Result<MouthRig, MouthError> {
+        let n = skin.vertex_count();
+        let upper_mid = fdp(feature_points, "2.2", n)?;
+        let lower_mid = fdp(feature_points, "2.3", n)?;
+        let corners = [
+            fdp(feature_points, "8.3", n)?,
+            fdp(feature_points, "8.4", n)?,
+        ];
+        let outer = [
+            fdp(feature_points, "8.1", n)?,
+            fdp(feature_points, "8.2", n)?,
+        ];
+        let p = |v: usize| f64s(skin.positions[v]);
+        let (u, l) = (p(upper_mid), p(lower_mid));
+        let mid = [
+            0.5 * (u[0] + l[0]),
+            0.5 * (u[1] + l[1]),
+            0.5 * (u[2] + l[2]),
+        ];
+        let slit = Slit::new(p(corners[0]), p(corners[1]), mid);
+        let mut pairs = Vec::with_capacity(STATIONS.len());
+        for &f in &STATIONS {
+            if f == 0.0 {
+                pairs.push((upper_mid, lower_mid));
+                continue;
+            }
+            let s = slit.at(f);
+            let slab = 0.12 * slit.half_width;
+            let pick = |above: bool| -> Option<usize> {
+                (0..n)
+                    .filter(|&v| {
+                        let q = p(v);
+                        (q[0] - s[0]).abs() < slab
+                            && (q[2] - s[2]).abs() < 4.0
+                            && (q[1] - s[1]).abs() < 8.0
+                            && ((q[1] > s[1]) == above)
+                    })
+                    .min_by(|&a, &b| {
+                        let da = (p(a)[1] - s[1]).abs() + 0.3 * (p(a)[2] - s[2]).abs();
+                        let db = (p(b)[1] - s[1]).abs() + 0.3 * (p(b)[2] - s[2]).abs();
+                        da.total_cmp(&db)
+                    })
+            };
+            let up = pick(true).ok_or(MouthError::NoLipVertex {
+                side: "upper",
+                fraction: f,
+            })?;
+            let lo = pick(false).ok_or(MouthError::NoLipVertex {
+                side: "lower",
+                fraction: f,
+            })?;
+            pairs.push((up, lo));
+        }
+        // The upper incisors: front upper-teeth vertices within 5 mm of the midline; their edge
+        // is the lowest of them in each 1 mm slab of x.
+        let teeth: Vec<[f64; 3]> = upper_teeth.positions.iter().map(|&q| f64s(q)).collect();
+        let front_z = teeth
+            .iter()
+            .filter(|q| q[0].abs() < 5.0)
+            .map(|q| q[2])
+            .fold(f64::NEG_INFINITY, f64::max);
+        if !front_z.is_finite() {
+            return Err(MouthError::NoIncisors);
+        }
+        let mut incisor_edge = Vec::new();
+        for slab in -4..4 {
+            let (x0, x1) = (slab as f64, slab as f64 + 1.0);
+            if let Some(v) = (0..teeth.len())
+                .filter(|&v| {
+                    let q = teeth[v];
+                    q[0] >= x0 && q[0] < x1 && q[2] > front_z - 3.0
+                })
+                .min_by(|&a, &b| teeth[a][1].total_cmp(&teeth[b][1]))
+            {
+                incisor_edge.push(v);
+            }
+        }
+        if incisor_edge.is_empty() {
+            return Err(MouthError::NoIncisors);
+        }
+        let lower: Vec<[f64; 3]> = lower_teeth.positions.iter().map(|&q| f64s(q)).collect();
+        let lower_front = lower
+            .iter()
+            .filter(|q| q[0].abs() < 5.0)
+            .map(|q| q[2])
+            .fold(f64::NEG_INFINITY, f64::max);
+        let lower_incisor = (0..lower.len())
+            .filter(|&v| lower[v][0].abs() < 3.0 && lower[v][2] > lower_front - 3.0)
+            .max_by(|&a, &b| lower[a][1].total_cmp(&lower[b][1]))
+            .ok_or(MouthError::NoIncisors)?;
+        // Lower-lip vertices that can reach the incisors: the lower lip near the midline, from
+        // the slit down to the outer lip's lower edge, in front of the teeth's back.
+        let outer_low = p(outer[1]);
+        let lower_lip = (0..n)
+            .filter(|&v| {
+                let q = p(v);
+                (q[0] - mid[0]).abs() < 9.0
+                    && q[1] < mid[1] + 1.0
+                    && q[1] > outer_low[1] - 6.0
+                    && q[2] > front_z - 8.0
+                    && q[2] < outer_low[2] + 3.0
+            })
+            .collect::<Vec<_>>();
+        let shield = skin
+            .indices
+            .chunks_exact(3)
+            .filter(|t| {
+                t.iter().all(|&v| {
+                    let q = p(v as usize);
+                    (q[0] - mid[0]).abs() < 1.6 * slit.half_width
+                        && q[1] < mid[1] + 20.0
+                        && q[1] > mid[1] - 40.0
+                })
+            })
+            .map(|t| [t[0], t[1], t[2]])
+            .collect();
+        Ok(MouthRig {
+            upper_mid,
+            lower_mid,
+            corners,
+            outer,
+            pairs,
+            lower_lip,
+            incisor_edge,
+            lower_incisor,
+            shield,
+            counts: [
+                skin.vertex_count(),
+                upper_teeth.vertex_count(),
+                lower_teeth.vertex_count(),
+            ],
+        })
+    }
+
+    /// Finds the mouth on a mesh set's skin and teeth.
+    pub fn find_in(
+        mesh: &MeshSet,
+        feature_points: &BTreeMap<String, u32>,
+    ) -> Result<MouthRig, MouthError> {
+        let part = |name: &'static str| mesh.part(name).ok_or(MouthError::MissingPart(name));
+        MouthRig::find(
+            part("skin")?,
+            part("upper_teeth")?,
+            part("lower_teeth")?,
+            feature_points,
+        )
+    }
+
+    /// The measures of one configuration, from the positions of the skin, upper and lower teeth.
+    pub fn measure(&self, skin: &[[f32; 3]], upper: &[[f32; 3]], lower: &[[f32; 3]]) -> Measures {
+        let s = |v: usize| f64s(skin[v]);
+        let (u, l) = (s(self.upper_mid), s(self.lower_mid));
+        let d = dist(u, l);
+        let inner_gap = if u[1] >= l[1] { d } else { -d };
+        let gaps: Vec<f64> = self.pairs.iter().map(|&(a, b)| s(a)[1] - s(b)[1]).collect();
+        let edge: Vec<[f64; 3]> = self.incisor_edge.iter().map(|&v| f64s(upper[v])).collect();
+        let lip_to_incisor = self
+            .lower_lip
+            .iter()
+            .flat_map(|&v| edge.iter().map(move |e| dist(s(v), *e)))
+            .fold(f64::INFINITY, f64::min);
+        let edge_y = edge.iter().map(|e| e[1]).fold(f64::INFINITY, f64::min);
+        let edge_z = edge.iter().map(|e| e[2]).fold(f64::NEG_INFINITY, f64::max);
+        Measures {
+            inner_gap,
+            min_pair_gap: gaps.iter().copied().fold(f64::INFINITY, f64::min),
+            max_pair_gap: gaps.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            width: dist(s(self.corners[0]), s(self.corners[1])),
+            protrusion: 0.5 * (s(self.outer[0])[2] + s(self.outer[1])[2]) - edge_z,
+            lip_to_incisor,
+            jaw_opening: edge_y - f64s(lower[self.lower_incisor])[1],
+        }
+    }
+}
+
+impl MouthRig {
+    /// The tooth (or tongue) points that show outside the mouth: seen from the front (a ray
+    /// towards the viewer, +z, crosses none of the skin around the mouth), but not through the
+    /// mouth opening (outside the polygon of the corners and the inner-lip pairs, by more than
+    /// 1 mm). A tooth that came out through a lip is such a point; roots inside the jaw
+    /// and teeth seen between parted lips are not. `skin` is the deformed skin; `points` the
+    /// deformed teeth and tongue.
+    pub fn intrusions(&self, skin: &[[f32; 3]], points: &[[f32; 3]]) -> Vec<usize> {
+        const MARGIN_MM: f32 = 1.5;
+        let grid = ShieldGrid::new(skin, &self.shield);
+        // The opening: corner, upper pairs, other corner, lower pairs back.
+        let mut upper: Vec<[f32; 2]> = self
+            .pairs
+            .iter()
+            .map(|&(a, _)| [skin[a][0], skin[a][1]])
+            .collect();
+        let mut lower: Vec<[f32; 2]> = self
+            .pairs
+            .iter()
+            .map(|&(_, b)| [skin[b][0], skin[b][1]])
+            .collect();
+        upper.sort_by(|p, q| p[0].total_cmp(&q[0]));
+        lower.sort_by(|p, q| q[0].total_cmp(&p[0]));
+        let mut corners = self.corners.map(|c| [skin[c][0], skin[c][1]]);
+        corners.sort_by(|p, q| p[0].total_cmp(&q[0]));
+        let mut polygon = vec![corners[0]];
+        polygon.extend(upper);
+        polygon.push(corners[1]);
+        polygon.extend(lower);
+        // Points around the lips: within the mouth's width and from the nose to the chin's
+        // crease (the shield reaches farther, so that a ray from there always meets it).
+        let mid = [
+            0.5 * (skin[self.upper_mid][0] + skin[self.lower_mid][0]),
+            0.5 * (skin[self.upper_mid][1] + skin[self.lower_mid][1]),
+        ];
+        let half = 0.5 * (skin[self.corners[0]][0] - skin[self.corners[1]][0]).abs();
+        let (lo, hi) = (
+            [mid[0] - 0.7 * half, mid[1] - 25.0],
+            [mid[0] + 0.7 * half, mid[1] + 12.0],
+        );
+        points
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| {
+                if t[0] < lo[0] || t[0] > hi[0] || t[1] < lo[1] || t[1] > hi[1] {
+                    return false;
+                }
+                grid.first_hit(**t).is_none() && !inside_or_near(&polygon, [t[0], t[1]], MARGIN_MM)
+            })
+            .map(|(i, _)| i)
+            .collect()
+    }
+}
+
+/// Whether `p` is inside the polygon, or within `margin` of its boundary.
+fn inside_or_near(poly: &[[f32; 2]], p: [f32; 2], margin: f32) -> bool {
+    let n = poly.len();
+    let mut inside = false;
+    let mut near = f32::INFINITY;
+    for i in 0..n {
+        let (a, b) = (poly[i], poly[(i + 1) % n]);
+        if (a[1] > p[1]) != (b[1] > p[1]) {
+            let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+            if p[0] < x {
+                inside = !inside;
+            }
+        }
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let len2 = dx * dx + dy * dy;
+        let t = if len2 > 0.0 {
+            (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let (qx, qy) = (a[0] + t * dx - p[0], a[1] + t * dy - p[1]);
+        near = near.min((qx * qx + qy * qy).sqrt());
+    }
+    inside || near <= margin
+}
+
+/// The shield's triangles binned by (x, y) for rays along +z.
+struct ShieldGrid<'a> {
+    skin: &'a [[f32; 3]],
+    tris: &'a [[u32; 3]],
+    extent: ([f32; 2], [f32; 2]),
+    cell: f32,
+    nx: usize,
+    ny: usize,
+    bins: Vec<Vec<u32>>,
+}
+
+impl<'a> ShieldGrid<'a> {
+    fn new(skin: &'a [[f32; 3]], tris: &'a [[u32; 3]]) -> ShieldGrid<'a> {
+        let cell = 2.0f32;
+        let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+        for t in tris {
+            for &v in t {
+                let q = skin[v as usize];
+                for k in 0..2 {
+                    lo[k] = lo[k].min(q[k]);
+                    hi[k] = hi[k].max(q[k]);
+                }
+            }
+        }
+        if tris.is_empty() {
+            lo = [0.0; 2];
+            hi = [0.0; 2];
+        }
+        let nx = ((hi[0] - lo[0]) / cell) as usize + 1;
+        let ny = ((hi[1] - lo[1]) / cell) as usize + 1;
+        let mut bins = vec![Vec::new(); nx * ny];
+        for (i, t) in tris.iter().enumerate() {
+            let (mut a, mut b) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+            for &v in t {
+                let q = skin[v as usize];
+                for k in 0..2 {
+                    a[k] = a[k].min(q[k]);
+                    b[k] = b[k].max(q[k]);
+                }
+            }
+            let (i0, i1) = (
+                ((a[0] - lo[0]) / cell) as usize,
+                ((b[0] - lo[0]) / cell) as usize,
+            );
+            let (j0, j1) = (
+                ((a[1] - lo[1]) / cell) as usize,
+                ((b[1] - lo[1]) / cell) as usize,
+            );
+            for j in j0..=j1.min(ny - 1) {
+                for ii in i0..=i1.min(nx - 1) {
+                    bins[j * nx + ii].push(i as u32);
+                }
+            }
+        }
+        ShieldGrid {
+            skin,
+            tris,
+            extent: (lo, hi),
+            cell,
+            nx,
+            ny,
+            bins,
+        }
+    }
+
+    /// The nearest triangle a ray from `o` along +z crosses: whether it faces forward.
+    fn first_hit(&self, o: [f32; 3]) -> Option<bool> {
+        let (lo, _) = self.extent;
+        let i = ((o[0] - lo[0]) / self.cell) as usize;
+        let j = ((o[1] - lo[1]) / self.cell) as usize;
+        if i >= self.nx || j >= self.ny {
+            return None;
+        }
+        let mut best: Option<(f32, bool)> = None;
+        for &ti in &self.bins[j * self.nx + i] {
+            let t = self.tris[ti as usize];
+            let [a, b, c] = t.map(|v| self.skin[v as usize]);
+            // The triangle's (x, y) projection contains o's, by barycentric coordinates.
+            let d = (b[1] - c[1]) * (a[0] - c[0]) + (c[0] - b[0]) * (a[1] - c[1]);
+            if d.abs() < 1e-12 {
+                continue;
+            }
+            let l1 = ((b[1] - c[1]) * (o[0] - c[0]) + (c[0] - b[0]) * (o[1] - c[1])) / d;
+            let l2 = ((c[1] - a[1]) * (o[0] - c[0]) + (a[0] - c[0]) * (o[1] - c[1])) / d;
+            let l3 = 1.0 - l1 - l2;
+            if l1 < 0.0 || l2 < 0.0 || l3 < 0.0 {
+                continue;
+            }
+            let z = l1 * a[2] + l2 * b[2] + l3 * c[2];
+            if z <= o[2] {
+                continue;
+            }
+            // Facing: the z component of the triangle's normal (counter-clockwise winding).
+            let nz = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+            if best.is_none_or(|(bz, _)| z < bz) {
+                best = Some((z, nz > 0.0));
+            }
+        }
+        best.map(|(_, f)| f)
+    }
+}
+
+impl MouthRig {
+    /// For each skin vertex of the mesh the rig was found on: +1 on the upper lip, −1 on the
+    /// lower lip, 0 elsewhere. A lip vertex is within 10 mm of its lip's inner edge (the pairs)
+    /// and nearer to it than to the other lip's edge; use it on a head whose lips are apart.
+    pub fn lip_sides(&self, skin: &[[f32; 3]]) -> Vec<i8> {
+        let d2 = |a: [f32; 3], b: [f32; 3]| -> f32 { (0..3).map(|k| (a[k] - b[k]).powi(2)).sum() };
+        let upper: Vec<[f32; 3]> = self.pairs.iter().map(|&(a, _)| skin[a]).collect();
+        let lower: Vec<[f32; 3]> = self.pairs.iter().map(|&(_, b)| skin[b]).collect();
+        skin.iter()
+            .map(|&q| {
+                let du = upper.iter().map(|&e| d2(q, e)).fold(f32::INFINITY, f32::min);
+                let dl = lower.iter().map(|&e| d2(q, e)).fold(f32::INFINITY, f32::min);
+                if du.min(dl) > 100.0 {
+                    0
+                } else if du < dl {
+                    1
+                } else {
+                    -1
+                }
+            })
+            .collect()
+    }
+}
+
+/// The closest point of triangle `abc` to `p`, and its barycentric coordinates (Ericson,
+/// Real-Time Collision Detection, 5.1.5).
+pub fn closest_on_triangle(p: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> ([f64; 3], [f64; 3]) {
+    let sub = |x: [f64; 3], y: [f64; 3]| [x[0] - y[0], x[1] - y[1], x[2] - y[2]];
+    let dotp = |x: [f64; 3], y: [f64; 3]| x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
+    let at = |w: [f64; 3]| {
+        (
+            [
+                w[0] * a[0] + w[1] * b[0] + w[2] * c[0],
+                w[0] * a[1] + w[1] * b[1] + w[2] * c[1],
+                w[0] * a[2] + w[1] * b[2] + w[2] * c[2],
+            ],
+            w,
+        )
+    };
+    let (ab, ac, ap) = (sub(b, a), sub(c, a), sub(p, a));
+    let (d1, d2) = (dotp(ab, ap), dotp(ac, ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return at([1.0, 0.0, 0.0]);
+    }
+    let bp = sub(p, b);
+    let (d3, d4) = (dotp(ab, bp), dotp(ac, bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return at([0.0, 1.0, 0.0]);
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return at([1.0 - v, v, 0.0]);
+    }
+    let cp = sub(p, c);
+    let (d5, d6) = (dotp(ab, cp), dotp(ac, cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return at([0.0, 0.0, 1.0]);
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return at([1.0 - w, 0.0, w]);
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return at([0.0, 1.0 - w, w]);
+    }
+    let den = 1.0 / (va + vb + vc);
+    let (v, w) = (vb * den, vc * den);
+    at([1.0 - v - w, v, w])
+}
+
+/// The mouth of the generic head (`assets/generic`), found once; `None` when it cannot be read.
+pub fn generic_rig() -> Option<&'static MouthRig> {
+    static RIG: std::sync::OnceLock<Option<MouthRig>> = std::sync::OnceLock::new();
+    RIG.get_or_init(|| {
+        let dir = super::clone::assets_dir().join("generic");
+        let generic = super::generic::GenericHead::load(&dir).ok()?;
+        MouthRig::find_in(&generic.mesh, &generic.file.feature_points).ok()
+    })
+    .as_ref()
+}
+
+impl MouthRig {
+    /// Whether `mesh` has the topology the rig was found on (same vertex counts of skin,
+    /// upper and lower teeth: a clone of the same head).
+    pub fn fits(&self, mesh: &MeshSet) -> bool {
+        let count = |name: &str| mesh.part(name).map_or(0, Part::vertex_count);
+        self.counts == [count("skin"), count("upper_teeth"), count("lower_teeth")]
+    }
+}
+
+/// A point as an affine function of the parameters: `base + Σ a_k·d_k`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Affine3 {
+    pub base: [f64; 3],
+    pub d: [[f64; 3]; N_PARAMS],
+}
+
+impl Affine3 {
+    fn of(part: &Part, v: usize) -> Affine3 {
+        let mut d = [[0.0; 3]; N_PARAMS];
+        for (k, name) in crate::params::NAMES.iter().enumerate() {
+            if let Some(t) = part.target(name) {
+                d[k] = f64s(t.deltas[v]);
+            }
+        }
+        Affine3 {
+            base: f64s(part.positions[v]),
+            d,
+        }
+    }
+
+    pub fn at(&self, a: &Params) -> [f64; 3] {
+        let mut p = self.base;
+        for k in 0..N_PARAMS {
+            for c in 0..3 {
+                p[c] += a[k] * self.d[k][c];
+            }
+        }
+        p
+    }
+
+    /// The gradient of coordinate `c` with respect to the parameters.
+    fn grad(&self, c: usize) -> Params {
+        std::array::from_fn(|k| self.d[k][c])
+    }
+}
+
+/// How freely each parameter may move to make a contact: the lips freely, the jaw a little,
+/// the larynx not at all.
+const FREEDOM: Params = [0.25, 0.05, 0.3, 1.0, 0.6, 0.0];
+
+/// Damping (mm² per unit²) of the two-equation contact solves: a direction the lips can hardly
+/// move in is given up rather than bought with a large change of the parameters.
+const DAMPING: f64 = 1e-2;
+
+/// A speaker's contacts as functions of its six parameters (see the module documentation).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ContactModel {
+    pub rig: MouthRig,
+    upper_mid: Affine3,
+    lower_mid: Affine3,
+    pairs: Vec<(Affine3, Affine3)>,
+    lower_lip: Vec<Affine3>,
+    edge: Vec<[f64; 3]>,
+    /// The signed midline gap of the neutral.
+    pub neutral_gap: f64,
+}
+
+fn dot(a: &Params, b: &Params) -> f64 {
+    (0..N_PARAMS).map(|k| a[k] * b[k]).sum()
+}
+
+impl ContactModel {
+    /// The contact model of a clone's mesh (skin, upper and lower teeth with the six targets).
+    pub fn new(
+        mesh: &MeshSet,
+        feature_points: &BTreeMap<String, u32>,
+    ) -> Result<ContactModel, MouthError> {
+        // A clone of the generic head shares its topology: its lips' vertices are the generic
+        // head's, found where the lips are well apart (a speaker's own neutral may rest with
+        // them closed or pressed, where above and below the slit no longer tell them apart).
+        let rig = match generic_rig() {
+            Some(g) if g.fits(mesh) => g.clone(),
+            _ => MouthRig::find_in(mesh, feature_points)?,
+        };
+        let skin = mesh.part("skin").ok_or(MouthError::MissingPart("skin"))?;
+        let upper = mesh
+            .part("upper_teeth")
+            .ok_or(MouthError::MissingPart("upper_teeth"))?;
+        let a = |v: usize| Affine3::of(skin, v);
+        let pairs = rig.pairs.iter().map(|&(u, l)| (a(u), a(l))).collect();
+        let lower_lip = rig.lower_lip.iter().map(|&v| a(v)).collect();
+        let edge = rig
+            .incisor_edge
+            .iter()
+            .map(|&v| f64s(upper.positions[v]))
+            .collect();
+        let (um, lm) = (a(rig.upper_mid), a(rig.lower_mid));
+        let neutral_gap = um.base[1] - lm.base[1];
+        Ok(ContactModel {
+            upper_mid: um,
+            lower_mid: lm,
+            pairs,
+            lower_lip,
+            edge,
+            neutral_gap,
+            rig,
+        })
+    }
+
+    /// The signed vertical gap at the midline (FDP 2.2 above 2.3).
+    pub fn midline_gap(&self, a: &Params) -> f64 {
+        self.upper_mid.at(a)[1] - self.lower_mid.at(a)[1]
+    }
+
+    /// The signed vertical gaps of the inner-lip pairs.
+    pub fn pair_gaps(&self, a: &Params) -> Vec<f64> {
+        self.pairs
+            .iter()
+            .map(|(u, l)| u.at(a)[1] - l.at(a)[1])
+            .collect()
+    }
+
+    /// The smallest change `δ` (metric [`FREEDOM`]) with `g·(a + δ) = g·a + r`.
+    fn step(g: &Params, r: f64) -> Params {
+        let wg: Params = std::array::from_fn(|k| FREEDOM[k] * g[k]);
+        let den = dot(g, &wg);
+        if den < 1e-9 {
+            return [0.0; N_PARAMS];
+        }
+        std::array::from_fn(|k| wg[k] * r / den)
+    }
+
+    fn gap_grad(u: &Affine3, l: &Affine3) -> Params {
+        let (gu, gl) = (u.grad(1), l.grad(1));
+        std::array::from_fn(|k| gu[k] - gl[k])
+    }
+
+    /// `a` moved a fraction `k` of the way to a bilabial closure: FDP 2.2 onto 2.3, the
+    /// vertical gap at [`CLOSURE_GAP_MM`] (or at `target` when given) and no offset in depth,
+    /// the rest of the lips following.
+    pub fn close_lips(&self, a: &Params, k: f64, target: Option<f64>) -> Params {
+        if k <= 0.0 {
+            return *a;
+        }
+        let (u, l) = (self.upper_mid.at(a), self.lower_mid.at(a));
+        let g = [
+            Self::diff_grad(&self.upper_mid, &self.lower_mid, 1),
+            Self::diff_grad(&self.upper_mid, &self.lower_mid, 2),
+        ];
+        let r = [
+            target.unwrap_or(CLOSURE_GAP_MM) - (u[1] - l[1]),
+            -(u[2] - l[2]),
+        ];
+        let d = Self::step2(&g, r);
+        std::array::from_fn(|i| a[i] + k * d[i])
+    }
+
+    /// The gradient of `u[c] − l[c]`.
+    fn diff_grad(u: &Affine3, l: &Affine3, c: usize) -> Params {
+        let (gu, gl) = (u.grad(c), l.grad(c));
+        std::array::from_fn(|k| gu[k] - gl[k])
+    }
+
+    /// The smallest change `δ` (metric [`FREEDOM`], lightly damped) with `g_i·δ = r_i` for two
+    /// equations.
+    fn step2(g: &[Params; 2], r: [f64; 2]) -> Params {
+        let w = |q: &Params| -> Params { std::array::from_fn(|j| FREEDOM[j] * q[j]) };
+        let (w0, w1) = (w(&g[0]), w(&g[1]));
+        let m = [
+            [dot(&g[0], &w0) + DAMPING, dot(&g[0], &w1)],
+            [dot(&g[1], &w0), dot(&g[1], &w1) + DAMPING],
+        ];
+        let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+        if det.abs() < 1e-12 {
+            return [0.0; N_PARAMS];
+        }
+        let l0 = (r[0] * m[1][1] - r[1] * m[0][1]) / det;
+        let l1 = (m[0][0] * r[1] - m[1][0] * r[0]) / det;
+        std::array::from_fn(|j| l0 * w0[j] + l1 * w1[j])
+    }
+
+    /// The closest lower-lip vertex to the incisors' edge and the edge point it is closest to.
+    fn labiodental_pair(&self, a: &Params) -> Option<(usize, [f64; 3], f64)> {
+        let mut best = None;
+        for (i, v) in self.lower_lip.iter().enumerate() {
+            let p = v.at(a);
+            for e in &self.edge {
+                let d = dist(p, *e);
+                if best.is_none_or(|(_, _, b)| d < b) {
+                    best = Some((i, *e, d));
+                }
+            }
+        }
+        best
+    }
+
+    /// The distance from the lower lip to the upper incisors' edge.
+    pub fn lip_to_incisor(&self, a: &Params) -> f64 {
+        self.labiodental_pair(a).map_or(f64::INFINITY, |b| b.2)
+    }
+
+    /// `a` moved a fraction `k` of the way to a labiodental contact: the lower lip's closest
+    /// vertex onto the upper incisors' edge (solved in y and z; a few Gauss–Newton steps, since
+    /// which vertex is closest changes as the lip moves).
+    pub fn labiodental(&self, a: &Params, k: f64) -> Params {
+        if k <= 0.0 {
+            return *a;
+        }
+        let mut x = *a;
+        for _ in 0..4 {
+            let Some((i, e, d)) = self.labiodental_pair(&x) else {
+                return *a;
+            };
+            if d < 0.2 {
+                break;
+            }
+            let v = &self.lower_lip[i];
+            let p = v.at(&x);
+            let d = Self::step2(&[v.grad(1), v.grad(2)], [e[1] - p[1], e[2] - p[2]]);
+            (0..N_PARAMS).for_each(|j| x[j] += d[j]);
+        }
+        std::array::from_fn(|j| a[j] + k * (x[j] - a[j]))
+    }
+
+    /// `a` with every crossed inner-lip pair lifted back to contact (gap ≥ −[`COMPRESSION_MM`]):
+    /// cyclic projections onto the violated half-spaces, which converge to a point that
+    /// satisfies them all.
+    pub fn uncross(&self, a: &Params) -> Params {
+        let mut x = *a;
+        let limit = -COMPRESSION_MM + 0.05;
+        for _ in 0..8 {
+            let mut moved = false;
+            for (u, l) in &self.pairs {
+                let gap = u.at(&x)[1] - l.at(&x)[1];
+                if gap < -COMPRESSION_MM {
+                    let d = Self::step(&Self::gap_grad(u, l), limit - gap);
+                    (0..N_PARAMS).for_each(|j| x[j] += d[j]);
+                    moved = true;
+                }
+            }
+            if !moved {
+                break;
+            }
+        }
+        x
+    }
+
+    /// The vertical offset of the midline gap per unit of each parameter (mm).
+    pub fn gap_gradient(&self) -> Params {
+        Self::gap_grad(&self.upper_mid, &self.lower_mid)
+    }
+
+    /// Which parameter opens the midline most per unit.
+    pub fn strongest_opener(&self) -> Param {
+        let g = self.gap_gradient();
+        Param::ALL
+            .into_iter()
+            .max_by(|a, b| g[a.index()].abs().total_cmp(&g[b.index()].abs()))
+            .unwrap_or(Param::LipOpening)
+    }
+}

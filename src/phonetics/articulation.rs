@@ -1,0 +1,144 @@
+//! How a speaker's phonemes come out on its own face: each phoneme realised the way a script
+//! realises it (said alone between pauses, sampled at its centre, with the speaker's targets,
+//! coarticulation and contacts), then measured on the deformed mesh (inner-lip gap, mouth width,
+//! protrusion, lower lip to upper incisors, jaw opening; see [`crate::model::mouth`]).
+
+use std::fmt::Write as _;
+
+use crate::model::mesh::{MeshSet, Part};
+use crate::model::mouth::{Measures, MouthRig};
+use crate::params::Params;
+
+use super::alphabet::Alphabet;
+use super::inventory::{self, Class};
+use super::script::{Phone, PhonemeScript};
+use super::source::SpeakerModel;
+use super::trajectory::{BuildError, ParamSource};
+
+/// How long a phoneme said alone lasts (s): vowels, consonants; pauses around it last 0.3 s.
+pub const VOWEL_S: f64 = 0.25;
+pub const CONSONANT_S: f64 = 0.12;
+
+/// The script of `sampa` said alone, and the time of its centre.
+pub fn isolated_script(sampa: &str) -> (PhonemeScript, f64) {
+    let class = inventory::info(sampa).map_or(Class::Vowel, |i| i.class);
+    let d = if class.is_consonant() {
+        CONSONANT_S
+    } else {
+        VOWEL_S
+    };
+    let phone = |p: &str, start: f64, end: f64| Phone {
+        phone: p.to_string(),
+        start,
+        end,
+    };
+    let script = PhonemeScript {
+        language: "fr".into(),
+        alphabet: Alphabet::Sampa,
+        audio: None,
+        phones: vec![
+            phone("_", 0.0, 0.3),
+            phone(sampa, 0.3, 0.3 + d),
+            phone("_", 0.3 + d, 0.6 + d),
+        ],
+    };
+    (script, 0.3 + 0.5 * d)
+}
+
+/// The parameters of `sampa` said alone, at its centre.
+pub fn realise(speaker: &SpeakerModel, sampa: &str) -> Result<Params, BuildError> {
+    let (script, centre) = isolated_script(sampa);
+    Ok(speaker.trajectory(&script, false)?.at(centre))
+}
+
+/// A part's positions at `a` (`P = M + A·a` on the CPU).
+pub fn deform(part: &Part, a: &Params) -> Vec<[f32; 3]> {
+    let mut out = part.positions.clone();
+    for (k, name) in crate::params::NAMES.iter().enumerate() {
+        if a[k] == 0.0 {
+            continue;
+        }
+        if let Some(t) = part.target(name) {
+            for (p, d) in out.iter_mut().zip(&t.deltas) {
+                for c in 0..3 {
+                    p[c] += a[k] as f32 * d[c];
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The mouth of `mesh` at `a`.
+pub fn measure(mesh: &MeshSet, rig: &MouthRig, a: &Params) -> Measures {
+    let get = |name: &str| mesh.part(name).map(|p| deform(p, a)).unwrap_or_default();
+    rig.measure(&get("skin"), &get("upper_teeth"), &get("lower_teeth"))
+}
+
+/// One phoneme's row of the articulation report.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    pub sampa: String,
+    /// The session lacked it: derived from the speaker's measured phonemes.
+    pub derived: bool,
+    pub params: Params,
+    pub measures: Measures,
+}
+
+/// Every phoneme of the speaker's table (completed), realised and measured, plus the neutral.
+pub fn report(speaker: &SpeakerModel, mesh: &MeshSet) -> Result<(Measures, Vec<Row>), String> {
+    let contacts = speaker
+        .contacts
+        .as_ref()
+        .ok_or("the speaker has no geometry to measure")?;
+    let rig = &contacts.rig;
+    let neutral = measure(mesh, rig, &[0.0; 6]);
+    let mut rows = Vec::new();
+    for (sampa, target) in &speaker.table.map {
+        let a = realise(speaker, sampa).map_err(|e| e.to_string())?;
+        rows.push(Row {
+            sampa: sampa.clone(),
+            derived: target.derived,
+            params: a,
+            measures: measure(mesh, rig, &a),
+        });
+    }
+    Ok((neutral, rows))
+}
+
+/// The report as a table (mm), one line per phoneme.
+pub fn format_report(name: &str, neutral: &Measures, rows: &[Row]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "articulation of `{name}`: each phoneme said alone, at its centre, on the speaker's own mesh (mm)"
+    );
+    let _ = writeln!(
+        s,
+        "  inner gap: FDP 2.2 to 2.3, negative when the upper lip is below the lower; pair min: the\n  \
+         smallest gap across the mouth; width: 8.3 to 8.4; protrusion: outer lips ahead of the upper\n  \
+         incisors; lip-incisor: lower lip to the upper incisors' edge; jaw: upper to lower incisors"
+    );
+    let _ = writeln!(
+        s,
+        "{:<8} {:>9} {:>9} {:>7} {:>11} {:>13} {:>6}  source",
+        "phoneme", "inner gap", "pair min", "width", "protrusion", "lip-incisor", "jaw"
+    );
+    let line = |s: &mut String, label: &str, m: &Measures, source: &str| {
+        let _ = writeln!(
+            s,
+            "{label:<8} {:>9.2} {:>9.2} {:>7.2} {:>11.2} {:>13.2} {:>6.2}  {source}",
+            m.inner_gap, m.min_pair_gap, m.width, m.protrusion, m.lip_to_incisor, m.jaw_opening
+        );
+    };
+    line(&mut s, "(rest)", neutral, "neutral");
+    for r in rows {
+        line(
+            &mut s,
+            &r.sampa,
+            &r.measures,
+            if r.derived { "derived" } else { "measured" },
+        );
+    }
+    s
+}

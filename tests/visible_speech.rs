@@ -1,0 +1,373 @@
+//! Visible speech on every shipped speaker, measured on the geometry that `say`, `play` and
+//! `render` deform (each clone's own mesh, driven by the trajectory its speaker model builds):
+//! bilabials close, labiodentals meet the incisors, open vowels open, nasal vowels open nearly
+//! as much as their oral counterparts, the lips never cross, no tooth comes out through the
+//! lips, and running speech at a normal rate keeps its closures and most of its openings.
+
+use std::path::PathBuf;
+
+use talkinghead::model::clone::assets_dir;
+use talkinghead::model::mouth::COMPRESSION_MM;
+use talkinghead::model::{read_glb, MeshSet};
+use talkinghead::params::{Params, NAMES, N_PARAMS};
+use talkinghead::phonetics::articulation::{deform, measure, realise};
+use talkinghead::phonetics::script::{Phone, PhonemeScript};
+use talkinghead::phonetics::{Alphabet, ParamSource, SpeakerModel};
+
+const SPEAKERS: [&str; 4] = ["default", "f2", "m1", "m2"];
+
+fn speaker(
+    name: &str,
+) -> (
+    SpeakerModel,
+    MeshSet,
+    talkinghead::model::speaker::SpeakerFile,
+) {
+    let dir: PathBuf = assets_dir().join("speakers").join(name);
+    let model = SpeakerModel::load(&dir).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let mesh = read_glb(&dir.join("clone.glb")).unwrap();
+    let file = talkinghead::model::clone::read_speaker_file(&dir.join("speaker.ron")).unwrap();
+    (model, mesh, file)
+}
+
+fn script(phones: &[(&str, f64)], language: &str) -> PhonemeScript {
+    let mut t = 0.0;
+    let phones = phones
+        .iter()
+        .map(|&(p, d)| {
+            let ph = Phone {
+                phone: p.to_string(),
+                start: t,
+                end: t + d,
+            };
+            t += d;
+            ph
+        })
+        .collect();
+    PhonemeScript {
+        language: language.into(),
+        alphabet: Alphabet::Sampa,
+        audio: None,
+        phones,
+    }
+}
+
+#[test]
+fn phonemes_said_alone_make_their_contacts() {
+    let mut failures = Vec::new();
+    for name in SPEAKERS {
+        let (model, mesh, _) = speaker(name);
+        let rig = &model.contacts.as_ref().unwrap().rig;
+        let m = |ph: &str| measure(&mesh, rig, &realise(&model, ph).unwrap());
+        for ph in ["p", "b", "m"] {
+            let g = m(ph).inner_gap;
+            println!("{name} [{ph}] inner gap {g:.2} mm");
+            if g.abs() > 0.3 {
+                failures.push(format!(
+                    "{name} [{ph}]: inner gap {g:.2} mm, expected |gap| ≤ 0.3"
+                ));
+            }
+        }
+        for ph in ["f", "v"] {
+            let d = m(ph).lip_to_incisor;
+            println!("{name} [{ph}] lower lip to incisors {d:.2} mm");
+            if d > 1.0 {
+                failures.push(format!(
+                    "{name} [{ph}]: lower lip {d:.2} mm from the incisors"
+                ));
+            }
+        }
+        let a = m("a").inner_gap;
+        println!("{name} [a] inner gap {a:.2} mm");
+        if a < 12.0 {
+            failures.push(format!("{name} [a]: inner gap {a:.2} mm < 12"));
+        }
+        for (nasal, oral) in [("a~", "a"), ("o~", "o"), ("e~", "E"), ("9~", "9")] {
+            let (n, o) = (m(nasal).inner_gap, m(oral).inner_gap);
+            println!("{name} [{nasal}] {n:.2} mm against [{oral}] {o:.2} mm");
+            if n < 0.7 * o {
+                failures.push(format!(
+                    "{name} [{nasal}] opens {n:.2} mm, under 70 % of [{oral}]'s {o:.2}"
+                ));
+            }
+        }
+        for (ph, _) in model.table.map.iter() {
+            let g = m(ph).min_pair_gap;
+            if g < -COMPRESSION_MM - 1e-6 {
+                failures.push(format!("{name} [{ph}]: inner lips cross by {:.2} mm", -g));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Corners and random points of a speaker's ranges.
+fn range_samples(file: &talkinghead::model::speaker::SpeakerFile, n: usize) -> Vec<Params> {
+    let r: Vec<(f64, f64)> = NAMES.iter().map(|k| file.ranges[*k]).collect();
+    let mut out = Vec::new();
+    for corner in 0..(1 << N_PARAMS) {
+        out.push(std::array::from_fn(|k| {
+            if corner >> k & 1 == 1 {
+                r[k].1
+            } else {
+                r[k].0
+            }
+        }));
+    }
+    let mut s = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for _ in 0..n {
+        out.push(std::array::from_fn(|k| r[k].0 + next() * (r[k].1 - r[k].0)));
+    }
+    out
+}
+
+#[test]
+fn the_ranges_keep_lips_apart_and_teeth_inside() {
+    let mut failures = Vec::new();
+    for name in SPEAKERS {
+        let (model, mesh, file) = speaker(name);
+        let contacts = model.contacts.as_ref().unwrap();
+        let rig = &contacts.rig;
+        let part = |n: &str| mesh.part(n).unwrap();
+        let mut worst_cross = f64::INFINITY;
+        let mut intruding = 0;
+        let samples = range_samples(&file, 200);
+        for a in &samples {
+            let a = contacts.uncross(a);
+            let g = contacts.pair_gaps(&a);
+            worst_cross = g.iter().copied().fold(worst_cross, f64::min);
+            let skin = deform(part("skin"), &a);
+            let mut inside: Vec<[f32; 3]> = deform(part("lower_teeth"), &a);
+            inside.extend(deform(part("upper_teeth"), &a));
+            if let Some(t) = mesh.part("tongue") {
+                inside.extend(deform(t, &a));
+            }
+            let hits = rig.intrusions(&skin, &inside);
+            if !hits.is_empty() {
+                intruding += 1;
+            }
+        }
+        println!(
+            "{name}: {} samples of the ranges; worst pair gap {worst_cross:.2} mm; {intruding} with a tooth out",
+            samples.len()
+        );
+        if worst_cross < -COMPRESSION_MM - 0.01 {
+            failures.push(format!(
+                "{name}: inner lips cross by {:.2} mm",
+                -worst_cross
+            ));
+        }
+        if intruding > 0 {
+            failures.push(format!(
+                "{name}: {intruding} of {} samples show a tooth through the lips",
+                samples.len()
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn running_speech_closes_and_opens() {
+    // About 5.5 syllables a second: 70 ms consonants, 110 ms vowels.
+    let (c, v) = (0.07, 0.11);
+    let french = script(
+        &[
+            ("_", 0.3),
+            ("p", c),
+            ("a", v),
+            ("p", c),
+            ("a", v),
+            ("m", c),
+            ("a", v),
+            ("b", c),
+            ("a", v),
+            ("f", c),
+            ("a", v),
+            ("v", c),
+            ("a", v),
+            ("_", 0.3),
+        ],
+        "fr",
+    );
+    let english = script(
+        &[
+            ("_", 0.3),
+            ("b", c),
+            ("{", v),
+            ("m", c),
+            ("V", v),
+            ("p", c),
+            ("I", v),
+            ("f", c),
+            ("aU", v + 0.04),
+            ("_", 0.3),
+        ],
+        "en",
+    );
+    let mut failures = Vec::new();
+    for name in SPEAKERS {
+        let (model, mesh, _) = speaker(name);
+        let rig = &model.contacts.as_ref().unwrap().rig;
+        for s in [&french, &english] {
+            let traj = model.trajectory(s, false).unwrap();
+            for ph in &s.phones {
+                let t = ph.centre();
+                let m = measure(&mesh, rig, &traj.at(t));
+                match ph.phone.as_str() {
+                    "p" | "b" | "m" if m.inner_gap.abs() > 0.3 => failures.push(format!(
+                        "{name} {} [{}] at {t:.3} s: inner gap {:.2} mm",
+                        s.language, ph.phone, m.inner_gap
+                    )),
+                    "f" | "v" if m.lip_to_incisor > 1.0 => failures.push(format!(
+                        "{name} {} [{}] at {t:.3} s: lower lip {:.2} mm from the incisors",
+                        s.language, ph.phone, m.lip_to_incisor
+                    )),
+                    "a" | "{" | "V" => {
+                        let alone = measure(&mesh, rig, &realise(&model, &ph.phone).unwrap());
+                        println!(
+                            "{name} [{}] at {t:.3} s: {:.2} mm of {:.2} alone",
+                            ph.phone, m.inner_gap, alone.inner_gap
+                        );
+                        if m.inner_gap < 0.7 * alone.inner_gap {
+                            failures.push(format!(
+                                "{name} {} [{}] at {t:.3} s opens {:.2} mm, under 70 % of its {:.2} alone",
+                                s.language, ph.phone, m.inner_gap, alone.inner_gap
+                            ));
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            // Rest: the lips lightly closed in the pauses at both ends.
+            let m = measure(&mesh, rig, &traj.at(0.15));
+            if m.inner_gap > 1.0 {
+                failures.push(format!(
+                    "{name}: lips {:.2} mm apart in the opening pause",
+                    m.inner_gap
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn every_phone_espeak_emits_has_a_target_on_every_speaker() {
+    use talkinghead::phonetics::inventory::INVENTORY;
+    for name in SPEAKERS {
+        let (model, _, _) = speaker(name);
+        for p in INVENTORY {
+            if p.parts.is_none() && p.sampa != "_" {
+                assert!(
+                    model.table.map.contains_key(p.sampa),
+                    "{name} has no target for [{}]",
+                    p.sampa
+                );
+            }
+        }
+    }
+}
+
+/// Pixels of the face darker than a third of its median luminance: the open mouth.
+fn dark_pixels(img: &image::RgbaImage, background: [u8; 3]) -> usize {
+    let lum =
+        |p: &image::Rgba<u8>| 0.2126 * p[0] as f32 + 0.7152 * p[1] as f32 + 0.0722 * p[2] as f32;
+    let face: Vec<f32> = img
+        .pixels()
+        .filter(|p| [p[0], p[1], p[2]] != background)
+        .map(lum)
+        .collect();
+    let mut sorted = face.clone();
+    sorted.sort_by(f32::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    face.iter().filter(|&&l| l < median / 3.0).count()
+}
+
+/// `say` in French and English, rendered: the open mouth's area vanishes at every bilabial's
+/// centre and is large at the open vowels.
+#[cfg(feature = "espeak")]
+#[test]
+fn said_sentences_close_at_bilabials_in_the_rendered_frames() {
+    use talkinghead::model::SpeakerClone;
+    use talkinghead::player::espeak::synthesize;
+    use talkinghead::render::{AdapterChoice, FrameRenderer, GpuContext, View};
+    let dir = assets_dir().join("speakers/default");
+    let clone = SpeakerClone::load(&dir).unwrap();
+    let model = SpeakerModel::of_clone(&clone.file, &clone.mesh).unwrap();
+    let ctx = GpuContext::with_choice(AdapterChoice::Cpu).unwrap();
+    let mut r =
+        FrameRenderer::with_context(ctx, &clone, View::Front, (192, 192), [1.0, 1.0, 1.0, 1.0])
+            .unwrap();
+    let mut failures = Vec::new();
+    for (text, voice) in [
+        ("Papa a mangé la pomme de Babette.", "fr"),
+        ("Bob may pay for a map of Baltimore.", "en"),
+    ] {
+        let speech = synthesize(text, voice).unwrap();
+        let script = speech.script(voice, None);
+        let traj = model.trajectory(&script, true).unwrap();
+        let mut open = Vec::new();
+        let mut closed = Vec::new();
+        for ph in &script.phones {
+            let area = || dark_pixels(&r.frame(&traj.at(ph.centre())), [255, 255, 255]);
+            match ph.phone.as_str() {
+                "p" | "b" | "m" => closed.push((ph.phone.clone(), ph.centre(), area())),
+                "a" | "{" | "A:" | "aI" | "aU" | "V" => {
+                    open.push((ph.phone.clone(), ph.centre(), area()))
+                }
+                _ => {}
+            }
+        }
+        println!("{voice}: closures {closed:?}; open vowels {open:?}");
+        assert!(
+            !closed.is_empty() && !open.is_empty(),
+            "{voice}: {:?}",
+            script.phones
+        );
+        let widest = open.iter().map(|o| o.2).max().unwrap_or(0);
+        for (ph, t, n) in &closed {
+            if *n > 5 {
+                failures.push(format!("{voice} [{ph}] at {t:.3} s: {n} dark mouth pixels"));
+            }
+        }
+        for (ph, t, n) in &open {
+            if *n < 60 {
+                failures.push(format!(
+                    "{voice} [{ph}] at {t:.3} s: only {n} dark mouth pixels (widest {widest})"
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// The viseme textures carry no bright specks the neutral skin lacks (teeth photographed
+/// through a lip would put white texels on the [u] texture).
+#[test]
+fn viseme_textures_have_no_bright_specks() {
+    let lum = |p: &image::Rgba<u8>| 0.2126 * p[0] as f32 + 0.7152 * p[1] as f32 + 0.0722 * p[2] as f32;
+    let mut failures = Vec::new();
+    for name in SPEAKERS {
+        let dir = assets_dir().join("speakers").join(name);
+        let textures = talkinghead::model::clone::load_textures(&dir.join("textures")).unwrap();
+        for (stem, img) in [("u", &textures.u), ("a", &textures.a), ("i", &textures.i)] {
+            let specks = img
+                .pixels()
+                .zip(textures.neutral.pixels())
+                .filter(|(v, n)| lum(v) > lum(n) + 60.0)
+                .count();
+            println!("{name} {stem}: {specks} texels far brighter than the neutral");
+            if specks > 0 {
+                failures.push(format!("{name} {stem}.png: {specks} texels far brighter than neutral.png"));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
