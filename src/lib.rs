@@ -3,6 +3,7 @@
 
 pub mod experiment;
 pub mod fit;
+pub mod interop;
 pub mod linalg;
 pub mod model;
 pub mod mpeg4;

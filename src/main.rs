@@ -28,6 +28,8 @@ enum Command {
     Frame(cli::frame::Args),
     Trajectory(cli::trajectory::Args),
     Fap(cli::fap::Args),
+    Arkit(cli::arkit::Args),
+    Visemes(cli::visemes::Args),
     // Speakers and meshes.
     Inspect(cli::inspect::Args),
     Synth(cli::synth::Args),
@@ -51,6 +53,8 @@ fn main() {
         Command::Frame(args) => cli::frame::run(args),
         Command::Trajectory(args) => cli::trajectory::run(args),
         Command::Fap(args) => cli::fap::run(args),
+        Command::Arkit(args) => cli::arkit::run(args),
+        Command::Visemes(args) => cli::visemes::run(args),
         Command::Inspect(args) => cli::inspect::run(args),
         Command::Synth(args) => cli::synth::run(args),
         Command::Fit(args) => cli::fit::run(args),

@@ -105,6 +105,18 @@ fn fits_the_stock_session_within_the_issue_bounds() {
         clone.file.provenance,
         talkinghead::model::speaker::Provenance::Fitted { .. }
     ));
+    // Beside it, the generic head's Face Units carried over as ARKit's 52, under Apple's names;
+    // the speaker's jawOpen lowers the speaker's chin.
+    use talkinghead::interop::arkit;
+    let rig = arkit::load(&clone, &assets_dir().join("generic")).expect("arkit.glb loads");
+    assert_eq!(rig.source, arkit::RigSource::File);
+    assert_eq!(rig.names(), arkit::NAMES.to_vec());
+    let jaw = rig.mesh.part("skin").unwrap().target("jawOpen").unwrap();
+    assert!(
+        jaw.deltas[chin][1] < -5.0,
+        "jawOpen: {:?}",
+        jaw.deltas[chin]
+    );
 }
 
 /// Writes a copy of the session with `edit` applied to session.ron.

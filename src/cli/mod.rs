@@ -1,5 +1,6 @@
 //! One module per subcommand: its clap arguments and its `run`.
 
+pub mod arkit;
 pub mod experiment;
 pub mod fap;
 pub mod fit;
@@ -9,9 +10,11 @@ pub mod inspect;
 pub mod play;
 pub mod playback;
 pub mod render;
+pub mod render_gltf;
 pub mod rig;
 #[cfg(feature = "espeak")]
 pub mod say;
 pub mod speakers;
 pub mod synth;
 pub mod trajectory;
+pub mod visemes;

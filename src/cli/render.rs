@@ -20,14 +20,23 @@ use talkinghead::experiment::{Audio, Fps, Mask, NoiseKind};
 /// The number of frames is ⌈duration·fps⌉.
 ///
 /// Example: talkinghead render assets/demo/bonjour.ron -o bonjour.mp4 --size 640x480 --fps 50
+///
+/// With --gltf OUT.glb instead of -o: the speaker's clone as a binary glTF that viewers play
+/// (three.js, Blender…), its morph weights animated at --fps: animation `speech` drives the six
+/// parameter targets, `speech-arkit` the clone's ARKit targets; the sound is copied to OUT.wav.
+/// Only --speaker, --fps, --audio, --articulation-gain and --lenient apply.
+/// Example: talkinghead render assets/demo/aba.ron --gltf aba.glb --fps 60
 #[derive(clap::Args)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
     /// A phoneme script (.ron, .TextGrid, .pho, .lab) or a trajectory CSV (then give --audio).
     pub script: PathBuf,
     /// OUT.mp4, or a directory for PNG frames and audio.wav.
-    #[arg(short, long)]
-    pub output: PathBuf,
+    #[arg(short, long, required_unless_present = "gltf")]
+    pub output: Option<PathBuf>,
+    /// Write OUT.glb, the clone with the speech as a glTF animation, instead of a video.
+    #[arg(long, conflicts_with = "output")]
+    pub gltf: Option<PathBuf>,
     /// A speaker clone directory or the name of a bundled speaker (default: the default speaker).
     #[arg(long)]
     pub speaker: Option<String>,
@@ -77,6 +86,13 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if let Some(glb) = &args.gltf {
+        return super::render_gltf::run(&args, glb);
+    }
+    let output = args
+        .output
+        .clone()
+        .context("give -o OUT.mp4 or --gltf OUT.glb")?;
     if args.fps.as_f64() <= 0.0 {
         anyhow::bail!("--fps must be positive");
     }
@@ -116,7 +132,7 @@ pub fn run(args: Args) -> Result<()> {
             .map(|db| (db, args.noise, args.noise_seed)),
         background,
     };
-    let out = Output::from_path(&args.output);
+    let out = Output::from_path(&output);
     let frames = args.fps.frame_count(loaded.track.duration());
     let bar = indicatif::ProgressBar::new(frames);
     bar.set_style(
@@ -141,7 +157,7 @@ pub fn run(args: Args) -> Result<()> {
     let secs = t0.elapsed().as_secs_f64();
     println!(
         "{}: {} frames at {} fps ({:.3} s{}) in {:.1} s ({:.1} frames/s, {:.2}× real time)",
-        args.output.display(),
+        output.display(),
         r.frames,
         args.fps,
         r.duration,

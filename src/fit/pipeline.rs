@@ -515,6 +515,11 @@ pub fn fit(
         .and_then(|skin| crate::mpeg4::map::measure_fapu(&file, skin, out).ok())
         .or(Some(generic.file.fapu));
     write_clone(out, &clone, &textures, &file)?;
+    // The generic head's ARKit targets, carried over through the neutral match (arkit.glb).
+    crate::interop::arkit::write_transfer(out, &generic, &clone).map_err(|e| FitError::Write {
+        path: out.join(crate::interop::arkit::FILE),
+        why: e.to_string(),
+    })?;
     stage("write", &mut lap);
 
     let truth = match &opts.truth {

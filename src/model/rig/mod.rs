@@ -132,6 +132,8 @@ pub struct Rigged {
     pub textures: [image::RgbImage; 4],
     /// Per parameter: what +1 measures (mm) and the jaw rotation (degrees) if any, for reports.
     pub notes: Vec<String>,
+    /// The generic head's ARKit targets on the clone (`arkit.glb`).
+    pub arkit: MeshSet,
 }
 
 /// Reads a recipe file.
@@ -343,11 +345,14 @@ pub fn rig(
             recipe: recipe_file,
         },
     };
+    let arkit = crate::interop::arkit::transfer(generic, &mesh)
+        .map_err(|e| bad(format!("ARKit targets: {e}")))?;
     Ok(Rigged {
         mesh,
         speaker,
         textures,
         notes,
+        arkit,
     })
 }
 
@@ -358,6 +363,8 @@ pub fn write_clone(r: &Rigged, dir: &Path) -> Result<(), RigError> {
     std::fs::create_dir_all(&tex).map_err(|e| werr(tex.clone(), e.to_string()))?;
     let glb = dir.join("clone.glb");
     super::write_glb(&r.mesh, &glb).map_err(|e| werr(glb.clone(), e.to_string()))?;
+    crate::interop::arkit::write(dir, &r.arkit)
+        .map_err(|e| werr(dir.join(crate::interop::arkit::FILE), e.to_string()))?;
     for (img, name) in r.textures.iter().zip(textures::NAMES) {
         let p = tex.join(format!("{name}.png"));
         img.save(&p).map_err(|e| werr(p.clone(), e.to_string()))?;
