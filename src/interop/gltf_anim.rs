@@ -20,7 +20,7 @@ use super::arkit::{ArkitRig, N_ARKIT};
 use crate::model::glb::glb_bytes;
 use crate::model::mesh::MeshSet;
 use crate::model::SpeakerClone;
-use crate::params::{Params, N_PARAMS};
+use crate::params::Params;
 
 /// The speech to animate: per frame its time (s), six parameters and optionally ARKit weights.
 pub struct Speech<'a> {
@@ -29,9 +29,15 @@ pub struct Speech<'a> {
     pub arkit: Option<&'a [[f64; N_ARKIT]]>,
 }
 
-/// The mesh of the animated file: the clone's parts, the six targets then the ARKit ones.
+/// The mesh of the animated file: the clone's parts, the six targets then the ARKit ones. Only
+/// the skin keeps its texture coordinates (the other parts have no texture in the file).
 pub fn combined_mesh(clone: &SpeakerClone, rig: Option<&ArkitRig>) -> MeshSet {
     let mut set = clone.mesh.clone();
+    for part in &mut set.parts {
+        if part.name != crate::model::clone::SKIN {
+            part.uvs.clear();
+        }
+    }
     if let Some(rig) = rig {
         for part in &mut set.parts {
             if let Some(r) = rig.mesh.part(&part.name) {
@@ -206,29 +212,10 @@ pub fn animated_glb(
     glb.bytes()
 }
 
-/// The number of weights per frame of each animated part, for reports: (part, targets).
-pub fn animated_parts(set: &MeshSet) -> Vec<(String, usize)> {
-    set.parts
-        .iter()
-        .filter(|p| !p.targets.is_empty())
-        .map(|p| (p.name.clone(), p.targets.len()))
-        .collect()
-}
-
-/// How many of the six parameter targets a part carries (the rest of its targets are ARKit's).
-pub fn parameter_targets(set: &MeshSet, part: &str) -> usize {
-    set.part(part).map_or(0, |p| {
-        p.targets
-            .iter()
-            .filter(|t| crate::params::Param::from_name(&t.name).is_some())
-            .count()
-            .min(N_PARAMS)
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::params::N_PARAMS;
 
     #[test]
     fn the_animation_reads_back_with_the_gltf_crate() {
