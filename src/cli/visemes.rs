@@ -10,10 +10,11 @@ use talkinghead::phonetics::{load_script, Alphabet, LoadOptions};
 /// Turn a timed phoneme script into the 15 visemes of Oculus/Meta lip sync, events and weights.
 ///
 /// The set of OVRLipSync and OpenXR's XR_META_face_tracking_visemes, in their order: sil PP FF
-/// TH DD kk CH SS nn RR aa E ih oh ou. Each phone is one timed event (an English diphthong two, one per vowel; pauses and gaps are
-/// sil), mapped from French or English SAMPA by what the lips and jaw do (French [ʁ] kk, English
-/// [ɹ] RR, French schwa oh, English schwa E; [h] takes the next sound's viseme). Per-frame
-/// weights cross-fade neighbouring events over 40 ms either side of their boundary and sum to 1.
+/// TH DD kk CH SS nn RR aa E ih oh ou. Each phone is one timed event (an English diphthong two,
+/// one per vowel; pauses and gaps are sil), mapped from French or English SAMPA by what the lips
+/// and jaw do (French [ʁ] kk, English [ɹ] RR, French schwa oh, English schwa E; [h] takes the
+/// next sound's viseme). Per-frame weights cross-fade neighbouring events over 40 ms either side
+/// of their boundary and sum to 1.
 ///
 /// OUT.json holds the events (start, end, viseme, phone) and the frames (time, 15 weights);
 /// OUT.csv one row per frame: time, the event's viseme, the 15 weights.
