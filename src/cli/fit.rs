@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
+use talkinghead::fit::check::{check, Severity};
 use talkinghead::fit::pipeline::{fit, FitOptions, Progress};
 use talkinghead::model::assets_dir;
 use talkinghead::params::NAMES;
@@ -17,14 +18,20 @@ use talkinghead::params::NAMES;
 /// with --report a JSON report. It uses only what a recording has; --truth only scores the result.
 ///
 /// Example: talkinghead synth assets/synth/f1.ron -o sessions/f1
+///          talkinghead fit --check sessions/f1
 ///          talkinghead fit sessions/f1 -o speakers/f1 --report f1.json --truth sessions/f1/truth
 #[derive(clap::Args)]
 pub struct Args {
     /// The session directory (or its session.ron).
     pub session: PathBuf,
     /// The clone directory to write (created; existing files are replaced).
-    #[arg(short, long)]
-    pub output: PathBuf,
+    #[arg(short, long, required_unless_present = "check")]
+    pub output: Option<PathBuf>,
+    /// Only check the session: list what is missing or ambiguous (gaps, too few skull markers,
+    /// no lower-teeth markers, unknown feature points, unlabelled trajectories) and exit, with
+    /// status 1 if the fit could not run.
+    #[arg(long)]
+    pub check: bool,
     /// The generic head's directory (head.glb, head.ron).
     #[arg(long)]
     pub generic: Option<PathBuf>,
@@ -44,8 +51,31 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    let generic = args.generic.unwrap_or_else(|| assets_dir().join("generic"));
+    if args.check {
+        let findings = check(&args.session, &generic);
+        for f in &findings {
+            println!("{f}");
+        }
+        let errors = findings
+            .iter()
+            .filter(|f| f.severity == Severity::Error)
+            .count();
+        if errors > 0 {
+            anyhow::bail!(
+                "{}: {errors} error{} — the fit cannot run",
+                args.session.display(),
+                if errors == 1 { "" } else { "s" }
+            );
+        }
+        println!("{}: ready to fit", args.session.display());
+        return Ok(());
+    }
+    let Some(output) = args.output else {
+        anyhow::bail!("--output is required (unless --check)");
+    };
     let opts = FitOptions {
-        generic: args.generic.unwrap_or_else(|| assets_dir().join("generic")),
+        generic,
         rw: args.rw,
         texture_size: args.texture_size,
         truth: args.truth,
@@ -58,7 +88,7 @@ pub fn run(args: Args) -> Result<()> {
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
     );
     let mut stage = String::new();
-    let fitted = fit(&args.session, &args.output, &opts, &mut |p| match p {
+    let fitted = fit(&args.session, &output, &opts, &mut |p| match p {
         Progress::Stage(s) => {
             stage = s.to_string();
             bar.set_message(stage.clone());
@@ -131,6 +161,18 @@ pub fn run(args: Args) -> Result<()> {
             t.articulated_skin.mean_mm, t.articulated_skin.max_mm,
             t.articulated_fleshpoints.mean_mm, t.articulated_fleshpoints.max_mm,
             100.0 * t.fitted_variance_explained, 100.0 * t.true_variance_explained_markers
+        );
+        let p = &t.parameters;
+        let r2: Vec<String> = NAMES
+            .iter()
+            .map(|n| format!("{n} {:.3}", p.r2[*n]))
+            .collect();
+        println!(
+            "  truth: parameters over {} configurations, R² of the best linear map: {}; correlation jaw_open {:.3}, lip_protrusion {:.3}",
+            p.configurations,
+            r2.join(", "),
+            p.correlation["jaw_open"],
+            p.correlation["lip_protrusion"]
         );
     }
     if let Some(path) = &args.report {

@@ -7,6 +7,7 @@
 pub mod align;
 pub mod appearance;
 pub mod articulate;
+pub mod check;
 pub mod gpca;
 pub mod matching;
 pub mod pipeline;

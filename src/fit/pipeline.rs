@@ -166,11 +166,51 @@ fn subsets(al: &Aligned) -> Result<Vec<Subset>, String> {
             sign: dir(&lips, &|_| [0.0, 1.0, 0.0]),
         },
         Subset {
-            variables: cols(&throat, &all3),
+            variables: cols(&throat, &[1]),
             what: "the throat beads".into(),
             sign: dir(&throat, &|_| [0.0, 1.0, 0.0]),
         },
     ])
+}
+
+/// Per fleshpoint, the step from its bead's centre to the surface point under it: `radius`
+/// inward along the normal of the surface that a first match (with `rw`) puts through the
+/// centres. The same step serves every configuration (a bead turns little with the skin).
+fn behind_beads(input: &MatchInput, radii: &[f64], rw: f64) -> Result<Vec<[f64; 3]>, String> {
+    let options = MatchOptions {
+        rw,
+        ..MatchOptions::default()
+    };
+    let first = match_mesh(input, &options, &mut |_| {}).map_err(|e| e.to_string())?;
+    let normals: Vec<Vec<[f32; 3]>> = first
+        .positions
+        .iter()
+        .zip(&input.mesh.parts)
+        .map(|(p, part)| Part::compute_normals(&f32s(p), &part.indices))
+        .collect();
+    Ok(first
+        .projections
+        .iter()
+        .zip(radii)
+        .map(|(pr, &r)| {
+            if r == 0.0 {
+                return [0.0; 3];
+            }
+            let part = &input.mesh.parts[pr.part];
+            let t = &part.indices[3 * pr.triangle as usize..3 * pr.triangle as usize + 3];
+            let mut n = [0.0f64; 3];
+            for (k, &v) in t.iter().enumerate() {
+                for x in 0..3 {
+                    n[x] += pr.barycentric[k] * normals[pr.part][v as usize][x] as f64;
+                }
+            }
+            let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+            if len < 1e-9 {
+                return [0.0; 3];
+            }
+            n.map(|c| -r * c / len)
+        })
+        .collect())
 }
 
 fn f32s(p: &[[f64; 3]]) -> Vec<[f32; 3]> {
@@ -195,7 +235,7 @@ pub fn fit(
     progress(Progress::Stage("reading the session"));
     let session = Session::load(&session_path)?;
     let data = session.load_markers(&session_path)?;
-    let al = align(&session, &data, &session_path)?;
+    let mut al = align(&session, &data, &session_path)?;
     stage("align", &mut lap);
 
     progress(Progress::Stage("guided PCA"));
@@ -272,7 +312,7 @@ pub fn fit(
         });
     }
     let paired: Vec<u32> = pairs.iter().map(|p| p.vertex).collect();
-    let input = MatchInput {
+    let mut input = MatchInput {
         mesh: &generic.mesh,
         fleshpoints,
         pairs,
@@ -285,6 +325,30 @@ pub fn fit(
     } else {
         opts.rw.clone()
     };
+    // The truth is scored against the markers as recorded (bead centres).
+    let recorded = al.clone();
+    let radii: Vec<f64> = al.labels.iter().map(|l| session.radius_of(l)).collect();
+    if radii.iter().any(|&r| r > 0.0) {
+        progress(Progress::Stage(
+            "placing the surface behind the bead centres",
+        ));
+        let shifts =
+            behind_beads(&input, &radii, rws[rws.len() - 1]).map_err(|why| FitError::Match {
+                path: session_path.clone(),
+                why,
+            })?;
+        for conf in al.configurations.iter_mut() {
+            for (m, d) in conf.markers.iter_mut().zip(&shifts) {
+                for k in 0..3 {
+                    m[k] += d[k];
+                }
+            }
+        }
+        for (f, p) in input.fleshpoints.iter_mut().zip(al.neutral_markers()) {
+            f.position = *p;
+        }
+        stage("bead_radius", &mut lap);
+    }
     for &rw in &rws {
         progress(Progress::Stage(&format!(
             "matching the generic head (rw = {rw})"
@@ -522,7 +586,7 @@ pub fn fit(
             progress(Progress::Stage("scoring against the truth"));
             let (base, slopes) = &models[si];
             let fitted = super::truth::Fitted {
-                aligned: &al,
+                aligned: &recorded,
                 neutral_skin: &neutral_pos[si],
                 skin_base: base,
                 skin_slopes: slopes,

@@ -68,10 +68,25 @@ impl Stat {
     }
 }
 
+/// The fitted parameters against the true ones (`truth.ron`), over the configurations.
+#[derive(Clone, Debug, Serialize)]
+pub struct ParameterRecovery {
+    pub configurations: usize,
+    /// Per true parameter: R² of the best affine map from the six fitted parameters.
+    pub r2: BTreeMap<String, f64>,
+    /// Per parameter: Pearson's correlation of the fitted with the true one (no map).
+    pub correlation: BTreeMap<String, f64>,
+    /// The map, one row per true parameter (DESIGN order): six coefficients of the fitted
+    /// parameters, then the offset.
+    pub map: Vec<Vec<f64>>,
+}
+
 /// Errors against the ground truth of a synthetic session (`--truth DIR`).
 #[derive(Clone, Debug, Serialize)]
 pub struct TruthScores {
     pub truth: String,
+    /// The six parameters against the true ones.
+    pub parameters: ParameterRecovery,
     /// Neutral: the true fleshpoints to the matched surface.
     pub neutral_fleshpoints: Stat,
     /// Neutral: matched skin vertices within 10 mm of a bead (the session's `beads`, not the lip

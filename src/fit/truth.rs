@@ -10,10 +10,11 @@ use std::path::{Path, PathBuf};
 
 use super::align::Aligned;
 use super::matching::project::Surface;
-use super::report::{Stat, TruthScores};
+use super::report::{ParameterRecovery, Stat, TruthScores};
 use super::rigid::rigid;
+use crate::linalg::sym_eigen;
 use crate::model::read_glb;
-use crate::params::Params;
+use crate::params::{Params, NAMES, N_PARAMS};
 use crate::session::read_trc;
 use crate::synth::generate::TruthFile;
 
@@ -176,7 +177,22 @@ pub fn score(dir: &Path, fit: &Fitted) -> Result<TruthScores, TruthError> {
         af.extend(f);
         ask.extend(s);
     }
+    let mut pairs = Vec::new();
+    for (c, conf) in al.configurations.iter().enumerate() {
+        let t = truth
+            .configurations
+            .iter()
+            .find(|t| t.label == conf.label)
+            .ok_or_else(|| {
+                bad(
+                    ron_path.clone(),
+                    format!("has no configuration `{}`", conf.label),
+                )
+            })?;
+        pairs.push((fit.params[c], t.params));
+    }
     Ok(TruthScores {
+        parameters: parameter_recovery(&pairs),
         truth: dir.display().to_string(),
         neutral_fleshpoints: Stat::of(&nf),
         neutral_skin: Stat::of(&ns),
@@ -191,4 +207,136 @@ pub fn score(dir: &Path, fit: &Fitted) -> Result<TruthScores, TruthError> {
         frame_rotation_deg: to_truth.angle_degrees(),
         frame_shift_mm: dist(to_truth.translation, [0.0; 3]),
     })
+}
+
+/// Pearson's correlation of two series (NaN when either is constant).
+fn correlation(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len() as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (a, b) in x.iter().zip(y) {
+        sxy += (a - mx) * (b - my);
+        sxx += (a - mx) * (a - mx);
+        syy += (b - my) * (b - my);
+    }
+    sxy / (sxx * syy).sqrt()
+}
+
+/// How well the fitted parameters say the true ones, over the configurations `(fitted, true)`:
+/// the least-squares affine map from the six fitted parameters to each true one (guided PCA may
+/// mix parameters, e.g. turn lip opening against lip raising, and fixes its own units), its R²,
+/// and the plain correlation of each fitted parameter with its true namesake.
+pub fn parameter_recovery(pairs: &[(Params, Params)]) -> ParameterRecovery {
+    const K: usize = N_PARAMS + 1;
+    // Normal equations of [fitted, 1] → true, solved through the pseudo-inverse (a fitted
+    // parameter that never moves leaves a null direction).
+    let row = |f: &Params| -> [f64; K] {
+        let mut r = [1.0; K];
+        r[..N_PARAMS].copy_from_slice(f);
+        r
+    };
+    let mut ata = vec![0.0; K * K];
+    for (f, _) in pairs {
+        let r = row(f);
+        for i in 0..K {
+            for j in 0..K {
+                ata[i * K + j] += r[i] * r[j];
+            }
+        }
+    }
+    let (vals, vecs) = sym_eigen(K, ata);
+    let top = vals.first().copied().unwrap_or(0.0).abs();
+    let solve = |b: &[f64; K]| -> [f64; K] {
+        let mut x = [0.0; K];
+        for (l, v) in vals.iter().zip(&vecs) {
+            if *l > 1e-12 * top {
+                let c = (0..K).map(|i| v[i] * b[i]).sum::<f64>() / l;
+                for i in 0..K {
+                    x[i] += c * v[i];
+                }
+            }
+        }
+        x
+    };
+    let mut r2 = BTreeMap::new();
+    let mut corr = BTreeMap::new();
+    let mut map = Vec::new();
+    for (k, name) in NAMES.iter().enumerate() {
+        let mut atb = [0.0; K];
+        for (f, t) in pairs {
+            let r = row(f);
+            for i in 0..K {
+                atb[i] += r[i] * t[k];
+            }
+        }
+        let beta = solve(&atb);
+        let truth: Vec<f64> = pairs.iter().map(|(_, t)| t[k]).collect();
+        let fitted: Vec<f64> = pairs.iter().map(|(f, _)| f[k]).collect();
+        let mean = truth.iter().sum::<f64>() / truth.len().max(1) as f64;
+        let (mut res, mut tot) = (0.0, 0.0);
+        for ((f, _), t) in pairs.iter().zip(&truth) {
+            let r = row(f);
+            let pred: f64 = (0..K).map(|i| beta[i] * r[i]).sum();
+            res += (t - pred).powi(2);
+            tot += (t - mean).powi(2);
+        }
+        r2.insert(name.to_string(), 1.0 - res / tot);
+        corr.insert(name.to_string(), correlation(&fitted, &truth));
+        map.push(beta.to_vec());
+    }
+    ParameterRecovery {
+        configurations: pairs.len(),
+        r2,
+        correlation: corr,
+        map,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recovery_sees_through_a_mixing_but_not_through_noise() {
+        // Fitted = a rotation of lip opening against lip raise, other units, an offset.
+        let mut pairs = Vec::new();
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        for _ in 0..50 {
+            let t: Params = std::array::from_fn(|_| rnd());
+            let mut f = t;
+            f[3] = 0.8 * t[3] + 0.6 * t[4];
+            f[4] = -0.6 * t[3] + 0.8 * t[4];
+            f[0] = 2.5 * t[0] + 0.3;
+            f[5] = rnd(); // a parameter the fit lost
+            pairs.push((f, t));
+        }
+        let r = parameter_recovery(&pairs);
+        for name in &NAMES[..5] {
+            assert!(r.r2[*name] > 0.999, "{name}: {}", r.r2[*name]);
+        }
+        assert!(r.r2[NAMES[5]] < 0.3, "{}", r.r2[NAMES[5]]);
+        assert!(r.correlation[NAMES[0]] > 0.999);
+        assert!(
+            r.correlation[NAMES[3]] < 0.9,
+            "mixed: the plain correlation drops"
+        );
+        // Swapping two parameters keeps R² (the map is any linear map) but not the correlation.
+        let swapped: Vec<(Params, Params)> = pairs
+            .iter()
+            .map(|(f, t)| {
+                let mut g = *f;
+                g.swap(0, 2);
+                (g, *t)
+            })
+            .collect();
+        let s = parameter_recovery(&swapped);
+        assert!(s.r2[NAMES[0]] > 0.999);
+        assert!(s.correlation[NAMES[0]].abs() < 0.5 && s.correlation[NAMES[2]].abs() < 0.5);
+    }
 }

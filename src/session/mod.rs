@@ -7,5 +7,7 @@ pub mod session;
 pub mod trc;
 
 pub use c3d::{read_c3d, write_c3d, C3dError, MarkerData};
-pub use session::{BitePlane, CameraCalibration, Configuration, Session, SessionError, Units};
+pub use session::{
+    BitePlane, CameraCalibration, Configuration, MarkerRadius, Session, SessionError, Units,
+};
 pub use trc::{read_trc, write_trc, TrcError};

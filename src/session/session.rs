@@ -34,7 +34,28 @@ pub struct Session {
     /// MPEG-4 FDP name → marker label.
     pub feature_points: Vec<(String, String)>,
     pub camera: Option<CameraCalibration>,
+    /// Names this file uses for markers the marker file labels otherwise: `(name here, label in
+    /// the marker file)`, e.g. `("LP03", "LUL")`; the marker file is read as if so labelled. A
+    /// name with no alias and no exact label also matches a label that ends in `:name` (Vicon
+    /// writes `Subject:LUL`) when only one does.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub aliases: Vec<(String, String)>,
+    /// The markers' radius: their recorded centres sit this far off the surface (skin or
+    /// teeth) along its normal. `None`: points on the surface.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub marker_radius: Option<MarkerRadius>,
 }
+
+/// The radius of the markers, mm: one for all, or per group (`skull`, `teeth`, `lips`, `beads`,
+/// `throat`; a group not listed has radius 0, and `throat` defaults to the `beads` value).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum MarkerRadius {
+    All(f64),
+    PerGroup(Vec<(String, f64)>),
+}
+
+/// The groups a per-group marker radius may name.
+pub const RADIUS_GROUPS: [&str; 5] = ["skull", "teeth", "lips", "beads", "throat"];
 
 /// The unit of the marker coordinates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -173,6 +194,113 @@ impl Session {
         v
     }
 
+    /// The radius of the marker `name` (0 without `marker_radius`).
+    pub fn radius_of(&self, name: &str) -> f64 {
+        let group = |g: &str| match g {
+            "skull" => self.skull.iter().any(|m| m == name),
+            "teeth" => self.teeth.iter().any(|m| m == name),
+            "lips" => self.lips.iter().any(|m| m == name),
+            "beads" => self.beads.iter().any(|m| m == name),
+            "throat" => self.throat.iter().any(|m| m == name),
+            _ => false,
+        };
+        match &self.marker_radius {
+            None => 0.0,
+            Some(MarkerRadius::All(r)) => *r,
+            Some(MarkerRadius::PerGroup(list)) => {
+                let of = |g: &str| list.iter().find(|(n, _)| n == g).map(|(_, r)| *r);
+                if group("throat") {
+                    if let Some(r) = of("throat") {
+                        return r;
+                    }
+                }
+                RADIUS_GROUPS
+                    .iter()
+                    .filter(|g| **g != "throat" && group(g))
+                    .find_map(|g| of(g))
+                    .unwrap_or(0.0)
+            }
+        }
+    }
+
+    /// The marker file's column of each name the session uses: through `aliases`, then the
+    /// exact label, then the one label ending in `:name`. Errors give the field and what is
+    /// missing or ambiguous.
+    pub fn resolve(&self, labels: &[String]) -> Result<BTreeMap<String, usize>, (String, String)> {
+        let mut out = BTreeMap::new();
+        let column = |l: &str| labels.iter().position(|x| x == l);
+        for (field, name) in self.named_markers() {
+            if out.contains_key(name) {
+                continue;
+            }
+            let alias = self.aliases.iter().find(|(n, _)| n == name);
+            let col = if let Some((_, lab)) = alias {
+                let c = column(lab).ok_or_else(|| {
+                    (
+                        "aliases".to_string(),
+                        format!("maps `{name}` to the label `{lab}`, which is not"),
+                    )
+                })?;
+                if let Some(own) = column(name).filter(|&o| o != c) {
+                    return Err((
+                        "aliases".into(),
+                        format!(
+                            "maps `{name}` to `{lab}`, but a marker labelled `{name}` (column {}) is there too: which one is meant",
+                            own + 1
+                        ),
+                    ));
+                }
+                c
+            } else if let Some(c) = column(name) {
+                c
+            } else {
+                let suffix = format!(":{name}");
+                let hits: Vec<usize> = (0..labels.len())
+                    .filter(|&i| labels[i].ends_with(&suffix))
+                    .collect();
+                match hits.as_slice() {
+                    [c] => *c,
+                    [] => {
+                        return Err((
+                            field.to_string(),
+                            format!("names `{name}`, which is not labelled (nor `…:{name}`)"),
+                        ))
+                    }
+                    many => {
+                        let l: Vec<&str> = many.iter().map(|&i| labels[i].as_str()).collect();
+                        return Err((
+                            field.to_string(),
+                            format!(
+                                "names `{name}`, which is ambiguous: {} all end in `:{name}` (add an alias)",
+                                l.join(", ")
+                            ),
+                        ));
+                    }
+                }
+            };
+            if let Some((other, _)) = out.iter().find(|(_, &c)| c == col) {
+                return Err((
+                    field.to_string(),
+                    format!(
+                        "names `{name}` and `{other}`, which are the same marker `{}`",
+                        labels[col]
+                    ),
+                ));
+            }
+            out.insert(name.to_string(), col);
+        }
+        Ok(out)
+    }
+
+    /// `data` with the columns the session uses labelled by the session's names.
+    fn relabel(&self, mut data: MarkerData) -> Result<MarkerData, (String, String)> {
+        let map = self.resolve(&data.labels)?;
+        for (name, &col) in &map {
+            data.labels[col] = name.clone();
+        }
+        Ok(data)
+    }
+
     /// Checks the session against itself; `path` names it in errors.
     pub fn validate(&self, path: &Path) -> Result<(), SessionError> {
         let bad = |field: &str, what: String| SessionError::Invalid {
@@ -230,6 +358,43 @@ impl Session {
                 ));
             }
         }
+        let radii: Vec<(String, f64)> = match &self.marker_radius {
+            None => Vec::new(),
+            Some(MarkerRadius::All(r)) => vec![("all".into(), *r)],
+            Some(MarkerRadius::PerGroup(l)) => l.clone(),
+        };
+        for (g, r) in &radii {
+            if g != "all" && !RADIUS_GROUPS.contains(&g.as_str()) {
+                return Err(bad(
+                    "marker_radius",
+                    format!(
+                        "names the group `{g}`; expected one of {}",
+                        RADIUS_GROUPS.join(", ")
+                    ),
+                ));
+            }
+            if !r.is_finite() || *r < 0.0 || *r > 10.0 {
+                return Err(bad(
+                    "marker_radius",
+                    format!("gives `{g}` the radius {r} mm; expected 0 to 10 mm"),
+                ));
+            }
+        }
+        let mut aliased = BTreeSet::new();
+        for (name, label) in &self.aliases {
+            if !owner.contains_key(name.as_str()) {
+                return Err(bad(
+                    "aliases",
+                    format!("maps `{name}` (to `{label}`), a name no marker group uses"),
+                ));
+            }
+            if !aliased.insert(label.as_str()) {
+                return Err(bad(
+                    "aliases",
+                    format!("maps two names to the label `{label}`"),
+                ));
+            }
+        }
         if !self.configurations.iter().any(|c| c.label == "neutral") {
             return Err(bad(
                 "configurations",
@@ -264,6 +429,15 @@ impl Session {
     /// session: units agree, every name the session uses is present, every frame exists. Markers
     /// in no group are allowed, with a warning.
     pub fn load_markers(&self, session_path: &Path) -> Result<MarkerData, SessionError> {
+        self.load_markers_and_labels(session_path).map(|(d, _)| d)
+    }
+
+    /// As [`Session::load_markers`], with the marker file's own labels (before `aliases` and
+    /// subject prefixes gave the session's names to the columns it uses).
+    pub fn load_markers_and_labels(
+        &self,
+        session_path: &Path,
+    ) -> Result<(MarkerData, Vec<String>), SessionError> {
         let dir = session_path.parent().unwrap_or(Path::new("."));
         let file = dir.join(&self.markers);
         let bad = |field: &str, what: String| SessionError::Invalid {
@@ -297,15 +471,10 @@ impl Session {
                 ),
             ));
         }
-        let present: BTreeSet<&str> = data.labels.iter().map(String::as_str).collect();
-        for (field, m) in self.named_markers() {
-            if !present.contains(m) {
-                return Err(bad(
-                    field,
-                    format!("names `{m}`, which {} lacks", file.display()),
-                ));
-            }
-        }
+        let file_labels = data.labels.clone();
+        let data = self
+            .relabel(data)
+            .map_err(|(field, what)| bad(&field, format!("{what} in {}", file.display())))?;
         let named: BTreeSet<&str> = self.named_markers().into_iter().map(|(_, m)| m).collect();
         let stray: Vec<&str> = data
             .labels
@@ -337,7 +506,7 @@ impl Session {
                 ),
             ));
         }
-        Ok(data)
+        Ok((data, file_labels))
     }
 }
 
@@ -380,6 +549,8 @@ mod tests {
                 ],
                 size: vec![128, 128],
             }),
+            aliases: vec![],
+            marker_radius: None,
         }
     }
 

@@ -566,6 +566,10 @@ pub fn generate(
             .collect(),
         feature_points: layout.feature_points.clone(),
         camera,
+        aliases: Vec::new(),
+        // A lab knows its beads' radius.
+        marker_radius: (spec.markers.radius_mm > 0.0)
+            .then_some(crate::session::MarkerRadius::All(spec.markers.radius_mm)),
     };
     let session_path = out.join("session.ron");
     session

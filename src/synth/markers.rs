@@ -10,7 +10,8 @@ use crate::model::mesh::Part;
 use super::rng::Rng;
 use super::spec::MarkerCounts;
 
-/// A point glued to a part's surface.
+/// A marker glued to a part's surface: a bead whose centre sits `lift_mm` off the surface point
+/// along the outward normal of its triangle.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Marker {
     pub label: String,
@@ -18,10 +19,14 @@ pub struct Marker {
     pub part: usize,
     pub corners: [u32; 3],
     pub weights: [f64; 3],
+    /// The bead's radius, mm (0: the marker is the surface point).
+    pub lift_mm: f64,
+    /// +1 or −1: the sign that turns the corners' winding normal outward.
+    pub outward: f64,
 }
 
 impl Marker {
-    /// Where the marker is on a part whose vertices are at `positions`.
+    /// Where the marker's centre is on a part whose vertices are at `positions`.
     pub fn position(&self, positions: &[[f32; 3]]) -> [f64; 3] {
         let mut p = [0.0; 3];
         for (c, w) in self.corners.iter().zip(self.weights) {
@@ -30,8 +35,96 @@ impl Marker {
                 p[k] += w * v[k] as f64;
             }
         }
+        if self.lift_mm == 0.0 {
+            return p;
+        }
+        let n = winding_normal(positions, self.corners);
+        let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        if len > 0.0 {
+            for k in 0..3 {
+                p[k] += self.outward * self.lift_mm * n[k] / len;
+            }
+        }
         p
     }
+}
+
+/// (b − a) × (c − a) of a triangle's corners.
+fn winding_normal(positions: &[[f32; 3]], c: [u32; 3]) -> [f64; 3] {
+    let p = |i: u32| positions[i as usize].map(|x| x as f64);
+    let (a, b, d) = (p(c[0]), p(c[1]), p(c[2]));
+    let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let v = [d[0] - a[0], d[1] - a[1], d[2] - a[2]];
+    [
+        u[1] * v[2] - u[2] * v[1],
+        u[2] * v[0] - u[0] * v[2],
+        u[0] * v[1] - u[1] * v[0],
+    ]
+}
+
+/// Gives every marker its radius and the sign of its outward normal (from the part's smooth
+/// vertex normals, which point out of the head).
+fn set_radius(markers: &mut [Marker], parts: &[Part], radius: f64) {
+    for m in markers {
+        let part = &parts[m.part];
+        let normals = if part.normals.len() == part.positions.len() {
+            part.normals.clone()
+        } else {
+            Part::compute_normals(&part.positions, &part.indices)
+        };
+        let smooth: [f64; 3] = [0, 1, 2].map(|k| {
+            (0..3)
+                .map(|j| m.weights[j] * normals[m.corners[j] as usize][k] as f64)
+                .sum()
+        });
+        let w = winding_normal(&part.positions, m.corners);
+        let d: f64 = (0..3).map(|k| w[k] * smooth[k]).sum();
+        m.outward = if d < 0.0 { -1.0 } else { 1.0 };
+        m.lift_mm = radius;
+    }
+}
+
+/// A surface point of `part` between `range.0` and `range.1` mm from vertex `v` (straight-line
+/// distance), on one of the triangles near it; `None` if the tries find none.
+fn near_landmark(
+    part: &Part,
+    v: u32,
+    range: (f64, f64),
+    rng: &mut Rng,
+) -> Option<([u32; 3], [f64; 3])> {
+    let at = part.positions[v as usize].map(|x| x as f64);
+    let d = |p: [f64; 3]| {
+        ((p[0] - at[0]).powi(2) + (p[1] - at[1]).powi(2) + (p[2] - at[2]).powi(2)).sqrt()
+    };
+    let reach = range.1 + 4.0;
+    let near: Vec<[u32; 3]> = part
+        .indices
+        .chunks_exact(3)
+        .filter(|t| {
+            t.iter()
+                .any(|&i| d(part.positions[i as usize].map(|x| x as f64)) < reach)
+        })
+        .map(|t| [t[0], t[1], t[2]])
+        .collect();
+    if near.is_empty() {
+        return None;
+    }
+    for _ in 0..500 {
+        let t = near[rng.below(near.len())];
+        let (r1, r2) = (rng.uniform(0.0, 1.0).sqrt(), rng.uniform(0.0, 1.0));
+        let w = [1.0 - r1, r1 * (1.0 - r2), r1 * r2];
+        let mut p = [0.0; 3];
+        for (j, &c) in t.iter().enumerate() {
+            for k in 0..3 {
+                p[k] += w[j] * part.positions[c as usize][k] as f64;
+            }
+        }
+        let dist = d(p);
+        if dist >= range.0 && dist <= range.1 {
+            return Some((t, w));
+        }
+    }
+    None
 }
 
 /// The layout: markers by group, and the FDP pairings.
@@ -189,6 +282,8 @@ pub fn place(
                 part: si,
                 corners,
                 weights,
+                lift_mm: 0.0,
+                outward: 1.0,
             });
         }
     }
@@ -236,6 +331,8 @@ pub fn place(
             part: si,
             corners,
             weights,
+            lift_mm: 0.0,
+            outward: 1.0,
         });
     }
 
@@ -252,6 +349,8 @@ pub fn place(
             part: li,
             corners: tris[t],
             weights: w,
+            lift_mm: 0.0,
+            outward: 1.0,
         });
     }
 
@@ -268,6 +367,8 @@ pub fn place(
             part: si,
             corners: tris[t],
             weights: w,
+            lift_mm: 0.0,
+            outward: 1.0,
         });
     }
     let upper = &parts[ui];
@@ -288,7 +389,42 @@ pub fn place(
                 part: ui,
                 corners,
                 weights,
+                lift_mm: 0.0,
+                outward: 1.0,
             });
+        }
+    }
+    // Feature-point markers stuck near, not on, their landmarks (their own random sequence, so
+    // that the layout of a spec without offsets stays as it was).
+    if counts.landmark_offset_mm.1 > 0.0 {
+        let mut off = Rng::new(seed ^ 0x00FF_50E7);
+        let fdp_labels: Vec<String> = layout
+            .feature_points
+            .iter()
+            .map(|(_, m)| m.clone())
+            .collect();
+        for m in layout.lips.iter_mut().chain(layout.beads.iter_mut()) {
+            if m.weights == [1.0, 0.0, 0.0] && fdp_labels.contains(&m.label) {
+                if let Some((corners, weights)) = near_landmark(
+                    &parts[m.part],
+                    m.corners[0],
+                    counts.landmark_offset_mm,
+                    &mut off,
+                ) {
+                    m.corners = corners;
+                    m.weights = weights;
+                }
+            }
+        }
+    }
+    if counts.radius_mm > 0.0 {
+        for group in [
+            &mut layout.skull,
+            &mut layout.teeth,
+            &mut layout.lips,
+            &mut layout.beads,
+        ] {
+            set_radius(group, parts, counts.radius_mm);
         }
     }
     layout

@@ -63,6 +63,14 @@ pub struct MarkerCounts {
     pub lower_teeth: usize,
     /// Skull markers, besides the three upper-teeth ones.
     pub skull: usize,
+    /// The markers' radius, mm: each recorded centre sits this far off the surface along its
+    /// normal, and `session.ron` declares it (0: points on the surface).
+    #[serde(default)]
+    pub radius_mm: f64,
+    /// The markers on feature points are stuck this far (a range, mm) from the exact landmark,
+    /// at a random surface point, as an experimenter would place them; (0, 0): on the landmark.
+    #[serde(default)]
+    pub landmark_offset_mm: (f64, f64),
 }
 
 impl Default for MarkerCounts {
@@ -72,6 +80,8 @@ impl Default for MarkerCounts {
             lips: 30,
             lower_teeth: 6,
             skull: 29,
+            radius_mm: 0.0,
+            landmark_offset_mm: (0.0, 0.0),
         }
     }
 }
