@@ -390,3 +390,74 @@ fn check_lists_what_is_missing_before_fitting() {
         assert!(text.contains(needle), "`{needle}` missing in:\n{text}");
     }
 }
+
+#[test]
+fn the_skin_lies_one_bead_radius_behind_the_centres() {
+    // f1 with 1.5 mm beads (centres off the skin along the normal) and feature-point markers
+    // stuck 1–2 mm off their landmarks; no photos.
+    let spec_path = root().join("assets/synth/f1.ron");
+    let mut spec = SynthSpec::load(&spec_path).unwrap();
+    spec.markers.radius_mm = 1.5;
+    spec.markers.landmark_offset_mm = (1.0, 2.0);
+    spec.appearance.photos = false;
+    let dir = std::env::temp_dir().join(format!("talkinghead-fit-{}-beads", std::process::id()));
+    generate(
+        &spec,
+        &spec_path,
+        &assets_dir().join("generic"),
+        &dir,
+        &mut |_, _, _| {},
+    )
+    .unwrap();
+    let session = Session::load(&dir.join("session.ron")).unwrap();
+    assert_eq!(
+        session.marker_radius,
+        Some(talkinghead::session::MarkerRadius::All(1.5))
+    );
+    let score = |dir: &Path| {
+        let opts = FitOptions {
+            truth: Some(dir.join("truth")),
+            rw: vec![1.0],
+            texture_size: 64,
+            ..FitOptions::default()
+        };
+        let f = fit(dir, &dir.join("fitted"), &opts, &mut |_| {}).expect("fit");
+        f.report.truth.unwrap()
+    };
+    let with = score(&dir);
+    // The same session without the declared radius: the skin goes through the bead centres.
+    let bare = dir.with_file_name(format!(
+        "{}-bare",
+        dir.file_name().unwrap().to_string_lossy()
+    ));
+    std::fs::create_dir_all(&bare).unwrap();
+    std::fs::copy(dir.join("markers.c3d"), bare.join("markers.c3d")).unwrap();
+    let mut s2 = session.clone();
+    s2.marker_radius = None;
+    std::fs::write(bare.join("session.ron"), s2.to_ron().unwrap()).unwrap();
+    let _ = std::fs::remove_file(bare.join("truth"));
+    #[cfg(unix)]
+    std::os::unix::fs::symlink(dir.join("truth"), bare.join("truth")).unwrap();
+    let without = score(&bare);
+    eprintln!(
+        "neutral skin near beads: {:.2} / {:.2} mm with the radius, {:.2} / {:.2} without; articulated {:.2} vs {:.2}",
+        with.neutral_skin.mean_mm,
+        with.neutral_skin.max_mm,
+        without.neutral_skin.mean_mm,
+        without.neutral_skin.max_mm,
+        with.articulated_skin.mean_mm,
+        without.articulated_skin.mean_mm
+    );
+    assert!(with.neutral_skin.mean_mm <= 0.5, "{:?}", with.neutral_skin);
+    assert!(
+        with.articulated_skin.mean_mm <= 1.0,
+        "{:?}",
+        with.articulated_skin
+    );
+    assert!(
+        without.neutral_skin.mean_mm > with.neutral_skin.mean_mm + 0.5,
+        "{:?} vs {:?}",
+        without.neutral_skin,
+        with.neutral_skin
+    );
+}
