@@ -316,7 +316,7 @@ fn said_sentences_close_at_bilabials_in_the_rendered_frames() {
         let mut open = Vec::new();
         let mut closed = Vec::new();
         for ph in &script.phones {
-            let area = || dark_pixels(&r.frame(&traj.at(ph.centre())), [255, 255, 255]);
+            let mut area = || dark_pixels(&r.frame(&traj.at(ph.centre())), [255, 255, 255]);
             match ph.phone.as_str() {
                 "p" | "b" | "m" => closed.push((ph.phone.clone(), ph.centre(), area())),
                 "a" | "{" | "A:" | "aI" | "aU" | "V" => {

@@ -35,8 +35,9 @@ pub const STATIONS: [f64; 9] = [-0.75, -0.55, -0.35, -0.15, 0.0, 0.15, 0.35, 0.5
 /// How far below zero a pair's gap may go: lips in contact press into each other.
 pub const COMPRESSION_MM: f64 = 0.5;
 
-/// The midline gap aimed at for a bilabial closure: slight compression.
-pub const CLOSURE_GAP_MM: f64 = -0.15;
+/// The midline vertical gap aimed at for a bilabial closure: the lips touching (the pairs beside
+/// the midline may press up to [`COMPRESSION_MM`] into each other).
+pub const CLOSURE_GAP_MM: f64 = 0.0;
 
 /// Why a mesh has no usable mouth.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -646,9 +647,9 @@ impl Affine3 {
 
     pub fn at(&self, a: &Params) -> [f64; 3] {
         let mut p = self.base;
-        for k in 0..N_PARAMS {
-            for c in 0..3 {
-                p[c] += a[k] * self.d[k][c];
+        for (ak, dk) in a.iter().zip(&self.d) {
+            for (pc, dc) in p.iter_mut().zip(dk) {
+                *pc += ak * dc;
             }
         }
         p
@@ -662,11 +663,11 @@ impl Affine3 {
 
 /// How freely each parameter may move to make a contact: the lips freely, the jaw a little,
 /// the larynx not at all.
-const FREEDOM: Params = [0.25, 0.05, 0.3, 1.0, 0.6, 0.0];
+const FREEDOM: Params = [0.25, 0.15, 0.3, 1.0, 0.6, 0.0];
 
 /// Damping (mm² per unit²) of the two-equation contact solves: a direction the lips can hardly
 /// move in is given up rather than bought with a large change of the parameters.
-const DAMPING: f64 = 1e-2;
+const DAMPING: f64 = 1e-4;
 
 /// A speaker's contacts as functions of its six parameters (see the module documentation).
 #[derive(Clone, Debug, PartialEq)]
@@ -795,6 +796,33 @@ impl ContactModel {
         std::array::from_fn(|j| l0 * w0[j] + l1 * w1[j])
     }
 
+    /// `a` moved a fraction `k` of the way to a closure that also keeps every inner-lip pair
+    /// from crossing: alternating projections onto the closure (two equations) and onto the
+    /// uncrossed half-spaces, which converge to a point of both where the lips allow one.
+    pub fn close_lips_uncrossed(&self, a: &Params, k: f64) -> Params {
+        if k <= 0.0 {
+            return *a;
+        }
+        let mut x = *a;
+        for _ in 0..12 {
+            x = self.uncross(&self.close_lips(&x, 1.0, None));
+        }
+        std::array::from_fn(|i| a[i] + k * (x[i] - a[i]))
+    }
+
+    /// `a` moved a fraction `k` of the way to a labiodental contact that keeps the lips from
+    /// crossing (alternating projections, as for a closure).
+    pub fn labiodental_uncrossed(&self, a: &Params, k: f64) -> Params {
+        if k <= 0.0 {
+            return *a;
+        }
+        let mut x = *a;
+        for _ in 0..6 {
+            x = self.uncross(&self.labiodental(&x, 1.0));
+        }
+        std::array::from_fn(|i| a[i] + k * (x[i] - a[i]))
+    }
+
     /// The closest lower-lip vertex to the incisors' edge and the edge point it is closest to.
     fn labiodental_pair(&self, a: &Params) -> Option<(usize, [f64; 3], f64)> {
         let mut best = None;
@@ -823,7 +851,7 @@ impl ContactModel {
             return *a;
         }
         let mut x = *a;
-        for _ in 0..4 {
+        for _ in 0..8 {
             let Some((i, e, d)) = self.labiodental_pair(&x) else {
                 return *a;
             };

@@ -309,8 +309,9 @@ fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
         b.swap(c, p);
         for r in c + 1..n {
             let f = a[r][c] / a[c][c];
-            for k in c..n {
-                a[r][k] -= f * a[c][k];
+            let pivot_row = a[c].clone();
+            for (x, y) in a[r][c..n].iter_mut().zip(&pivot_row[c..n]) {
+                *x -= f * y;
             }
             b[r] -= f * b[c];
         }

@@ -508,8 +508,8 @@ impl ParamSource for Trajectory {
             if rest > 0.0 && c.neutral_gap <= OPEN_NEUTRAL_MM {
                 x = c.close_lips(&x, rest, Some(0.0));
             }
-            x = c.close_lips(&x, self.contact_weight(Contact::Lips, t), None);
-            x = c.labiodental(&x, self.contact_weight(Contact::LabioDental, t));
+            x = c.close_lips_uncrossed(&x, self.contact_weight(Contact::Lips, t));
+            x = c.labiodental_uncrossed(&x, self.contact_weight(Contact::LabioDental, t));
             x = c.uncross(&x);
         }
         x
