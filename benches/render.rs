@@ -1,4 +1,5 @@
-//! Rendering speed: frames per second offscreen (render + readback) at 512² and 1280×720, the
+//! Rendering speed: frames per second offscreen (render + readback) at 640×480, 512² and
+//! 1280×720, one frame at a time and pipelined, each with its time per stage; the
 //! deformation pass alone for the clone and for the clone subdivided on the CPU (4× and 16× the
 //! triangles), and the time from process start to the first frame of `talkinghead frame`.
 //!
@@ -11,6 +12,7 @@ use std::time::{Duration, Instant};
 use criterion::{criterion_group, criterion_main, Criterion};
 use talkinghead::model::test_clone::write_test_clone;
 use talkinghead::model::{default_speaker_dir, MeshSet, Part, SpeakerClone};
+use talkinghead::render::offscreen::StageTimes;
 use talkinghead::render::{DeformData, FrameRenderer, GpuContext, GpuDeform, View};
 
 fn clone() -> SpeakerClone {
@@ -85,23 +87,59 @@ fn params_at(i: u64) -> [f64; 6] {
     ]
 }
 
+/// The sizes of the offscreen cases: `TH_BENCH_SIZES=640x480,1280x720` narrows them.
+fn sizes() -> Vec<(u32, u32)> {
+    let all = vec![(640, 480), (512, 512), (1280, 720)];
+    let Ok(list) = std::env::var("TH_BENCH_SIZES") else {
+        return all;
+    };
+    list.split(',')
+        .filter_map(|s| {
+            let (w, h) = s.trim().split_once('x')?;
+            Some((w.parse().ok()?, h.parse().ok()?))
+        })
+        .collect()
+}
+
+/// Prints where a case's time went, per frame.
+fn report_stages(label: &str, r: &FrameRenderer, since: StageTimes) {
+    println!(
+        "stages {label}: {}",
+        r.stage_times().since(&since).per_frame_ms()
+    );
+}
+
 fn bench_frames(c: &mut Criterion) {
     let clone = clone();
     let mut group = c.benchmark_group("offscreen frame (render + readback)");
     group
         .sample_size(20)
         .measurement_time(Duration::from_secs(4));
-    for (w, h) in [(512, 512), (1280, 720)] {
+    for (w, h) in sizes() {
         let mut r =
             FrameRenderer::new(&clone, View::Front, (w, h), [0.05, 0.05, 0.06, 1.0]).unwrap();
         eprintln!("adapter: {}", r.ctx.adapter_description());
         let mut i = 0;
+        // One frame at a time: draw, wait, read back.
+        let since = r.stage_times();
         group.bench_function(format!("{w}x{h}"), |b| {
             b.iter(|| {
                 i += 1;
                 r.frame(&params_at(i))
             })
         });
+        report_stages(&format!("{w}x{h}"), &r, since);
+        // Pipelined: frame k+1 is drawn while frame k is read back (each iteration pushes one
+        // frame and takes the oldest one out).
+        let since = r.stage_times();
+        group.bench_function(format!("{w}x{h} pipelined"), |b| {
+            b.iter(|| {
+                i += 1;
+                r.push(&params_at(i))
+            })
+        });
+        while r.pop().is_some() {}
+        report_stages(&format!("{w}x{h} pipelined"), &r, since);
     }
     group.finish();
 }

@@ -33,7 +33,9 @@ struct VertexIn {
 }
 
 struct VertexOut {
-    @builtin(position) clip: vec4<f32>,
+    // Invariant: the depth pre-pass and the face pass compute the same depth, bit for bit, so
+    // that the face pass's depth test (equal) keeps exactly the nearest surface.
+    @builtin(position) @invariant clip: vec4<f32>,
     @location(0) world: vec3<f32>,
     @location(1) normal: vec3<f32>,
     @location(2) uv: vec2<f32>,
@@ -54,6 +56,31 @@ fn vs_main(v: VertexIn) -> VertexOut {
     out.kind = v.kind;
     out.cavity = v.cavity;
     return out;
+}
+
+// The inside of the head seen through the open mouth (back faces, drawn in a pass of their own
+// after the front faces): the cavity. Deeper is darker, so the dark area grows as the jaw opens.
+struct CavityOut {
+    @builtin(position) @invariant clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+}
+
+@vertex
+fn vs_cavity(@location(0) position: vec3<f32>) -> CavityOut {
+    var out: CavityOut;
+    out.clip = scene.view_proj * vec4<f32>(position, 1.0);
+    out.world = position;
+    return out;
+}
+
+fn cavity_color(world: vec3<f32>) -> vec4<f32> {
+    let depth = clamp(-world.z / 60.0, 0.0, 1.0);
+    return vec4<f32>(mix(vec3<f32>(0.09, 0.025, 0.03), vec3<f32>(0.02, 0.005, 0.008), depth), 1.0);
+}
+
+@fragment
+fn fs_cavity(in: CavityOut) -> @location(0) vec4<f32> {
+    return cavity_color(in.world);
 }
 
 fn skin_albedo(uv: vec2<f32>) -> vec3<f32> {
@@ -85,10 +112,8 @@ fn shade(albedo: vec3<f32>, n: vec3<f32>, v: vec3<f32>, shininess: f32, spec: f3
 fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
     let v = normalize(scene.eye.xyz - in.world);
     if (!front) {
-        // The inside of the head seen through the open mouth: the cavity. Deeper is darker, so
-        // the dark area grows as the jaw opens.
-        let depth = clamp(-in.world.z / 60.0, 0.0, 1.0);
-        return vec4<f32>(mix(vec3<f32>(0.09, 0.025, 0.03), vec3<f32>(0.02, 0.005, 0.008), depth), 1.0);
+        // Only where this pipeline draws back faces too.
+        return cavity_color(in.world);
     }
     let n = normalize(in.normal);
     var color: vec3<f32>;

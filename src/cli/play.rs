@@ -43,6 +43,10 @@ pub struct Args {
     /// Map phonemes the speaker has no target for by class (with a warning) instead of failing.
     #[arg(long)]
     pub lenient: bool,
+    /// Print the frame rate and frame times (median, p99, max) once a second while playing,
+    /// and the whole run's frame-interval distribution at the end.
+    #[arg(long)]
+    pub stats: bool,
     /// Window size in pixels, WIDTHxHEIGHT.
     #[arg(long, default_value = "640x480", value_parser = playback::parse_size)]
     pub size: (u32, u32),
@@ -68,6 +72,7 @@ pub fn run(args: Args) -> Result<()> {
             frames: args.frames,
             screenshot: args.screenshot,
             looping: args.looping,
+            stats: args.stats,
             pcm: None,
             clone,
         },

@@ -74,6 +74,8 @@ pub struct RunOptions {
     pub frames: Option<u64>,
     pub screenshot: Option<PathBuf>,
     pub looping: bool,
+    /// Print frame times once a second, and their distribution at the end.
+    pub stats: bool,
     /// Sound already in memory (say); else `Input::audio` is loaded.
     pub pcm: Option<Pcm>,
     pub clone: SpeakerClone,
@@ -131,6 +133,7 @@ pub fn play_in_window(input: Input, opts: RunOptions) -> Result<()> {
             size: opts.size,
             frames: opts.frames,
             screenshot: opts.screenshot,
+            stats: opts.stats,
         },
     )?;
     println!(
@@ -144,6 +147,13 @@ pub fn play_in_window(input: Input, opts: RunOptions) -> Result<()> {
         report.mean_render_ms,
         report.mean_acquire_ms
     );
+    if opts.stats {
+        let [p50, p95, p99, max] = report.interval_percentiles_ms;
+        println!(
+            "frame interval: median {p50:.2} ms, p95 {p95:.2} ms, p99 {p99:.2} ms, max {max:.2} ms ({:.1} frames/s from the mean)",
+            1e3 / report.mean_interval_ms.max(1e-9)
+        );
+    }
     if let Some((callbacks, frames, latency)) = report.audio {
         println!(
             "sound: {callbacks} callbacks, {frames} frames delivered, output latency reported {:.1} ms (subtracted from the clock)",

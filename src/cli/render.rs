@@ -8,7 +8,7 @@ use talkinghead::experiment::backend::GpuBackend;
 use talkinghead::experiment::batch::Backend;
 use talkinghead::experiment::conditions::parse_color;
 use talkinghead::experiment::stimuli::{Modality, DEFAULT_BACKGROUND};
-use talkinghead::experiment::stimulus::{render_stimulus, Conditions, Output};
+use talkinghead::experiment::stimulus::{render_stimulus, Conditions, Output, StimulusTimes};
 use talkinghead::experiment::timing::parse_size;
 use talkinghead::experiment::{Audio, Fps, Mask, NoiseKind};
 
@@ -154,5 +154,36 @@ pub fn run(args: Args) -> Result<()> {
         r.frames as f64 / secs,
         r.duration / secs
     );
+    println!("{}", stage_report(&r.times, r.frames));
     Ok(())
+}
+
+/// The time per frame of each stage, one line.
+fn stage_report(t: &StimulusTimes, frames: u64) -> String {
+    let n = frames.max(1) as f64;
+    let ms = |s: f64| format!("{:.2} ms", s * 1e3 / n);
+    let mut parts = Vec::new();
+    if let Some(r) = &t.render {
+        match (r.deform, r.draw) {
+            (Some(d), Some(w)) => parts.push(format!("deform {}, draw {} (device)", ms(d), ms(w))),
+            _ => parts.push("deform, draw: no timestamp queries on this adapter".into()),
+        }
+        parts.push(format!(
+            "submit {}, wait for the device {}, readback {}",
+            ms(r.submit),
+            ms(r.wait),
+            ms(r.readback)
+        ));
+    }
+    parts.push(format!("blur/mask/hash {}", ms(t.conditions)));
+    match &t.encode {
+        Some(e) => parts.push(format!(
+            "encode {} (ffmpeg's CPU, beside rendering), waited for the encoder {}, encoder tail {:.2} s",
+            e.ffmpeg_cpu.map_or("unknown".to_string(), ms),
+            ms(e.queue_wait),
+            e.finish
+        )),
+        None => parts.push(format!("PNG writing {}", ms(t.output))),
+    }
+    format!("per frame: {}", parts.join("; "))
 }

@@ -79,6 +79,7 @@ pub fn run(args: Args) -> Result<()> {
                 frames: args.frames,
                 screenshot: args.screenshot,
                 looping: args.looping,
+                stats: false,
                 pcm: Some(speech.pcm),
                 clone,
             },

@@ -130,6 +130,33 @@ impl FrameSource for GpuSource {
         Ok(self.renderer.frame(params))
     }
 
+    /// Pipelined: frame k+1 is drawn while frame k is read back and handed on.
+    fn frames(
+        &mut self,
+        params: &mut dyn Iterator<Item = Params>,
+        sink: &mut dyn FnMut(RgbaImage) -> Result<(), ExperimentError>,
+    ) -> Result<(), ExperimentError> {
+        for p in params {
+            if let Some(img) = self.renderer.push(&p) {
+                if let Err(e) = sink(img) {
+                    while self.renderer.pop().is_some() {}
+                    return Err(e);
+                }
+            }
+        }
+        while let Some(img) = self.renderer.pop() {
+            if let Err(e) = sink(img) {
+                while self.renderer.pop().is_some() {}
+                return Err(e);
+            }
+        }
+        Ok(())
+    }
+
+    fn stage_times(&self) -> Option<crate::render::StageTimes> {
+        Some(self.renderer.stage_times())
+    }
+
     /// The speaker's FDP vertices, deformed by `params` on the CPU (M + A·a on the skin) and
     /// projected with the renderer's camera.
     fn feature_points(&mut self, params: &Params) -> Option<Vec<(String, [f32; 2])>> {

@@ -39,6 +39,23 @@ pub trait FrameSource {
     fn feature_points(&mut self, _params: &Params) -> Option<Vec<(String, [f32; 2])>> {
         None
     }
+    /// The faces for `params`, in order, each handed to `sink` as soon as it is ready. A
+    /// renderer that can draw one frame while it reads back the previous ones overrides this;
+    /// the frames are the same as [`FrameSource::frame`] gives.
+    fn frames(
+        &mut self,
+        params: &mut dyn Iterator<Item = Params>,
+        sink: &mut dyn FnMut(RgbaImage) -> Result<(), ExperimentError>,
+    ) -> Result<(), ExperimentError> {
+        for p in params {
+            sink(self.frame(&p)?)?;
+        }
+        Ok(())
+    }
+    /// Where the renderer's time has gone so far, when it keeps count.
+    fn stage_times(&self) -> Option<crate::render::StageTimes> {
+        None
+    }
 }
 
 /// Something that gives the six parameters at a time: a trajectory built from a script, or one

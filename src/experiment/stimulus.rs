@@ -7,8 +7,9 @@ use std::path::{Path, PathBuf};
 use super::audio::{Audio, NoiseKind};
 use super::conditions::{apply_mask, blur, foreground_bbox, foreground_mean, FaceLayout, Mask};
 use super::stimuli::Modality;
-use super::video::{write_png_frame, Mp4Writer};
+use super::video::{write_png_frame, EncodeTimes, Mp4Writer};
 use super::{ExperimentError, Fps, FrameSource, Gained, ParamSource, Still};
+use crate::render::StageTimes;
 
 /// The conditions under which a stimulus is made.
 #[derive(Clone, Debug, PartialEq)]
@@ -79,6 +80,23 @@ pub struct Rendered {
     pub silent: bool,
     /// The files written (the mp4, or the PNGs and the WAV).
     pub files: Vec<PathBuf>,
+    /// Where the time went.
+    pub times: StimulusTimes,
+}
+
+/// Where the time of one stimulus went (seconds, summed over its frames).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StimulusTimes {
+    /// The renderer's stages, when it keeps count (deform, draw, readback …).
+    pub render: Option<StageTimes>,
+    /// Blur, mask and the frame hash.
+    pub conditions: f64,
+    /// Handing the frames to the encoder's queue (or writing the PNGs).
+    pub output: f64,
+    /// The encoder, for an mp4.
+    pub encode: Option<EncodeTimes>,
+    /// From the first frame asked for to the file in place.
+    pub total: f64,
 }
 
 /// The sample rate of the silence given to an `av` stimulus that has no sound of its own.
@@ -197,12 +215,18 @@ pub fn render_stimulus(
         }
     }
 
+    let started = std::time::Instant::now();
+    let render_before = source.stage_times();
+    let mut times = StimulusTimes::default();
     let result = (|| {
         use sha2::{Digest, Sha256};
         let mut hash = Sha256::new();
-        for k in 0..frames {
-            let params = motion.at(fps.time_of(k));
-            let mut img = source.frame(&params)?;
+        let mut k = 0;
+        let mut params = (0..frames).map(|k| motion.at(fps.time_of(k)));
+        // The renderer may keep a few frames in flight; the frames come back in order, and the
+        // encoder takes them from a queue of its own, so drawing does not wait for ffmpeg.
+        source.frames(&mut params, &mut |mut img| {
+            let t0 = std::time::Instant::now();
             if cond.blur > 0.0 {
                 blur(&mut img, cond.blur as f32);
             }
@@ -210,18 +234,30 @@ pub fn render_stimulus(
                 apply_mask(&mut img, cond.mask, l, cond.background);
             }
             hash.update(img.as_raw());
+            times.conditions += t0.elapsed().as_secs_f64();
+            let t1 = std::time::Instant::now();
             match (&mut writer, out) {
-                (Some(w), _) => w.write(&img)?,
+                (Some(w), _) => w.write_image(img)?,
                 (None, Output::Dir(d)) => files.push(write_png_frame(d, k, &img)?),
                 (None, Output::Mp4(_)) => unreachable!("an mp4 output always has a writer"),
             }
-            progress(k + 1);
-        }
+            times.output += t1.elapsed().as_secs_f64();
+            k += 1;
+            progress(k);
+            Ok(())
+        })?;
         if let Some(w) = writer.take() {
-            files.push(w.finish()?);
+            let (path, enc) = w.finish_timed()?;
+            files.push(path);
+            times.encode = Some(enc);
         }
         Ok(super::hex(&hash.finalize()))
     })();
+    times.total = started.elapsed().as_secs_f64();
+    times.render = match (render_before, source.stage_times()) {
+        (Some(a), Some(b)) => Some(b.since(&a)),
+        _ => None,
+    };
     if let Some(w) = &tmp_wav {
         let _ = std::fs::remove_file(w);
     }
@@ -233,6 +269,7 @@ pub fn render_stimulus(
         audio: audio.as_ref().map(|a| (a.rate, a.channels)),
         silent,
         files,
+        times,
     })
 }
 

@@ -19,14 +19,67 @@ pub const X264_PRESET: &str = "medium";
 pub const X264_CRF: &str = "18";
 pub const AAC_BITRATE: &str = "192k";
 
-/// A running `ffmpeg` that turns RGBA frames (and a WAV) into an mp4.
+/// Frames queued for ffmpeg before [`Mp4Writer::write`] waits: enough that the renderer never
+/// waits for the encoder unless the encoder is slower on average.
+pub const ENCODER_QUEUE: usize = 16;
+
+/// Where an mp4's time went (seconds).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EncodeTimes {
+    pub frames: u64,
+    /// ffmpeg's own CPU time (user + system, all its threads), when the platform tells it.
+    pub ffmpeg_cpu: Option<f64>,
+    /// Time the caller waited because the queue to ffmpeg was full.
+    pub queue_wait: f64,
+    /// Time the feeding thread spent blocked writing to ffmpeg's stdin (ffmpeg busy).
+    pub pipe_write: f64,
+    /// Time from closing ffmpeg's input to its exit (the encoder's tail).
+    pub finish: f64,
+}
+
+/// The thread that writes queued frames into ffmpeg's stdin, so that rendering and encoding
+/// overlap.
+struct Feeder {
+    tx: std::sync::mpsc::SyncSender<Vec<u8>>,
+    /// Buffers the thread has written, back for reuse.
+    spent: std::sync::mpsc::Receiver<Vec<u8>>,
+    /// Returns the seconds spent in `write_all`, or the write error.
+    handle: JoinHandle<std::io::Result<f64>>,
+}
+
+impl Feeder {
+    fn start(mut stdin: ChildStdin) -> Feeder {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<u8>>(ENCODER_QUEUE);
+        let (spent_tx, spent) = std::sync::mpsc::channel();
+        let handle = std::thread::Builder::new()
+            .name("ffmpeg feeder".into())
+            .spawn(move || {
+                let mut busy = 0.0;
+                for frame in rx {
+                    let t0 = std::time::Instant::now();
+                    stdin.write_all(&frame)?;
+                    busy += t0.elapsed().as_secs_f64();
+                    let _ = spent_tx.send(frame);
+                }
+                // Dropping stdin here closes the pipe: ffmpeg sees the end of its input.
+                Ok(busy)
+            })
+            .expect("spawn the ffmpeg feeder thread");
+        Feeder { tx, spent, handle }
+    }
+}
+
+/// A running `ffmpeg` that turns RGBA frames (and a WAV) into an mp4. Frames are queued to a
+/// thread that feeds ffmpeg, so [`Mp4Writer::write`] returns at once unless
+/// [`ENCODER_QUEUE`] frames are already waiting.
 pub struct Mp4Writer {
     child: Child,
-    stdin: Option<ChildStdin>,
+    feeder: Option<Feeder>,
     stderr: Option<JoinHandle<String>>,
     path: PathBuf,
     tmp: PathBuf,
     size: (u32, u32),
+    times: EncodeTimes,
 }
 
 impl Mp4Writer {
@@ -95,7 +148,7 @@ impl Mp4Writer {
             program: "ffmpeg".into(),
             source,
         })?;
-        let stdin = child.stdin.take();
+        let feeder = child.stdin.take().map(Feeder::start);
         let stderr = child.stderr.take().map(|mut e| {
             std::thread::spawn(move || {
                 let mut s = String::new();
@@ -105,16 +158,16 @@ impl Mp4Writer {
         });
         Ok(Mp4Writer {
             child,
-            stdin,
+            feeder,
             stderr,
             path: path.to_path_buf(),
             tmp,
             size,
+            times: EncodeTimes::default(),
         })
     }
 
-    /// Sends one frame.
-    pub fn write(&mut self, img: &RgbaImage) -> Result<(), ExperimentError> {
+    fn check_size(&self, img: &RgbaImage) -> Result<(), ExperimentError> {
         if img.dimensions() != self.size {
             return Err(ExperimentError::Render(format!(
                 "the renderer gave a {}x{} frame for a {}x{} video",
@@ -124,30 +177,80 @@ impl Mp4Writer {
                 self.size.1
             )));
         }
-        let res = match self.stdin.as_mut() {
-            Some(s) => s.write_all(img.as_raw()),
-            None => Ok(()),
+        Ok(())
+    }
+
+    /// Sends one frame (copied into a buffer of the queue).
+    pub fn write(&mut self, img: &RgbaImage) -> Result<(), ExperimentError> {
+        self.check_size(img)?;
+        let mut buf = self
+            .feeder
+            .as_ref()
+            .and_then(|f| f.spent.try_recv().ok())
+            .unwrap_or_default();
+        buf.clear();
+        buf.extend_from_slice(img.as_raw());
+        self.send(buf)
+    }
+
+    /// Sends one frame, handing its pixels over without a copy.
+    pub fn write_image(&mut self, img: RgbaImage) -> Result<(), ExperimentError> {
+        self.check_size(&img)?;
+        self.send(img.into_raw())
+    }
+
+    fn send(&mut self, frame: Vec<u8>) -> Result<(), ExperimentError> {
+        let Some(feeder) = self.feeder.as_ref() else {
+            return Ok(());
         };
-        if res.is_err() {
-            // ffmpeg has stopped: its message says why.
+        let t0 = std::time::Instant::now();
+        let sent = match feeder.tx.try_send(frame) {
+            Ok(()) => Ok(()),
+            Err(std::sync::mpsc::TrySendError::Full(frame)) => {
+                let r = feeder.tx.send(frame).map_err(|_| ());
+                self.times.queue_wait += t0.elapsed().as_secs_f64();
+                r
+            }
+            Err(std::sync::mpsc::TrySendError::Disconnected(_)) => Err(()),
+        };
+        if sent.is_err() {
+            // The feeder stopped: ffmpeg has stopped reading, and its message says why.
             return Err(self.fail());
         }
+        self.times.frames += 1;
         Ok(())
     }
 
     /// Closes the pipe, waits for ffmpeg and moves the file into place.
-    pub fn finish(mut self) -> Result<PathBuf, ExperimentError> {
-        drop(self.stdin.take());
-        let status = self
-            .child
-            .wait()
-            .map_err(|e| ExperimentError::io(&self.path, e))?;
+    pub fn finish(self) -> Result<PathBuf, ExperimentError> {
+        self.finish_timed().map(|(p, _)| p)
+    }
+
+    /// As [`Mp4Writer::finish`], also returning where the time went.
+    pub fn finish_timed(mut self) -> Result<(PathBuf, EncodeTimes), ExperimentError> {
+        let fed = self.feeder.take().map(|f| {
+            drop(f.tx);
+            f.handle.join()
+        });
+        let t0 = std::time::Instant::now();
+        let (status, cpu) = wait_with_cpu(&mut self.child);
+        let status = status.map_err(|e| ExperimentError::io(&self.path, e))?;
+        self.times.finish = t0.elapsed().as_secs_f64();
+        self.times.ffmpeg_cpu = cpu;
         let stderr = self
             .stderr
             .take()
             .and_then(|h| h.join().ok())
             .unwrap_or_default();
-        if !status.success() {
+        let fed_ok = match fed {
+            Some(Ok(Ok(busy))) => {
+                self.times.pipe_write = busy;
+                true
+            }
+            Some(_) => false,
+            None => true,
+        };
+        if !status.success() || !fed_ok {
             let _ = std::fs::remove_file(&self.tmp);
             return Err(ExperimentError::Tool {
                 program: "ffmpeg".into(),
@@ -156,11 +259,14 @@ impl Mp4Writer {
             });
         }
         std::fs::rename(&self.tmp, &self.path).map_err(|e| ExperimentError::io(&self.path, e))?;
-        Ok(self.path.clone())
+        Ok((self.path.clone(), self.times))
     }
 
     fn fail(&mut self) -> ExperimentError {
-        drop(self.stdin.take());
+        if let Some(f) = self.feeder.take() {
+            drop(f.tx);
+            let _ = f.handle.join();
+        }
         let _ = self.child.wait();
         let stderr = self
             .stderr
@@ -179,12 +285,48 @@ impl Mp4Writer {
 impl Drop for Mp4Writer {
     fn drop(&mut self) {
         // An unfinished writer (an error on our side) must not leave ffmpeg running.
-        if self.stdin.is_some() {
-            drop(self.stdin.take());
+        if let Some(f) = self.feeder.take() {
             let _ = self.child.kill();
+            drop(f.tx);
+            let _ = f.handle.join();
             let _ = self.child.wait();
             let _ = std::fs::remove_file(&self.tmp);
         }
+    }
+}
+
+/// Waits for `child` and, on Linux, reads its CPU time (user + system, all threads) just before
+/// reaping it: once it has exited its `/proc` entry stays until it is waited for.
+fn wait_with_cpu(child: &mut Child) -> (std::io::Result<std::process::ExitStatus>, Option<f64>) {
+    #[cfg(target_os = "linux")]
+    {
+        let stat = format!("/proc/{}/stat", child.id());
+        // Field 3 is the state (Z once it has exited); 14 and 15 are utime and stime in clock
+        // ticks of USER_HZ, which is 100 on Linux.
+        let read = || -> Option<(char, f64)> {
+            let s = std::fs::read_to_string(&stat).ok()?;
+            let rest = &s[s.rfind(')')? + 2..];
+            let f: Vec<&str> = rest.split_whitespace().collect();
+            let state = f.first()?.chars().next()?;
+            let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+            Some((state, ticks / 100.0))
+        };
+        let mut cpu = None;
+        loop {
+            match read() {
+                Some(('Z', t)) | Some(('X', t)) => {
+                    cpu = Some(t);
+                    break;
+                }
+                Some(_) => std::thread::sleep(std::time::Duration::from_millis(2)),
+                None => break,
+            }
+        }
+        (child.wait(), cpu)
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        (child.wait(), None)
     }
 }
 

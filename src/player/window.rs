@@ -87,6 +87,8 @@ pub struct WindowOptions {
     pub frames: Option<u64>,
     /// Save the last presented frame here.
     pub screenshot: Option<PathBuf>,
+    /// Print the frame rate and frame times once a second while playing.
+    pub stats: bool,
 }
 
 /// What happened in the window.
@@ -95,6 +97,9 @@ pub struct PlayReport {
     pub frames: u64,
     /// Mean time between presented frames, ms (after the first 3 frames).
     pub mean_interval_ms: f64,
+    /// Median, 95th and 99th percentiles and maximum of the time between presented frames, ms
+    /// (after the first 3 frames).
+    pub interval_percentiles_ms: [f64; 4],
     /// Mean time to acquire, draw and present a frame, ms (after the first 3 frames).
     pub mean_render_ms: f64,
     /// Of which waiting for the surface texture (the display's pace under Fifo), ms.
@@ -183,6 +188,7 @@ pub fn run(
         renders: Vec::new(),
         acquires: Vec::new(),
         last_title: String::new(),
+        last_stats: None,
     };
     event_loop
         .run_app(&mut app)
@@ -199,6 +205,11 @@ pub fn run(
         }
     };
     app.report.mean_interval_ms = mean(&app.intervals);
+    app.report.interval_percentiles_ms = percentiles(if app.intervals.len() > 3 {
+        &app.intervals[3..]
+    } else {
+        &app.intervals
+    });
     app.report.mean_render_ms = mean(&app.renders);
     if let Some(out) = app.show.audio.as_ref() {
         use std::sync::atomic::Ordering;
@@ -313,6 +324,8 @@ struct App {
     renders: Vec<f64>,
     acquires: Vec<f64>,
     last_title: String,
+    /// When the last `--stats` line was printed, and how many frames had been presented then.
+    last_stats: Option<(Instant, usize)>,
 }
 
 impl App {
@@ -484,10 +497,35 @@ impl App {
         }
         self.last_present = Some(now);
         self.report.frames += 1;
+        if self.opts.stats {
+            self.print_stats(now, time);
+        }
         self.update_title(time);
         if self.opts.frames.is_some_and(|n| self.report.frames >= n) {
             event_loop.exit();
         }
+    }
+
+    /// One line a second: frames presented in the last second and their times.
+    fn print_stats(&mut self, now: Instant, time: f64) {
+        let (since, first) = *self.last_stats.get_or_insert((now, self.intervals.len()));
+        let elapsed = now.duration_since(since).as_secs_f64();
+        if elapsed < 1.0 {
+            return;
+        }
+        let n = self.intervals.len() - first;
+        let recent = |v: &[f64]| {
+            let tail = &v[v.len().saturating_sub(n)..];
+            tail.iter().sum::<f64>() / tail.len().max(1) as f64
+        };
+        let [p50, _, p99, max] = percentiles(&self.intervals[first..]);
+        println!(
+            "stats: t = {time:.2} s, {:.1} frames/s, frame interval median {p50:.2} ms, p99 {p99:.2} ms, max {max:.2} ms; acquire+draw+present {:.2} ms (acquire {:.2} ms)",
+            n as f64 / elapsed,
+            recent(&self.renders),
+            recent(&self.acquires),
+        );
+        self.last_stats = Some((now, self.intervals.len()));
     }
 
     fn save_screenshot(&mut self) -> Result<(), WindowError> {
@@ -569,6 +607,17 @@ impl App {
             ..CameraControl::default()
         };
     }
+}
+
+/// Median, 95th and 99th percentiles and maximum (nearest rank); zeros for no values.
+fn percentiles(v: &[f64]) -> [f64; 4] {
+    if v.is_empty() {
+        return [0.0; 4];
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let at = |q: f64| s[((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1];
+    [at(0.5), at(0.95), at(0.99), s[s.len() - 1]]
 }
 
 /// Maps the readback buffer and returns it as RGBA (surfaces are often BGRA).
@@ -672,6 +721,14 @@ impl ApplicationHandler for App {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn percentiles_by_nearest_rank() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(percentiles(&v), [50.0, 95.0, 99.0, 100.0]);
+        assert_eq!(percentiles(&[3.0]), [3.0; 4]);
+        assert_eq!(percentiles(&[]), [0.0; 4]);
+    }
 
     #[test]
     fn present_mode_prefers_fifo_and_falls_back() {

@@ -96,8 +96,12 @@ impl GpuContext {
             max_buffer_size: supported.max_buffer_size,
             ..wgpu::Limits::default()
         };
+        // Timestamp queries, where the adapter has them, let the offscreen renderer time its
+        // passes on the device.
+        let required_features = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("talkinghead"),
+            required_features,
             required_limits,
             ..Default::default()
         }))

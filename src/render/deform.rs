@@ -332,10 +332,19 @@ impl GpuDeform {
 
     /// Records the two dispatches (positions, then normals from the new positions).
     pub fn encode(&self, encoder: &mut wgpu::CommandEncoder) {
+        self.encode_timed(encoder, None);
+    }
+
+    /// As [`GpuDeform::encode`], writing timestamps at the pass's beginning and end.
+    pub fn encode_timed(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        timestamps: Option<wgpu::ComputePassTimestampWrites<'_>>,
+    ) {
         let groups = (self.vertex_count as u32).div_ceil(64).max(1);
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("deform"),
-            timestamp_writes: None,
+            timestamp_writes: timestamps,
         });
         pass.set_bind_group(0, &self.bind_group, &[]);
         pass.set_pipeline(&self.positions);

@@ -14,7 +14,7 @@ pub mod scene;
 pub use camera::{Camera, View};
 pub use context::{AdapterChoice, ContextError, GpuContext};
 pub use deform::{deform_cpu, DeformData, GpuDeform, GpuVertex};
-pub use offscreen::{render_image, FrameRenderer, Offscreen, RenderError};
+pub use offscreen::{render_image, FrameRenderer, Offscreen, RenderError, StageTimes};
 pub use scene::{FrameParams, HeadRenderer};
 
 /// Maps a `MAP_READ` buffer after the queue's work, and copies its bytes out.

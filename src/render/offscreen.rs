@@ -22,18 +22,46 @@ pub enum RenderError {
     Size { width: u32, height: u32, max: u32 },
 }
 
-/// A texture to render into and a buffer to read it back through.
+/// How many frames [`FrameRenderer::push`] keeps in flight by default: while one is read back,
+/// the next is drawn.
+pub const PIPELINE_DEPTH: usize = 3;
+
+/// Bytes reserved after the pixels in each readback buffer for the frame's four timestamps
+/// (a whole resolve-alignment block).
+const TIMESTAMP_BYTES: u64 = wgpu::QUERY_RESOLVE_BUFFER_ALIGNMENT;
+
+/// One readback buffer of the ring, and where its frame stands.
+struct Slot {
+    buffer: wgpu::Buffer,
+    /// Set by the map callback: 0 pending, 1 mapped, 2 failed.
+    mapped: std::sync::Arc<std::sync::atomic::AtomicU8>,
+    submission: Option<wgpu::SubmissionIndex>,
+}
+
+/// A texture to render into and a ring of buffers to read it back through, so that a frame can
+/// be drawn while the previous ones are still being copied out.
 pub struct Offscreen {
     pub width: u32,
     pub height: u32,
     texture: wgpu::Texture,
     view: wgpu::TextureView,
-    readback: wgpu::Buffer,
+    slots: Vec<Slot>,
     padded_row: u32,
 }
 
 impl Offscreen {
+    /// An offscreen target with [`PIPELINE_DEPTH`] readback buffers.
     pub fn new(ctx: &GpuContext, width: u32, height: u32) -> Result<Offscreen, RenderError> {
+        Self::with_depth(ctx, width, height, PIPELINE_DEPTH)
+    }
+
+    /// An offscreen target with `depth` (at least 1) readback buffers.
+    pub fn with_depth(
+        ctx: &GpuContext,
+        width: u32,
+        height: u32,
+        depth: usize,
+    ) -> Result<Offscreen, RenderError> {
         let max = ctx.device.limits().max_texture_dimension_2d;
         if width == 0 || height == 0 || width > max || height > max {
             return Err(RenderError::Size { width, height, max });
@@ -54,18 +82,24 @@ impl Offscreen {
         });
         let view = texture.create_view(&Default::default());
         let padded_row = (4 * width).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
-        let readback = ctx.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("offscreen readback"),
-            size: padded_row as u64 * height as u64,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let slots = (0..depth.max(1))
+            .map(|_| Slot {
+                buffer: ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("offscreen readback"),
+                    size: padded_row as u64 * height as u64 + TIMESTAMP_BYTES,
+                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                }),
+                mapped: Default::default(),
+                submission: None,
+            })
+            .collect();
         Ok(Offscreen {
             width,
             height,
             texture,
             view,
-            readback,
+            slots,
             padded_row,
         })
     }
@@ -75,9 +109,17 @@ impl Offscreen {
         &self.view
     }
 
-    /// Copies the texture out (after the frame's work) as an image.
-    pub fn read(&self, ctx: &GpuContext) -> RgbaImage {
-        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+    /// How many readback buffers the ring has.
+    pub fn depth(&self) -> usize {
+        self.slots.len()
+    }
+
+    fn pixel_bytes(&self) -> u64 {
+        self.padded_row as u64 * self.height as u64
+    }
+
+    /// Records the copy of the texture into readback buffer `slot`.
+    fn encode_copy(&self, encoder: &mut wgpu::CommandEncoder, slot: usize) {
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
                 texture: &self.texture,
@@ -86,7 +128,7 @@ impl Offscreen {
                 aspect: wgpu::TextureAspect::All,
             },
             wgpu::TexelCopyBufferInfo {
-                buffer: &self.readback,
+                buffer: &self.slots[slot].buffer,
                 layout: wgpu::TexelCopyBufferLayout {
                     offset: 0,
                     bytes_per_row: Some(self.padded_row),
@@ -95,16 +137,149 @@ impl Offscreen {
             },
             self.texture.size(),
         );
-        ctx.queue.submit([encoder.finish()]);
-        let padded = super::read_buffer(&ctx.device, &self.readback);
-        let row = 4 * self.width as usize;
-        let mut pixels = Vec::with_capacity(row * self.height as usize);
-        for r in padded.chunks_exact(self.padded_row as usize) {
-            pixels.extend_from_slice(&r[..row]);
-        }
-        RgbaImage::from_raw(self.width, self.height, pixels)
-            .expect("the readback holds width × height pixels")
     }
+
+    /// Starts mapping buffer `slot` once `submission` is done.
+    fn start_map(&mut self, slot: usize, submission: wgpu::SubmissionIndex) {
+        use std::sync::atomic::Ordering;
+        let s = &mut self.slots[slot];
+        s.mapped.store(0, Ordering::SeqCst);
+        let flag = s.mapped.clone();
+        s.buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+            flag.store(if r.is_ok() { 1 } else { 2 }, Ordering::SeqCst);
+        });
+        s.submission = Some(submission);
+    }
+
+    /// Waits for buffer `slot`, copies its pixels out (and its timestamps, when `ticks` asks)
+    /// and unmaps it. Returns the image, the seconds spent waiting for the device and those spent
+    /// copying.
+    fn finish_map(
+        &mut self,
+        device: &wgpu::Device,
+        slot: usize,
+        ticks: Option<&mut [u64; 4]>,
+    ) -> (RgbaImage, f64, f64) {
+        use std::sync::atomic::Ordering;
+        let t0 = std::time::Instant::now();
+        let submission = self.slots[slot].submission.take();
+        while self.slots[slot].mapped.load(Ordering::SeqCst) == 0 {
+            device
+                .poll(wgpu::PollType::Wait {
+                    submission_index: submission.clone(),
+                    timeout: None,
+                })
+                .expect("the GPU device was lost while waiting for a readback");
+        }
+        let waited = t0.elapsed().as_secs_f64();
+        let s = &self.slots[slot];
+        assert_eq!(
+            s.mapped.load(Ordering::SeqCst),
+            1,
+            "the GPU could not map the readback buffer"
+        );
+        let row = 4 * self.width as usize;
+        let padded = self.padded_row as usize;
+        let pixel_bytes = self.pixel_bytes() as usize;
+        let mut pixels = vec![0u8; row * self.height as usize];
+        {
+            let data = s
+                .buffer
+                .slice(..)
+                .get_mapped_range()
+                .expect("the mapped readback range");
+            if padded == row {
+                pixels.copy_from_slice(&data[..pixel_bytes]);
+            } else {
+                for (dst, src) in pixels
+                    .chunks_exact_mut(row)
+                    .zip(data[..pixel_bytes].chunks_exact(padded))
+                {
+                    dst.copy_from_slice(&src[..row]);
+                }
+            }
+            if let Some(t) = ticks {
+                let raw = &data[pixel_bytes..pixel_bytes + 32];
+                for (k, v) in t.iter_mut().enumerate() {
+                    *v = u64::from_le_bytes(raw[8 * k..8 * k + 8].try_into().expect("8 bytes"));
+                }
+            }
+        }
+        s.buffer.unmap();
+        let img = RgbaImage::from_raw(self.width, self.height, pixels)
+            .expect("the readback holds width × height pixels");
+        (img, waited, t0.elapsed().as_secs_f64() - waited)
+    }
+
+    /// Copies the texture out (after the frame's work) as an image.
+    pub fn read(&mut self, ctx: &GpuContext) -> RgbaImage {
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        self.encode_copy(&mut encoder, 0);
+        let submission = ctx.queue.submit([encoder.finish()]);
+        self.start_map(0, submission);
+        self.finish_map(&ctx.device, 0, None).0
+    }
+}
+
+/// Where the time of the frames rendered so far went, summed over them (seconds).
+///
+/// On a software adapter (lavapipe) the device is the CPU, so `wait` is the part of the device's
+/// work the calling thread did not overlap with anything else.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    pub frames: u64,
+    /// Writing the uniforms, recording and submitting the frame's commands (calling thread).
+    pub submit: f64,
+    /// Waiting for the device to finish a frame (calling thread).
+    pub wait: f64,
+    /// Copying the mapped pixels into the image (calling thread).
+    pub readback: f64,
+    /// Device time of the deformation pass, from timestamp queries (None without them).
+    pub deform: Option<f64>,
+    /// Device time of the face pass: raster, shading and MSAA resolve (None without queries).
+    pub draw: Option<f64>,
+}
+
+impl StageTimes {
+    /// The time spent since `earlier` (an earlier reading of the same renderer).
+    pub fn since(&self, earlier: &StageTimes) -> StageTimes {
+        let d = |a: Option<f64>, b: Option<f64>| a.map(|a| a - b.unwrap_or(0.0));
+        StageTimes {
+            frames: self.frames - earlier.frames,
+            submit: self.submit - earlier.submit,
+            wait: self.wait - earlier.wait,
+            readback: self.readback - earlier.readback,
+            deform: d(self.deform, earlier.deform),
+            draw: d(self.draw, earlier.draw),
+        }
+    }
+
+    /// The figures in milliseconds per frame, for reports.
+    pub fn per_frame_ms(&self) -> String {
+        let n = self.frames.max(1) as f64;
+        let ms = |s: f64| s * 1e3 / n;
+        let gpu = match (self.deform, self.draw) {
+            (Some(d), Some(r)) => {
+                format!("deform {:.2} ms, draw {:.2} ms (device), ", ms(d), ms(r))
+            }
+            _ => String::new(),
+        };
+        format!(
+            "{gpu}submit {:.2} ms, wait {:.2} ms, readback {:.2} ms (calling thread), per frame over {} frames",
+            ms(self.submit),
+            ms(self.wait),
+            ms(self.readback),
+            self.frames
+        )
+    }
+}
+
+/// Timestamp queries for the passes of the frames in flight (four per readback buffer).
+struct Timestamps {
+    set: wgpu::QuerySet,
+    resolve: wgpu::Buffer,
+    /// Nanoseconds per tick.
+    period: f64,
 }
 
 /// Everything needed to render frames of one clone offscreen, created once.
@@ -115,6 +290,11 @@ pub struct FrameRenderer {
     pub camera: Camera,
     /// Linear RGBA.
     pub background: [f32; 4],
+    /// Readback slots of the frames in flight, oldest first.
+    in_flight: std::collections::VecDeque<usize>,
+    next_slot: usize,
+    timestamps: Option<Timestamps>,
+    times: StageTimes,
 }
 
 impl FrameRenderer {
@@ -145,12 +325,37 @@ impl FrameRenderer {
         let offscreen = Offscreen::new(&ctx, width, height)?;
         let renderer = HeadRenderer::new(&ctx.device, &ctx.queue, clone, FORMAT);
         let bounds = clone.framing_bounds();
+        let timestamps = ctx
+            .device
+            .features()
+            .contains(wgpu::Features::TIMESTAMP_QUERY)
+            .then(|| {
+                let count = 4 * offscreen.depth() as u32;
+                Timestamps {
+                    set: ctx.device.create_query_set(&wgpu::QuerySetDescriptor {
+                        label: Some("pass timestamps"),
+                        ty: wgpu::QueryType::Timestamp,
+                        count,
+                    }),
+                    resolve: ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                        label: Some("timestamp resolve"),
+                        size: TIMESTAMP_BYTES * offscreen.depth() as u64,
+                        usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                        mapped_at_creation: false,
+                    }),
+                    period: ctx.queue.get_timestamp_period() as f64,
+                }
+            });
         Ok(FrameRenderer {
             ctx,
             renderer,
             offscreen,
             camera: Camera::framing(view, bounds),
             background,
+            in_flight: Default::default(),
+            next_slot: 0,
+            timestamps,
+            times: StageTimes::default(),
         })
     }
 
@@ -161,18 +366,96 @@ impl FrameRenderer {
 
     /// Renders the clone for `params` and reads the frame back.
     pub fn frame(&mut self, params: &Params) -> RgbaImage {
+        assert!(
+            self.in_flight.is_empty(),
+            "FrameRenderer::frame called with pipelined frames in flight: pop them first"
+        );
+        self.submit(params);
+        self.pop().expect("the frame just submitted")
+    }
+
+    /// Queues the frame for `params` without waiting for it. When the ring of readback buffers
+    /// is full, first waits for the oldest frame in flight and returns it; frames come out in
+    /// the order they were pushed. [`FrameRenderer::pop`] takes the rest.
+    pub fn push(&mut self, params: &Params) -> Option<RgbaImage> {
+        let out = (self.in_flight.len() >= self.offscreen.depth())
+            .then(|| self.pop())
+            .flatten();
+        self.submit(params);
+        out
+    }
+
+    /// Waits for the oldest frame in flight and returns it; `None` when none is in flight.
+    pub fn pop(&mut self) -> Option<RgbaImage> {
+        let slot = self.in_flight.pop_front()?;
+        let mut ticks = [0u64; 4];
+        let want_ticks = self.timestamps.is_some();
+        let (img, waited, copied) =
+            self.offscreen
+                .finish_map(&self.ctx.device, slot, want_ticks.then_some(&mut ticks));
+        let t = &mut self.times;
+        t.wait += waited;
+        if let Some(ts) = &self.timestamps {
+            let secs = |a: u64, b: u64| b.saturating_sub(a) as f64 * ts.period * 1e-9;
+            *t.deform.get_or_insert(0.0) += secs(ticks[0], ticks[1]);
+            *t.draw.get_or_insert(0.0) += secs(ticks[2], ticks[3]);
+        }
+        t.readback += copied;
+        t.frames += 1;
+        Some(img)
+    }
+
+    /// Frames in flight (pushed, not yet popped).
+    pub fn in_flight(&self) -> usize {
+        self.in_flight.len()
+    }
+
+    /// Where the time of the frames so far went.
+    pub fn stage_times(&self) -> StageTimes {
+        self.times
+    }
+
+    /// Records, submits and starts reading back one frame into the next free buffer.
+    fn submit(&mut self, params: &Params) {
+        let t0 = std::time::Instant::now();
+        let slot = self.next_slot;
+        self.next_slot = (slot + 1) % self.offscreen.depth();
         let frame = FrameParams {
             params: *params,
             camera: self.camera,
             background: self.background,
         };
-        self.renderer.render(
+        let mut encoder = self
+            .ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("offscreen frame"),
+            });
+        let first_query = 4 * slot as u32;
+        self.renderer.encode(
+            &mut encoder,
             self.offscreen.view(),
             &self.ctx.queue,
             &self.ctx.device,
             &frame,
+            self.timestamps.as_ref().map(|t| (&t.set, first_query)),
         );
-        self.offscreen.read(&self.ctx)
+        self.offscreen.encode_copy(&mut encoder, slot);
+        if let Some(t) = &self.timestamps {
+            let at = TIMESTAMP_BYTES * slot as u64;
+            encoder.resolve_query_set(&t.set, first_query..first_query + 4, &t.resolve, at);
+            encoder.copy_buffer_to_buffer(
+                &t.resolve,
+                at,
+                &self.offscreen.slots[slot].buffer,
+                self.offscreen.pixel_bytes(),
+                32,
+            );
+        }
+        let submission = self.ctx.queue.submit([encoder.finish()]);
+        self.offscreen.start_map(slot, submission);
+        self.in_flight.push_back(slot);
+        self.times.submit += t0.elapsed().as_secs_f64();
     }
 }
 

@@ -100,7 +100,11 @@ pub struct HeadRenderer {
     index_count: u32,
     scene: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
+    /// Front faces, fully shaded.
     pipeline: wgpu::RenderPipeline,
+    /// Back faces (seen through the open mouth), in the cavity colour. Drawing them apart keeps
+    /// the full shading off the many back faces a software rasteriser would otherwise shade.
+    cavity_pipeline: wgpu::RenderPipeline,
     format: wgpu::TextureFormat,
     attachments: Option<Attachments>,
     texture_blend: [[f64; 7]; 3],
@@ -207,7 +211,7 @@ impl HeadRenderer {
                 },
             ],
         });
-        let pipeline = face_pipeline(device, &layout, format);
+        let (pipeline, cavity_pipeline) = face_pipelines(device, &layout, format);
         HeadRenderer {
             deform,
             static_vertices,
@@ -216,6 +220,7 @@ impl HeadRenderer {
             scene,
             bind_group,
             pipeline,
+            cavity_pipeline,
             format,
             attachments: None,
             texture_blend: clone.file.texture_blend,
@@ -246,6 +251,27 @@ impl HeadRenderer {
         device: &wgpu::Device,
         frame: &FrameParams,
     ) {
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("frame"),
+        });
+        self.encode(&mut encoder, target, queue, device, frame, None);
+        queue.submit([encoder.finish()]);
+    }
+
+    /// As [`HeadRenderer::render`], but records the passes into `encoder` for the caller to
+    /// submit (with whatever it adds after them, such as a readback copy). The uniforms are
+    /// written to `queue` now, so submit before encoding the next frame. With `timestamps`, the
+    /// deformation pass writes queries `first` and `first + 1` of the set and the face pass
+    /// `first + 2` and `first + 3` (beginning and end of each).
+    pub fn encode(
+        &mut self,
+        encoder: &mut wgpu::CommandEncoder,
+        target: &wgpu::TextureView,
+        queue: &wgpu::Queue,
+        device: &wgpu::Device,
+        frame: &FrameParams,
+        timestamps: Option<(&wgpu::QuerySet, u32)>,
+    ) {
         let size = target.texture().size();
         let (w, h) = (size.width, size.height);
         if self.attachments.as_ref().map(|a| a.size) != Some((w, h)) {
@@ -261,43 +287,52 @@ impl HeadRenderer {
             0,
             bytemuck::bytes_of(&self.scene_uniform(frame, w as f32 / h as f32)),
         );
-        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-            label: Some("frame"),
-        });
-        self.deform.encode(&mut encoder);
-        {
-            let [r, g, b, a] = frame.background.map(f64::from);
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("face"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &att.msaa,
-                    depth_slice: None,
-                    resolve_target: Some(target),
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a }),
-                        store: wgpu::StoreOp::Discard,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &att.depth,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
+        self.deform.encode_timed(
+            encoder,
+            timestamps.map(|(set, first)| wgpu::ComputePassTimestampWrites {
+                query_set: set,
+                beginning_of_pass_write_index: Some(first),
+                end_of_pass_write_index: Some(first + 1),
+            }),
+        );
+        let [r, g, b, a] = frame.background.map(f64::from);
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("face"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &att.msaa,
+                depth_slice: None,
+                resolve_target: Some(target),
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a }),
+                    store: wgpu::StoreOp::Discard,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &att.depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
                 }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.pipeline);
-            pass.set_bind_group(0, &self.bind_group, &[]);
-            pass.set_vertex_buffer(0, self.deform.output.slice(..));
-            pass.set_vertex_buffer(1, self.static_vertices.slice(..));
-            pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..self.index_count, 0, 0..1);
-        }
-        queue.submit([encoder.finish()]);
+                stencil_ops: None,
+            }),
+            timestamp_writes: timestamps.map(|(set, first)| wgpu::RenderPassTimestampWrites {
+                query_set: set,
+                beginning_of_pass_write_index: Some(first + 2),
+                end_of_pass_write_index: Some(first + 3),
+            }),
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        pass.set_vertex_buffer(0, self.deform.output.slice(..));
+        pass.set_vertex_buffer(1, self.static_vertices.slice(..));
+        pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+        pass.draw_indexed(0..self.index_count, 0, 0..1);
+        // The back faces, after the front ones: where a front face is nearer they fail the depth
+        // test, elsewhere (the inside of the mouth) they are the cheap cavity colour.
+        pass.set_pipeline(&self.cavity_pipeline);
+        pass.draw_indexed(0..self.index_count, 0, 0..1);
     }
 
     fn scene_uniform(&self, frame: &FrameParams, aspect: f32) -> SceneUniform {
@@ -410,11 +445,13 @@ fn upload_textures(
     })
 }
 
-fn face_pipeline(
+/// The face pipeline (front faces) and the cavity pipeline (back faces), both depth-tested
+/// against each other: together they draw what one pipeline without culling would.
+fn face_pipelines(
     device: &wgpu::Device,
     layout: &wgpu::BindGroupLayout,
     format: wgpu::TextureFormat,
-) -> wgpu::RenderPipeline {
+) -> (wgpu::RenderPipeline, wgpu::RenderPipeline) {
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some("face.wgsl"),
         source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/face.wgsl").into()),
@@ -458,7 +495,56 @@ fn face_pipeline(
             shader_location: 5,
         },
     ];
-    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+    let primitive = |cull_mode| wgpu::PrimitiveState {
+        topology: wgpu::PrimitiveTopology::TriangleList,
+        front_face: wgpu::FrontFace::Ccw,
+        cull_mode: Some(cull_mode),
+        ..Default::default()
+    };
+    let depth_stencil = wgpu::DepthStencilState {
+        format: DEPTH_FORMAT,
+        depth_write_enabled: Some(true),
+        depth_compare: Some(wgpu::CompareFunction::Less),
+        stencil: Default::default(),
+        bias: Default::default(),
+    };
+    let multisample = wgpu::MultisampleState {
+        count: SAMPLES,
+        mask: !0,
+        alpha_to_coverage_enabled: false,
+    };
+    let targets = [Some(wgpu::ColorTargetState {
+        format,
+        blend: None,
+        write_mask: wgpu::ColorWrites::ALL,
+    })];
+    let cavity = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("cavity"),
+        layout: Some(&pipeline_layout),
+        vertex: wgpu::VertexState {
+            module: &module,
+            entry_point: Some("vs_cavity"),
+            compilation_options: Default::default(),
+            buffers: &[Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<GpuVertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &deformed[..1],
+            })],
+        },
+        // Back faces only.
+        primitive: primitive(wgpu::Face::Front),
+        depth_stencil: Some(depth_stencil.clone()),
+        multisample,
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some("fs_cavity"),
+            compilation_options: Default::default(),
+            targets: &targets,
+        }),
+        multiview_mask: None,
+        cache: None,
+    });
+    let face = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some("face"),
         layout: Some(&pipeline_layout),
         vertex: wgpu::VertexState {
@@ -478,36 +564,18 @@ fn face_pipeline(
                 }),
             ],
         },
-        primitive: wgpu::PrimitiveState {
-            topology: wgpu::PrimitiveTopology::TriangleList,
-            front_face: wgpu::FrontFace::Ccw,
-            // Back faces are drawn: seen through the open mouth they are the dark cavity.
-            cull_mode: None,
-            ..Default::default()
-        },
-        depth_stencil: Some(wgpu::DepthStencilState {
-            format: DEPTH_FORMAT,
-            depth_write_enabled: Some(true),
-            depth_compare: Some(wgpu::CompareFunction::Less),
-            stencil: Default::default(),
-            bias: Default::default(),
-        }),
-        multisample: wgpu::MultisampleState {
-            count: SAMPLES,
-            mask: !0,
-            alpha_to_coverage_enabled: false,
-        },
+        // Front faces only; the back faces are the cavity pipeline's.
+        primitive: primitive(wgpu::Face::Back),
+        depth_stencil: Some(depth_stencil),
+        multisample,
         fragment: Some(wgpu::FragmentState {
             module: &module,
             entry_point: Some("fs_main"),
             compilation_options: Default::default(),
-            targets: &[Some(wgpu::ColorTargetState {
-                format,
-                blend: None,
-                write_mask: wgpu::ColorWrites::ALL,
-            })],
+            targets: &targets,
         }),
         multiview_mask: None,
         cache: None,
-    })
+    });
+    (face, cavity)
 }
