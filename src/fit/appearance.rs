@@ -1505,11 +1505,12 @@ mod tests {
         let mut known = vec![false; size * size];
         for k in 0..size * size {
             let col = k % size;
+            // Two skin tones of about the same brightness (a dark seed would be left out).
             if col < 16 {
-                values[k] = [200.0, 0.0, 0.0];
+                values[k] = [220.0, 130.0, 100.0];
                 known[k] = true;
             } else if col < 24 {
-                values[k] = [0.0, 0.0, 200.0];
+                values[k] = [100.0, 150.0, 220.0];
                 known[k] = true;
             }
         }
@@ -1518,7 +1519,7 @@ mod tests {
             assert!(known[k] || map[k].is_none());
             if k % size >= 24 && map[k].is_some() {
                 assert!(
-                    values[k][2] > 150.0 && values[k][0] < 50.0,
+                    values[k][2] > 190.0 && values[k][0] < 130.0,
                     "{:?}",
                     values[k]
                 );

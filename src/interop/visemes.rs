@@ -55,14 +55,14 @@ fn viseme_of(sampa: &str, language: &str) -> Option<&'static str> {
         "p" | "b" | "m" => "PP",
         "f" | "v" => "FF",
         "T" | "D" => "TH",
-        "t" | "d" => "DD",
-        "k" | "g" | "N" => "kk",
+        "t" | "d" | "4" => "DD",
+        "k" | "g" | "N" | "x" => "kk",
         "S" | "Z" | "tS" | "dZ" => "CH",
         "s" | "z" => "SS",
         "n" | "l" | "J" => "nn",
         "r" => "RR",
         "R" => "kk",
-        "i" | "I" | "i:" | "j" => "ih",
+        "i" | "I" | "i:" | "j" | "C" => "ih",
         "e" | "E" | "e~" => "E",
         "a" | "A" | "{" | "A:" | "V" | "a~" => "aa",
         "o" | "O" | "o~" | "Q" | "O:" => "oh",
@@ -323,7 +323,7 @@ mod tests {
 
     #[test]
     fn unknown_symbols_take_their_class_with_a_warning() {
-        let v = events(&script("fr", &[("x", 0.0, 0.1), ("x", 0.1, 0.2)]));
+        let v = events(&script("fr", &[("G", 0.0, 0.1), ("G", 0.1, 0.2)]));
         assert_eq!(v.events[0].viseme, "kk");
         assert_eq!(v.warnings.len(), 1, "{:?}", v.warnings);
     }

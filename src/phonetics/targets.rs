@@ -657,10 +657,10 @@ mod tests {
         let e = t.resolve("ʘ", "ʘ", 1.0, false, &mut warned).unwrap_err();
         assert!(e.to_string().contains("known phonemes are"), "{e}");
         assert!(e.to_string().contains(" p "), "{e}");
-        let r = t.resolve("x", "x", 1.0, true, &mut warned).unwrap();
+        let r = t.resolve("G", "G", 1.0, true, &mut warned).unwrap();
         assert_eq!(r.class, Class::Velar);
-        assert_eq!(r.params, t.map["k"].params);
-        t.resolve("x", "x", 2.0, true, &mut warned).unwrap();
+        assert_eq!(r.params, t.map["g"].params);
+        t.resolve("G", "G", 2.0, true, &mut warned).unwrap();
         assert_eq!(
             t.resolve("e:", "e:", 0.0, false, &mut warned)
                 .unwrap()
@@ -669,7 +669,7 @@ mod tests {
         );
         assert_eq!(warned.lines.len(), 1);
         assert!(
-            warned.lines[0].contains("treated as `k` (velar)"),
+            warned.lines[0].contains("treated as `g` (velar)"),
             "{:?}",
             warned.lines
         );
