@@ -310,7 +310,7 @@ fn unknown_phonemes_fail_unless_lenient() {
     let mut s = load("papa.pho");
     s.phones[1].phone = "p_h".into();
     s.phones[3].phone = "p_h".into();
-    s.phones[4].phone = "x".into();
+    s.phones[4].phone = "G".into();
     let table = TargetTable::default_speaker();
     let model = CoarticulationModel::default();
     let e = Trajectory::new(&s, &table, &model, &BuildOptions::default()).unwrap_err();

@@ -540,8 +540,14 @@ impl MouthRig {
         let lower: Vec<[f32; 3]> = self.pairs.iter().map(|&(_, b)| skin[b]).collect();
         skin.iter()
             .map(|&q| {
-                let du = upper.iter().map(|&e| d2(q, e)).fold(f32::INFINITY, f32::min);
-                let dl = lower.iter().map(|&e| d2(q, e)).fold(f32::INFINITY, f32::min);
+                let du = upper
+                    .iter()
+                    .map(|&e| d2(q, e))
+                    .fold(f32::INFINITY, f32::min);
+                let dl = lower
+                    .iter()
+                    .map(|&e| d2(q, e))
+                    .fold(f32::INFINITY, f32::min);
                 if du.min(dl) > 100.0 {
                     0
                 } else if du < dl {
@@ -556,7 +562,12 @@ impl MouthRig {
 
 /// The closest point of triangle `abc` to `p`, and its barycentric coordinates (Ericson,
 /// Real-Time Collision Detection, 5.1.5).
-pub fn closest_on_triangle(p: [f64; 3], a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> ([f64; 3], [f64; 3]) {
+pub fn closest_on_triangle(
+    p: [f64; 3],
+    a: [f64; 3],
+    b: [f64; 3],
+    c: [f64; 3],
+) -> ([f64; 3], [f64; 3]) {
     let sub = |x: [f64; 3], y: [f64; 3]| [x[0] - y[0], x[1] - y[1], x[2] - y[2]];
     let dotp = |x: [f64; 3], y: [f64; 3]| x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
     let at = |w: [f64; 3]| {
@@ -667,7 +678,7 @@ const FREEDOM: Params = [0.25, 0.15, 0.3, 1.0, 0.6, 0.0];
 
 /// Damping (mm² per unit²) of the two-equation contact solves: a direction the lips can hardly
 /// move in is given up rather than bought with a large change of the parameters.
-const DAMPING: f64 = 1e-4;
+const DAMPING: f64 = 1e-6;
 
 /// A speaker's contacts as functions of its six parameters (see the module documentation).
 #[derive(Clone, Debug, PartialEq)]
@@ -860,7 +871,11 @@ impl ContactModel {
             }
             let v = &self.lower_lip[i];
             let p = v.at(&x);
-            let d = Self::step2(&[v.grad(1), v.grad(2)], [e[1] - p[1], e[2] - p[2]]);
+            // Aim a little past the edge, into the lip: the contact then holds where the
+            // uncrossing of the lips pulls the lower lip back by a fraction of a millimetre.
+            let over = 1.0 + 0.3 / d;
+            let r = [over * (e[1] - p[1]), over * (e[2] - p[2])];
+            let d = Self::step2(&[v.grad(1), v.grad(2)], r);
             (0..N_PARAMS).for_each(|j| x[j] += d[j]);
         }
         std::array::from_fn(|j| a[j] + k * (x[j] - a[j]))

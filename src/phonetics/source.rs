@@ -102,6 +102,13 @@ impl SpeakerModel {
     pub fn load(dir: &Path) -> Result<SpeakerModel, SourceError> {
         let file = read_speaker_file(&dir.join("speaker.ron"))?;
         let glb = dir.join("clone.glb");
+        if !glb.is_file() {
+            log::warn!(
+                "{}: no clone.glb, so no lip contacts; the phonemes play as their targets",
+                dir.display()
+            );
+            return SpeakerModel::of_file(&file);
+        }
         let mesh = read_glb(&glb)?;
         SpeakerModel::of_clone(&file, &mesh)
     }
