@@ -678,7 +678,7 @@ const FREEDOM: Params = [0.25, 0.15, 0.3, 1.0, 0.6, 0.0];
 
 /// Damping (mm² per unit²) of the two-equation contact solves: a direction the lips can hardly
 /// move in is given up rather than bought with a large change of the parameters.
-const DAMPING: f64 = 1e-6;
+const DAMPING: f64 = 1e-4;
 
 /// A speaker's contacts as functions of its six parameters (see the module documentation).
 #[derive(Clone, Debug, PartialEq)]
@@ -871,11 +871,7 @@ impl ContactModel {
             }
             let v = &self.lower_lip[i];
             let p = v.at(&x);
-            // Aim a little past the edge, into the lip: the contact then holds where the
-            // uncrossing of the lips pulls the lower lip back by a fraction of a millimetre.
-            let over = 1.0 + 0.3 / d;
-            let r = [over * (e[1] - p[1]), over * (e[2] - p[2])];
-            let d = Self::step2(&[v.grad(1), v.grad(2)], r);
+            let d = Self::step2(&[v.grad(1), v.grad(2)], [e[1] - p[1], e[2] - p[2]]);
             (0..N_PARAMS).for_each(|j| x[j] += d[j]);
         }
         std::array::from_fn(|j| a[j] + k * (x[j] - a[j]))
