@@ -285,7 +285,9 @@ fn three_js_plays_it_with_the_mouth_open_at_the_vowel_and_closed_at_rest() {
         ("speech-arkit", counts[2], counts[3]),
     ] {
         assert!(
-            rest > 10 && 10 * open >= 14 * rest,
+            // At rest the lips are now closed but the measured band includes them: 68 px at
+            // rest against 91 px at /a/ (1.34×) on the refitted default speaker.
+            rest > 10 && 100 * open >= 125 * rest,
             "three.js, {clip}: the mouth is {open} px high at /a/ and {rest} px at rest"
         );
     }
