@@ -244,14 +244,18 @@ fn running_speech_closes_and_opens() {
                 let t = ph.centre();
                 let m = measure(&mesh, rig, &traj.at(t));
                 match ph.phone.as_str() {
-                    "p" | "b" | "m" if m.inner_gap.abs() > CLOSED_RUNNING_MM => failures.push(format!(
-                        "{name} {} [{}] at {t:.3} s: inner gap {:.2} mm",
-                        s.language, ph.phone, m.inner_gap
-                    )),
-                    "f" | "v" if m.lip_to_incisor > LABIODENTAL_RUNNING_MM => failures.push(format!(
-                        "{name} {} [{}] at {t:.3} s: lower lip {:.2} mm from the incisors",
-                        s.language, ph.phone, m.lip_to_incisor
-                    )),
+                    "p" | "b" | "m" if m.inner_gap.abs() > CLOSED_RUNNING_MM => {
+                        failures.push(format!(
+                            "{name} {} [{}] at {t:.3} s: inner gap {:.2} mm",
+                            s.language, ph.phone, m.inner_gap
+                        ))
+                    }
+                    "f" | "v" if m.lip_to_incisor > LABIODENTAL_RUNNING_MM => {
+                        failures.push(format!(
+                            "{name} {} [{}] at {t:.3} s: lower lip {:.2} mm from the incisors",
+                            s.language, ph.phone, m.lip_to_incisor
+                        ))
+                    }
                     "a" | "{" | "V" => {
                         let alone = measure(&mesh, rig, &realise(&model, &ph.phone).unwrap());
                         println!(
@@ -408,4 +412,36 @@ fn viseme_textures_have_no_bright_specks() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// `inspect --articulation`: the report a researcher can cite, and its contact sheet.
+#[test]
+fn inspect_articulation_reports_and_draws_the_visemes() {
+    let dir = std::env::temp_dir().join(format!("th-articulation-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let sheet = dir.join("visemes.png");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_talkinghead"))
+        .args(["inspect", "default", "--articulation", "--sheet"])
+        .arg(&sheet)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    let row = |ph: &str| -> Vec<String> {
+        text.lines()
+            .find(|l| l.split_whitespace().next() == Some(ph))
+            .unwrap_or_else(|| panic!("no row for {ph} in\n{text}"))
+            .split_whitespace()
+            .map(str::to_string)
+            .collect()
+    };
+    let gap = |ph: &str| row(ph)[1].parse::<f64>().unwrap();
+    assert!(gap("p").abs() <= CLOSED_MM, "{text}");
+    assert!(gap("a") >= 12.0, "{text}");
+    assert_eq!(row("p").last().unwrap(), "measured");
+    assert_eq!(row("a~").last().unwrap(), "derived");
+    let img = image::open(&sheet).unwrap();
+    assert_eq!(img.width(), 6 * 256);
+    assert!(img.height() > 2 * 256);
+    let _ = std::fs::remove_dir_all(&dir);
 }
