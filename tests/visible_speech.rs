@@ -426,7 +426,11 @@ fn inspect_articulation_reports_and_draws_the_visemes() {
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let row = |ph: &str| -> Vec<String> {
         text.lines()
             .find(|l| l.split_whitespace().next() == Some(ph))

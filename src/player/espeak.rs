@@ -352,6 +352,47 @@ fn lookup(ipa: &str, lang: &str) -> Option<&'static str> {
     if !common.is_empty() {
         return Some(common);
     }
+    // German, Spanish and Italian: their vowels are close to French ones, their trills and
+    // flaps alveolar; dorsal fricatives and affricates by place.
+    if matches!(lang, "de" | "es" | "it") {
+        let other = match ipa {
+            "e" | "eː" => Some("e"),
+            "ɛ" | "ɛː" => Some("E"),
+            "o" | "oː" => Some("o"),
+            "ɔ" => Some("O"),
+            "y" | "yː" | "ʏ" => Some("y"),
+            "ø" | "øː" => Some("2"),
+            "œ" => Some("9"),
+            "ɔø" | "ɔʏ" | "oi" | "ɔi" => Some("OI"),
+            "aɪ" | "ai" | "aj" => Some("aI"),
+            "aʊ" | "au" | "aw" => Some("aU"),
+            "ɐ" | "ɜ" => Some("@"),
+            "ɑ" | "ɑː" | "aː" => Some("a"),
+            "iː" => Some("i"),
+            "uː" => Some("u"),
+            "ɪ" => Some("I"),
+            "ʊ" => Some("U"),
+            "ç" => Some("C"),
+            "x" | "χ" => Some("x"),
+            "ɣ" => Some("g"),
+            "β" => Some("b"),
+            "ʎ" | "ʝ" => Some("j"),
+            "θ" => Some("T"),
+            "ð" => Some("D"),
+            "r" | "ɾ" => Some("4"),
+            "ʁ" | "ʀ" => Some("R"),
+            "ts" => Some("s"),
+            "dz" => Some("z"),
+            "pf" => Some("f"),
+            "tʃ" => Some("tS"),
+            "dʒ" => Some("dZ"),
+            "ʔ" => Some("?"),
+            _ => None,
+        };
+        if other.is_some() {
+            return other;
+        }
+    }
     let s = if lang == "fr" {
         match ipa {
             "e" => "e",
@@ -513,5 +554,27 @@ mod tests {
         assert_eq!(p[0].phone, "p");
         assert_eq!(p[1].phone, "a");
         assert_eq!(w.len(), 1);
+    }
+
+    /// German, Spanish and Italian sentences that use their languages' typical sounds: every
+    /// phone espeak-ng emits maps to a phoneme with a target, none by class.
+    #[test]
+    fn german_spanish_and_italian_map_every_phoneme() {
+        let table = crate::phonetics::TargetTable::default_speaker();
+        for (voice, text) in [
+            ("de", "Guten Morgen, ich möchte zwei Brötchen und eine Tasse Kaffee. Die Bücher über Physik sind schön, aber teuer. Pfeffer, Zucker, Straße, Eichhörnchen, Quatsch, Flüsse, Hände, Öl, Äpfel, Jahr, ach so, richtig, Hund."),
+            ("es", "Buenos días, quiero un café con leche. El perro corre por la calle, y la niña juega con el gato. Mañana llueve, zapato, jamón, guerra, agua, hielo, yo, chico, ciudad."),
+            ("it", "Buongiorno, vorrei un caffè e una pizza. Gli gnocchi sono buoni, la famiglia mangia insieme. Zucchero, ciao, scena, sciarpa, pesce, bello, aglio, cuore, ragazzo, figlio, gelato."),
+        ] {
+            let s = synthesize(text, voice).unwrap();
+            assert!(s.warnings.is_empty(), "{voice}: {:?}", s.warnings);
+            for p in phones_of(&s) {
+                let diphthong = crate::phonetics::inventory::info(p).is_some_and(|i| i.parts.is_some());
+                assert!(
+                    p == "_" || diphthong || table.map.contains_key(p),
+                    "{voice}: no target for {p}"
+                );
+            }
+        }
     }
 }
