@@ -4,13 +4,17 @@
 //! as much as their oral counterparts, the lips never cross, no tooth comes out through the
 //! lips, and running speech at a normal rate keeps its closures and most of its openings.
 
+mod common;
+#[cfg(feature = "espeak")]
+use common::dark_pixels;
 use std::path::PathBuf;
 
 use talkinghead::model::clone::assets_dir;
 use talkinghead::model::mouth::COMPRESSION_MM;
+use talkinghead::model::rig::deform;
 use talkinghead::model::{read_glb, MeshSet};
 use talkinghead::params::{Params, NAMES, N_PARAMS};
-use talkinghead::phonetics::articulation::{deform, measure, realise};
+use talkinghead::phonetics::articulation::{measure, realise};
 use talkinghead::phonetics::script::{Phone, PhonemeScript};
 use talkinghead::phonetics::{Alphabet, ParamSource, SpeakerModel};
 
@@ -300,21 +304,6 @@ fn every_phone_espeak_emits_has_a_target_on_every_speaker() {
             }
         }
     }
-}
-
-/// Pixels of the face darker than a third of its median luminance: the open mouth.
-fn dark_pixels(img: &image::RgbaImage, background: [u8; 3]) -> usize {
-    let lum =
-        |p: &image::Rgba<u8>| 0.2126 * p[0] as f32 + 0.7152 * p[1] as f32 + 0.0722 * p[2] as f32;
-    let face: Vec<f32> = img
-        .pixels()
-        .filter(|p| [p[0], p[1], p[2]] != background)
-        .map(lum)
-        .collect();
-    let mut sorted = face.clone();
-    sorted.sort_by(f32::total_cmp);
-    let median = sorted[sorted.len() / 2];
-    face.iter().filter(|&&l| l < median / 3.0).count()
 }
 
 /// `say` in French and English, rendered: the open mouth's area vanishes at every bilabial's

@@ -24,7 +24,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::params::{Param, Params, N_PARAMS};
+use crate::params::{Params, N_PARAMS};
 
 use super::mesh::{MeshSet, Part};
 
@@ -758,11 +758,6 @@ impl ContactModel {
         std::array::from_fn(|k| wg[k] * r / den)
     }
 
-    fn gap_grad(u: &Affine3, l: &Affine3) -> Params {
-        let (gu, gl) = (u.grad(1), l.grad(1));
-        std::array::from_fn(|k| gu[k] - gl[k])
-    }
-
     /// `a` moved a fraction `k` of the way to a bilabial closure: FDP 2.2 onto 2.3, the
     /// vertical gap at [`CLOSURE_GAP_MM`] (or at `target` when given) and no offset in depth,
     /// the rest of the lips following.
@@ -888,7 +883,7 @@ impl ContactModel {
             for (u, l) in &self.pairs {
                 let gap = u.at(&x)[1] - l.at(&x)[1];
                 if gap < -COMPRESSION_MM {
-                    let d = Self::step(&Self::gap_grad(u, l), limit - gap);
+                    let d = Self::step(&Self::diff_grad(u, l, 1), limit - gap);
                     (0..N_PARAMS).for_each(|j| x[j] += d[j]);
                     moved = true;
                 }
@@ -898,19 +893,5 @@ impl ContactModel {
             }
         }
         x
-    }
-
-    /// The vertical offset of the midline gap per unit of each parameter (mm).
-    pub fn gap_gradient(&self) -> Params {
-        Self::gap_grad(&self.upper_mid, &self.lower_mid)
-    }
-
-    /// Which parameter opens the midline most per unit.
-    pub fn strongest_opener(&self) -> Param {
-        let g = self.gap_gradient();
-        Param::ALL
-            .into_iter()
-            .max_by(|a, b| g[a.index()].abs().total_cmp(&g[b.index()].abs()))
-            .unwrap_or(Param::LipOpening)
     }
 }

@@ -5,8 +5,9 @@
 
 use std::fmt::Write as _;
 
-use crate::model::mesh::{MeshSet, Part};
+use crate::model::mesh::MeshSet;
 use crate::model::mouth::{Measures, MouthRig};
+use crate::model::rig::deform;
 use crate::params::Params;
 
 use super::alphabet::Alphabet;
@@ -49,24 +50,6 @@ pub fn isolated_script(sampa: &str) -> (PhonemeScript, f64) {
 pub fn realise(speaker: &SpeakerModel, sampa: &str) -> Result<Params, BuildError> {
     let (script, centre) = isolated_script(sampa);
     Ok(speaker.trajectory(&script, false)?.at(centre))
-}
-
-/// A part's positions at `a` (`P = M + A·a` on the CPU).
-pub fn deform(part: &Part, a: &Params) -> Vec<[f32; 3]> {
-    let mut out = part.positions.clone();
-    for (k, name) in crate::params::NAMES.iter().enumerate() {
-        if a[k] == 0.0 {
-            continue;
-        }
-        if let Some(t) = part.target(name) {
-            for (p, d) in out.iter_mut().zip(&t.deltas) {
-                for c in 0..3 {
-                    p[c] += a[k] as f32 * d[c];
-                }
-            }
-        }
-    }
-    out
 }
 
 /// The mouth of `mesh` at `a`.

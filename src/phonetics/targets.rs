@@ -297,29 +297,21 @@ impl UnitMap {
     }
 }
 
-/// Gaussian elimination with partial pivoting; `None` when singular.
-fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+/// The solution of the symmetric positive semi-definite system `a·x = b` through the shared
+/// eigen-solver (directions with no weight left out); `None` when nothing is determined.
+fn solve(a: Vec<Vec<f64>>, b: Vec<f64>) -> Option<Vec<f64>> {
     let n = b.len();
-    for c in 0..n {
-        let p = (c..n).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
-        if a[p][c].abs() < 1e-12 {
-            return None;
-        }
-        a.swap(c, p);
-        b.swap(c, p);
-        for r in c + 1..n {
-            let f = a[r][c] / a[c][c];
-            let pivot_row = a[c].clone();
-            for (x, y) in a[r][c..n].iter_mut().zip(&pivot_row[c..n]) {
-                *x -= f * y;
-            }
-            b[r] -= f * b[c];
-        }
+    let (values, vectors) = crate::linalg::sym_eigen(n, a.into_iter().flatten().collect());
+    let top = values.first().copied().unwrap_or(0.0);
+    if top <= 0.0 {
+        return None;
     }
     let mut x = vec![0.0; n];
-    for c in (0..n).rev() {
-        let s: f64 = (c + 1..n).map(|k| a[c][k] * x[k]).sum();
-        x[c] = (b[c] - s) / a[c][c];
+    for (l, v) in values.iter().zip(&vectors) {
+        if *l > 1e-12 * top {
+            let c = v.iter().zip(&b).map(|(vi, bi)| vi * bi).sum::<f64>() / l;
+            x.iter_mut().zip(v).for_each(|(xi, vi)| *xi += c * vi);
+        }
     }
     Some(x)
 }

@@ -420,11 +420,6 @@ impl Trajectory {
         self
     }
 
-    /// The speaker contact model in use, if any.
-    pub fn contacts(&self) -> Option<&ContactModel> {
-        self.contacts.as_deref()
-    }
-
     /// The pull of a contact kind at `t` (1 on a core, fading over the reach).
     fn contact_weight(&self, c: Contact, t: f64) -> f64 {
         let list = &self.contact_spans[c as usize];

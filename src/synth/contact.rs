@@ -33,8 +33,6 @@ pub struct Lips {
     /// Skin vertices in front of the upper (lower) teeth in the neutral, within their outline.
     before_upper: Vec<usize>,
     before_lower: Vec<usize>,
-    mid_x: f32,
-    half_width: f32,
 }
 
 /// The front surface of a set of teeth: the largest z per (x, y) cell.
@@ -144,8 +142,6 @@ impl Lips {
             station_u,
             before_upper,
             before_lower,
-            mid_x,
-            half_width,
         }
     }
 
@@ -287,10 +283,5 @@ impl Lips {
                 pos[v][1] += lift * wu * (1.0 - (u / 0.6).min(1.0)).max(0.0);
             }
         }
-    }
-
-    /// The middle of the mouth in x and its half-width (mm).
-    pub fn span(&self) -> (f32, f32) {
-        (self.mid_x, self.half_width)
     }
 }
