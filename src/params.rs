@@ -14,6 +14,15 @@ pub const N_PARAMS: usize = 6;
 /// A value for each parameter, in the order of [`Param::ALL`].
 pub type Params = [f64; N_PARAMS];
 
+/// The parameters seen on the face: all but the larynx (what a face-tracking format can carry).
+pub const FACE: [Param; 5] = [
+    Param::JawOpen,
+    Param::JawAdvance,
+    Param::LipProtrusion,
+    Param::LipOpening,
+    Param::LipRaise,
+];
+
 /// The neutral (rest) configuration.
 pub const NEUTRAL: Params = [0.0; N_PARAMS];
 

@@ -174,13 +174,7 @@ pub const LIVE_LINK_COLUMNS: [&str; N_ARKIT + 9] = [
 
 /// The parameters an ARKit face gives back ([`Solver::params`]): all but the larynx, which no
 /// blendshape carries (it stays at rest, 0).
-pub const IMPORTED: [Param; 5] = [
-    Param::JawOpen,
-    Param::JawAdvance,
-    Param::LipProtrusion,
-    Param::LipOpening,
-    Param::LipRaise,
-];
+pub const IMPORTED: [Param; 5] = crate::params::FACE;
 
 /// A blendshape is a mouth-and-jaw one when at least this share of its squared displacement
 /// lies on the region the weights are fitted on.

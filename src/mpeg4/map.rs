@@ -108,13 +108,7 @@ pub fn fap_def(number: u8) -> Option<&'static FapDef> {
 }
 
 /// The parameters a FAP stream can carry: all but the larynx, which no FAP describes.
-pub const IMPORTED: [Param; 5] = [
-    Param::JawOpen,
-    Param::JawAdvance,
-    Param::LipProtrusion,
-    Param::LipOpening,
-    Param::LipRaise,
-];
+pub const IMPORTED: [Param; 5] = crate::params::FACE;
 
 /// Why a clone cannot be mapped to FAPs, or a FAP file cannot be read.
 #[derive(Debug, thiserror::Error)]
