@@ -1,10 +1,14 @@
-//! One neutral match at Rw = 1 (issue 8, step 3) on a synthetic f1 session generated once into
+//! One neutral match at Rw = 1 (step 3 of the fit) on a synthetic f1 session generated once into
 //! a temp dir (stock marker layout, short corpus, no photos), noise 0.1 mm.
 
 use std::path::{Path, PathBuf};
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use talkinghead::fit::matching::score::SyntheticNeutral;
+// Each includer uses a part of the shared scaffolding.
+#[allow(dead_code)]
+#[path = "../tests/common/synthetic_neutral.rs"]
+mod synthetic_neutral;
+use synthetic_neutral::SyntheticNeutral;
 use talkinghead::fit::matching::{match_mesh, MatchOptions};
 use talkinghead::synth::{generate, SynthSpec};
 

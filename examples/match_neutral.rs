@@ -6,7 +6,11 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use talkinghead::fit::matching::score::SyntheticNeutral;
+// Each includer uses a part of the shared scaffolding.
+#[allow(dead_code)]
+#[path = "../tests/common/synthetic_neutral.rs"]
+mod synthetic_neutral;
+use synthetic_neutral::SyntheticNeutral;
 use talkinghead::fit::matching::{match_mesh, MatchOptions};
 
 fn main() -> anyhow::Result<()> {

@@ -11,6 +11,8 @@ pub mod params;
 pub mod phonetics;
 pub mod player;
 pub mod render;
+pub mod rig;
+pub mod rng;
 pub mod session;
 pub mod synth;
 

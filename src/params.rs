@@ -26,6 +26,11 @@ pub const FACE: [Param; 5] = [
 /// The neutral (rest) configuration.
 pub const NEUTRAL: Params = [0.0; N_PARAMS];
 
+/// The dot product of two parameter vectors.
+pub fn dot(a: &Params, b: &Params) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
 /// One articulatory parameter.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Param {

@@ -17,8 +17,9 @@ use std::path::{Path, PathBuf};
 
 use image::RgbaImage;
 use talkinghead::fit::appearance::{
-    build_appearance, shape_free_texture, texel_map, AppearanceInput, ConfigurationImage,
+    build_appearance, shape_free_texture, AppearanceInput, ConfigurationImage,
 };
+use talkinghead::model::raster::texel_map;
 use talkinghead::model::{read_glb, MeshSet, Part};
 use talkinghead::session::Session;
 use talkinghead::synth::{generate, SynthSpec};

@@ -1,4 +1,4 @@
-//! MPEG-4 FAP streams in and out (issue 9, part 3): export then import recovers the trajectory;
+//! MPEG-4 FAP streams in and out : export then import recovers the trajectory;
 //! a second speaker's stream drives the default speaker by the amount FAPU normalisation
 //! predicts; a foreign file with other FAPs is read, those ignored; bad files are clear errors.
 

@@ -1,5 +1,5 @@
 //! The clone builder on a stock synthetic session, scored against its truth, and on broken
-//! sessions (issue 8).
+//! sessions.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -10,8 +10,8 @@ use talkinghead::fit::pipeline::{fit, FitOptions};
 use talkinghead::fit::truth::parameter_recovery;
 use talkinghead::model::{assets_dir, SpeakerClone};
 use talkinghead::session::c3d::{c3d_bytes_as, Layout, Processor};
+use talkinghead::session::TruthFile;
 use talkinghead::session::{read_c3d, write_trc, Session};
-use talkinghead::synth::generate::TruthFile;
 use talkinghead::synth::{generate, SynthSpec};
 
 fn root() -> PathBuf {

@@ -1,11 +1,15 @@
-//! The neutral match on a synthetic session (issue 8, step 3): the generic head matched onto f1's
+//! The neutral match on a synthetic session (step 3 of the fit): the generic head matched onto f1's
 //! neutral markers (noise 0.1 mm) lies within 0.5 mm mean, 3 mm max of the true skin near the
 //! markers, its feature points within 1.3 mm mean of the true ones; with Rw > 0 the feature points
 //! come closer than with Rw = 0.
 
 use std::path::{Path, PathBuf};
 
-use talkinghead::fit::matching::score::SyntheticNeutral;
+// Each includer uses a part of the shared scaffolding.
+#[allow(dead_code)]
+#[path = "common/synthetic_neutral.rs"]
+mod synthetic_neutral;
+use synthetic_neutral::SyntheticNeutral;
 use talkinghead::fit::matching::{match_mesh, MatchOptions};
 use talkinghead::synth::{generate, SynthSpec};
 

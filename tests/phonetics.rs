@@ -1,4 +1,4 @@
-//! The checks of issue 4 on hand-made scripts in every format (tests/data/phonetics/, written by
+//! The phonetics checks on hand-made scripts in every format (tests/data/phonetics/, written by
 //! make_fixtures.py in the tools' own layouts): closures at bilabials, lip raise at [f v], jaw
 //! for [a] against [i], protrusion for [u o y] against [i], closure in a 40 ms [p], rounding
 //! anticipated in [istry]; the errors with file and line; and properties of every trajectory.
@@ -35,7 +35,7 @@ fn build(script: &PhonemeScript) -> Trajectory {
 }
 
 fn class_of(script: &PhonemeScript, p: &Phone) -> Class {
-    let s = to_sampa(&p.phone, script.alphabet);
+    let s = to_sampa(&p.phone, script.alphabet, &script.language);
     if p.is_pause() {
         return Class::Pause;
     }
@@ -103,7 +103,7 @@ fn every_format_reads() {
     assert_eq!(long.language, "fr");
     assert_eq!(long.phones.len(), utf16.phones.len());
     for (a, b) in long.phones.iter().zip(&utf16.phones) {
-        assert_eq!(to_sampa(&b.phone, Alphabet::Ipa), a.phone);
+        assert_eq!(to_sampa(&b.phone, Alphabet::Ipa, &utf16.language), a.phone);
         assert_eq!((a.start, a.end), (b.start, b.end));
     }
     let hello = load("hello.lab");
@@ -176,7 +176,7 @@ fn lower_lip_rises_at_labiodentals() {
 fn centres_of(s: &PhonemeScript, t: &Trajectory, sampa: &[&str], p: Param) -> Vec<f64> {
     s.phones
         .iter()
-        .filter(|ph| sampa.contains(&to_sampa(&ph.phone, s.alphabet).as_str()))
+        .filter(|ph| sampa.contains(&to_sampa(&ph.phone, s.alphabet, &s.language).as_str()))
         .map(|ph| value(t, ph.centre(), p))
         .collect()
 }

@@ -1,4 +1,4 @@
-//! `talkinghead speakers` on two committed clones, and its errors (issue 9, part 2).
+//! `talkinghead speakers` on two committed clones, and its errors.
 
 use std::path::PathBuf;
 use std::process::Command;

@@ -5,8 +5,9 @@
 use std::path::{Path, PathBuf};
 
 use talkinghead::model::read_glb;
+use talkinghead::session::TruthFile;
 use talkinghead::session::{read_c3d, read_trc, Session};
-use talkinghead::synth::{generate, SynthSpec, TruthFile};
+use talkinghead::synth::{generate, SynthSpec};
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

@@ -1,4 +1,4 @@
-//! `talkinghead trajectory` end to end: the CSV's rows and times (DESIGN.md), the plot, the
+//! `talkinghead trajectory` end to end: the CSV's rows and times, the plot, the
 //! options, and bad input giving one sentence with file and line and exit code 1.
 
 use std::path::{Path, PathBuf};

@@ -10,8 +10,8 @@ use common::dark_pixels;
 use std::path::PathBuf;
 
 use talkinghead::model::clone::assets_dir;
+use talkinghead::model::mesh::deform;
 use talkinghead::model::mouth::COMPRESSION_MM;
-use talkinghead::model::rig::deform;
 use talkinghead::model::{read_glb, MeshSet};
 use talkinghead::params::{Params, NAMES, N_PARAMS};
 use talkinghead::phonetics::articulation::{measure, realise};

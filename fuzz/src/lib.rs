@@ -5,6 +5,8 @@
 
 #[path = "../../src/phonetics/alphabet.rs"]
 pub mod alphabet;
+#[path = "../../src/phonetics/inventory.rs"]
+pub mod inventory;
 #[path = "../../src/phonetics/lab.rs"]
 pub mod lab;
 #[path = "../../src/phonetics/pho.rs"]

@@ -6,11 +6,10 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use talkinghead::experiment::backend::GpuBackend;
 use talkinghead::experiment::batch::{parse_shard, run_batch, BatchOptions};
-use talkinghead::experiment::conditions::parse_color;
 use talkinghead::experiment::merge::merge;
 use talkinghead::experiment::stimuli::{read_list, Defaults, DEFAULT_BACKGROUND};
-use talkinghead::experiment::timing::parse_size;
 use talkinghead::experiment::Fps;
+use talkinghead::render::{parse_color, parse_size};
 
 /// Render a list of audiovisual stimuli, one CSV row each, into OUTDIR/<id>.mp4 with
 /// manifest.csv and manifest.json (every parameter, the tool version, SHA-256 of every file and

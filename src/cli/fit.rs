@@ -11,7 +11,7 @@ use talkinghead::params::NAMES;
 /// Build a speaker clone from a motion-capture session (the paper's pipeline).
 ///
 /// Reads SESSION_DIR/session.ron and its markers (C3D or TRC): removes head motion with the skull
-/// markers, runs the guided PCA (six parameters in DESIGN.md's order), matches the generic head
+/// markers, runs the guided PCA (the six parameters in their usual order), matches the generic head
 /// onto the neutral fleshpoints (octree splines, for each --rw; the last is kept), follows every
 /// configuration, regresses the high-definition vertices on the parameters and builds the
 /// shape-free textures from the photos. Writes SPEAKER_DIR/clone.glb, textures/, speaker.ron, and

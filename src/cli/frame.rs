@@ -8,7 +8,7 @@ use talkinghead::params::{parse_assignments, NEUTRAL};
 use talkinghead::phonetics::articulation::realise;
 use talkinghead::phonetics::SpeakerModel;
 use talkinghead::render::offscreen::srgb_to_linear;
-use talkinghead::render::{FrameRenderer, View};
+use talkinghead::render::{parse_color, parse_size, FrameRenderer, View};
 
 /// Render one frame of a speaker clone to a PNG file.
 ///
@@ -34,7 +34,7 @@ pub struct Args {
     #[arg(long, default_value = "512x512", value_parser = parse_size)]
     pub size: (u32, u32),
     /// Background colour, #rrggbb.
-    #[arg(long, default_value = "#303338", value_parser = parse_colour)]
+    #[arg(long, default_value = "#303338", value_parser = parse_color)]
     pub background: [u8; 3],
     /// Refuse parameter values outside the ranges speaker.ron declares.
     #[arg(long)]
@@ -47,29 +47,6 @@ pub struct Args {
 fn parse_view(s: &str) -> Result<View, String> {
     View::from_name(s)
         .ok_or_else(|| format!("`{s}` is not a view: expected front, profile or three-quarter"))
-}
-
-/// Parses `640x480`.
-pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let err = || format!("`{s}` is not a size: expected WIDTHxHEIGHT, e.g. 640x480");
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(err)?;
-    let w: u32 = w.trim().parse().map_err(|_| err())?;
-    let h: u32 = h.trim().parse().map_err(|_| err())?;
-    if w == 0 || h == 0 {
-        return Err(err());
-    }
-    Ok((w, h))
-}
-
-/// Parses `#rrggbb`.
-pub fn parse_colour(s: &str) -> Result<[u8; 3], String> {
-    let err = || format!("`{s}` is not a colour: expected #rrggbb, e.g. #303338");
-    let hex = s.strip_prefix('#').unwrap_or(s);
-    if hex.len() != 6 || !hex.is_ascii() {
-        return Err(err());
-    }
-    let byte = |i: usize| u8::from_str_radix(&hex[i..i + 2], 16).map_err(|_| err());
-    Ok([byte(0)?, byte(2)?, byte(4)?])
 }
 
 pub fn run(args: Args) -> Result<()> {

@@ -48,7 +48,7 @@ pub struct Args {
     #[arg(long)]
     pub stats: bool,
     /// Window size in pixels, WIDTHxHEIGHT.
-    #[arg(long, default_value = "640x480", value_parser = playback::parse_size)]
+    #[arg(long, default_value = "640x480", value_parser = talkinghead::render::parse_size)]
     pub size: (u32, u32),
 }
 

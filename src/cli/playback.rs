@@ -163,18 +163,3 @@ pub fn play_in_window(input: Input, opts: RunOptions) -> Result<()> {
     }
     Ok(())
 }
-
-/// Parses `640x480`.
-pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("\"{s}\" is not a size; expected WIDTHxHEIGHT, e.g. 640x480"))?;
-    let p = |v: &str| {
-        v.trim()
-            .parse::<u32>()
-            .ok()
-            .filter(|&n| (16..=8192).contains(&n))
-            .ok_or_else(|| format!("\"{s}\": each side must be a whole number from 16 to 8192"))
-    };
-    Ok((p(w)?, p(h)?))
-}

@@ -6,11 +6,10 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use talkinghead::experiment::backend::GpuBackend;
 use talkinghead::experiment::batch::Backend;
-use talkinghead::experiment::conditions::parse_color;
 use talkinghead::experiment::stimuli::{Modality, DEFAULT_BACKGROUND};
 use talkinghead::experiment::stimulus::{render_stimulus, Conditions, Output, StimulusTimes};
-use talkinghead::experiment::timing::parse_size;
 use talkinghead::experiment::{Audio, Fps, Mask, NoiseKind};
+use talkinghead::render::{parse_color, parse_size};
 
 /// Render a phoneme script or a trajectory CSV offscreen: frame k shows time k/fps exactly.
 ///

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use talkinghead::model::generic::GenericHead;
-use talkinghead::model::rig::{read_recipe, rig, write_clone};
+use talkinghead::rig::{read_recipe, rig, write_clone};
 
 /// Build a speaker clone (clone.glb, textures/{neutral,u,a,i}.png, speaker.ron) by composing the
 /// six articulatory parameters from the generic head's Face Units, as a RON recipe says.

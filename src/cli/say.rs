@@ -37,7 +37,7 @@ pub struct Args {
     #[arg(long)]
     pub speaker: Option<String>,
     /// Frame size in pixels, WIDTHxHEIGHT.
-    #[arg(long, default_value = "640x480", value_parser = playback::parse_size)]
+    #[arg(long, default_value = "640x480", value_parser = talkinghead::render::parse_size)]
     pub size: (u32, u32),
     /// Frames per second of the rendered video.
     #[arg(long, default_value_t = 50)]

@@ -7,6 +7,7 @@ use talkinghead::model::clone;
 use talkinghead::phonetics::{
     load_script, plot, write_csv_file, Alphabet, LoadOptions, ParamSource, SpeakerModel,
 };
+use talkinghead::render::parse_size;
 
 /// Turn a timed phoneme script into articulatory parameters: one CSV row per frame, from time 0 to
 /// the end of the script (header time,jaw_open,jaw_advance,lip_protrusion,lip_opening,lip_raise,larynx).
@@ -50,26 +51,15 @@ pub struct Args {
     #[arg(long)]
     pub lenient: bool,
     /// Size of the plot in pixels, WIDTHxHEIGHT.
-    #[arg(long, default_value = "1600x900", value_parser = parse_size)]
+    #[arg(long, default_value = "1600x900", value_parser = parse_plot_size)]
     pub plot_size: (u32, u32),
 }
 
-fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT (e.g. 1600x900)"))?;
-    let w: u32 = w
-        .trim()
-        .parse()
-        .map_err(|_| format!("bad width in `{s}`"))?;
-    let h: u32 = h
-        .trim()
-        .parse()
-        .map_err(|_| format!("bad height in `{s}`"))?;
-    if !(200..=16384).contains(&w) || !(150..=16384).contains(&h) {
-        return Err(format!(
-            "`{s}`: the plot must be 200x150 to 16384x16384 pixels"
-        ));
+/// A plot size: a size as every other option takes it, at least 200x150 so that the labels fit.
+fn parse_plot_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = parse_size(s)?;
+    if w < 200 || h < 150 {
+        return Err(format!("`{s}`: the plot must be at least 200x150 pixels"));
     }
     Ok((w, h))
 }

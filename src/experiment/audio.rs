@@ -178,8 +178,8 @@ impl Audio {
             return Err("the sound is silent, so a signal-to-noise ratio means nothing".into());
         }
         let n = self.frames();
-        let mut rng = SplitMix64(seed);
-        let mut noise: Vec<f64> = (0..n).map(|_| rng.gaussian()).collect();
+        let mut rng = crate::rng::Rng::from_state(seed);
+        let mut noise: Vec<f64> = (0..n).map(|_| rng.gauss_nonzero()).collect();
         if kind == NoiseKind::Speech {
             let a = lpc(&shape.mono(), 20);
             // All-pole filter 1/A(z): y[n] = x[n] - Σ a_k y[n-k].
@@ -260,30 +260,6 @@ fn lpc(x: &[f64], order: usize) -> Vec<f64> {
         }
     }
     a
-}
-
-/// A small, fixed pseudo-random generator (SplitMix64) so that noise is the same on every
-/// machine and every run for a given seed.
-pub struct SplitMix64(pub u64);
-
-impl SplitMix64 {
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in (0, 1].
-    fn uniform(&mut self) -> f64 {
-        ((self.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64
-    }
-    /// Standard normal (Box–Muller, one value per call).
-    pub fn gaussian(&mut self) -> f64 {
-        let u1 = self.uniform();
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-    }
 }
 
 #[cfg(test)]

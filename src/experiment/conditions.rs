@@ -267,23 +267,6 @@ pub fn blur(img: &mut RgbaImage, sigma: f32) {
     }
 }
 
-/// `#rrggbb` (or `rrggbb`).
-pub fn parse_color(s: &str) -> Result<[u8; 3], String> {
-    let t = s.trim();
-    let hex = t.strip_prefix('#').unwrap_or(t);
-    let bad = || format!("colour `{t}` is not #rrggbb");
-    if hex.len() != 6 || !hex.chars().all(|c| c.is_ascii_hexdigit()) {
-        return Err(bad());
-    }
-    let byte = |i: usize| u8::from_str_radix(&hex[i..i + 2], 16).map_err(|_| bad());
-    Ok([byte(0)?, byte(2)?, byte(4)?])
-}
-
-/// `#rrggbb` of a colour.
-pub fn format_color(c: [u8; 3]) -> String {
-    format!("#{:02x}{:02x}{:02x}", c[0], c[1], c[2])
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -368,12 +351,5 @@ mod tests {
         assert!((n / c - 0.6065).abs() < 0.05, "{n}");
         assert_eq!(img.get_pixel(10, 10)[3], 255);
         assert_eq!(img.get_pixel(0, 0)[0], 0);
-    }
-
-    #[test]
-    fn colours_parse() {
-        assert_eq!(parse_color("#ff8000").unwrap(), [255, 128, 0]);
-        assert_eq!(format_color([255, 128, 0]), "#ff8000");
-        assert!(parse_color("#ff80").is_err() && parse_color("red").is_err());
     }
 }

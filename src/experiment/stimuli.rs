@@ -7,9 +7,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use super::audio::NoiseKind;
-use super::conditions::{format_color, parse_color, Mask};
-use super::timing::{parse_size, Fps};
+use super::conditions::Mask;
+use super::timing::Fps;
 use super::{csv, sha256_hex, ExperimentError};
+use crate::render::{format_color, parse_color, parse_size};
 
 /// The columns a stimulus list may have, in the order manifests list them. `id` and `script` are
 /// required; `noise` (`white` or `speech`, default white) and `noise_seed` refine `audio_snr_db`.
@@ -473,7 +474,7 @@ mod tests {
             "{}",
             errs[1]
         );
-        assert!(errs[2].contains("size `64`"), "{}", errs[2]);
+        assert!(errs[2].contains("`64` is not a size"), "{}", errs[2]);
         assert!(errs[3].contains("(no id)"), "{}", errs[3]);
         assert!(errs[4].contains("mask `eyes`"), "{}", errs[4]);
     }

@@ -111,22 +111,6 @@ fn gcd(mut a: u32, mut b: u32) -> u32 {
     a
 }
 
-/// A frame size `WxH`.
-pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let s = s.trim();
-    let bad = || format!("size `{s}` is not WxH with positive integers (e.g. 640x480)");
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
-    let w: u32 = w.trim().parse().map_err(|_| bad())?;
-    let h: u32 = h.trim().parse().map_err(|_| bad())?;
-    if w == 0 || h == 0 {
-        return Err(bad());
-    }
-    if w > 8192 || h > 8192 {
-        return Err(format!("size `{s}` is larger than 8192 pixels on a side"));
-    }
-    Ok((w, h))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -157,14 +141,6 @@ mod tests {
         assert_eq!("50/2".parse::<Fps>().unwrap(), Fps::new(25));
         for bad in ["-25", "0", "abc", "25/0", "1.2345", ""] {
             assert!(bad.parse::<Fps>().is_err(), "{bad}");
-        }
-    }
-
-    #[test]
-    fn sizes_parse_and_reject() {
-        assert_eq!(parse_size("640x480").unwrap(), (640, 480));
-        for bad in ["640", "640x", "x480", "0x10", "-4x4", "64*64"] {
-            assert!(parse_size(bad).is_err(), "{bad}");
         }
     }
 }

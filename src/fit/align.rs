@@ -2,7 +2,7 @@
 //! the bite-plane frame.
 //!
 //! The bite-plane frame comes from the neutral configuration's three upper-teeth markers, built
-//! as DESIGN.md says (x from the right to the left molar, z from their midpoint towards the
+//! as docs/ARCHITECTURE.md defines it (x from the right to the left molar, z from their midpoint towards the
 //! incisor made orthogonal to x, y = z × x, origin at the incisor). Each configuration's skull
 //! markers (which include the upper teeth) are then fitted rigidly onto the neutral's by least
 //! squares (Kabsch, `rigid::rigid`), and that motion is undone on all its markers.
@@ -13,6 +13,8 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
+
+use glam::DVec3;
 
 use super::rigid::{rigid, Similarity};
 use crate::session::{MarkerData, Session};
@@ -92,34 +94,20 @@ pub enum AlignError {
     Bad { path: PathBuf, what: String },
 }
 
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn unit(a: [f64; 3]) -> Option<[f64; 3]> {
-    let l = dot(a, a).sqrt();
-    (l > 1e-9).then(|| a.map(|v| v / l))
-}
-
 /// The bite-plane frame of three upper-teeth points: the transformation from the recording's
 /// coordinates into the frame.
 pub fn bite_plane(incisor: [f64; 3], left: [f64; 3], right: [f64; 3]) -> Option<Similarity> {
-    let x = unit(sub(left, right))?;
-    let mid = [0, 1, 2].map(|k| (left[k] + right[k]) / 2.0);
-    let z0 = sub(incisor, mid);
-    let zx = dot(z0, x);
-    let z = unit([0, 1, 2].map(|k| z0[k] - zx * x[k]))?;
-    let y = [
-        z[1] * x[2] - z[2] * x[1],
-        z[2] * x[0] - z[0] * x[2],
-        z[0] * x[1] - z[1] * x[0],
-    ];
-    let rotation = [x, y, z];
-    let t = [0, 1, 2].map(|i| -dot(rotation[i], incisor));
+    let unit = |a: DVec3| {
+        let l = a.length();
+        (l > 1e-9).then(|| a / l)
+    };
+    let (incisor, left, right) = (DVec3::from(incisor), DVec3::from(left), DVec3::from(right));
+    let x = unit(left - right)?;
+    let z0 = incisor - (left + right) / 2.0;
+    let z = unit(z0 - z0.dot(x) * x)?;
+    let y = z.cross(x);
+    let t = [x, y, z].map(|axis| -axis.dot(incisor));
+    let rotation = [x, y, z].map(|v| v.to_array());
     Some(Similarity {
         rotation,
         translation: t,
@@ -267,10 +255,7 @@ pub fn align(
         let ss: f64 = skull
             .iter()
             .zip(&ref_skull)
-            .map(|(&i, r)| {
-                let d = sub(markers[i], *r);
-                dot(d, d)
-            })
+            .map(|(&i, r)| DVec3::from(markers[i]).distance_squared((*r).into()))
             .sum();
         configurations.push(AlignedConfiguration {
             label: conf.label.clone(),

@@ -203,32 +203,6 @@ pub fn configuration_meshes(
     Ok(out)
 }
 
-/// Solves the 7×7 system `g x = b` by Gaussian elimination with partial pivoting.
-fn solve7(mut g: [[f64; 7]; 7], mut b: [f64; 7]) -> Option<[f64; 7]> {
-    for col in 0..7 {
-        let piv = (col..7).max_by(|&i, &j| g[i][col].abs().total_cmp(&g[j][col].abs()))?;
-        if g[piv][col].abs() < 1e-12 {
-            return None;
-        }
-        g.swap(col, piv);
-        b.swap(col, piv);
-        for r in col + 1..7 {
-            let f = g[r][col] / g[col][col];
-            let pivot_row = g[col];
-            for (x, p) in g[r].iter_mut().zip(pivot_row).skip(col) {
-                *x -= f * p;
-            }
-            b[r] -= f * b[col];
-        }
-    }
-    let mut x = [0.0; 7];
-    for r in (0..7).rev() {
-        let s: f64 = (r + 1..7).map(|k| g[r][k] * x[k]).sum();
-        x[r] = (b[r] - s) / g[r][r];
-    }
-    Some(x)
-}
-
 /// The least-squares operator `(XᵀX)⁻¹Xᵀ` for `X = [1, a_c]` (7 × configurations).
 pub fn regression_operator(params: &[Params]) -> Result<Vec<[f64; 7]>, ArticulateError> {
     let rows: Vec<[f64; 7]> = params
@@ -248,8 +222,12 @@ pub fn regression_operator(params: &[Params]) -> Result<Vec<[f64; 7]>, Articulat
         }
     }
     // Columns of the operator: (XᵀX)⁻¹ x_c.
+    let g: Vec<f64> = g.iter().flatten().copied().collect();
     rows.iter()
-        .map(|r| solve7(g, *r).ok_or(ArticulateError::Singular))
+        .map(|r| {
+            let x = crate::linalg::solve(7, &g, r).ok_or(ArticulateError::Singular)?;
+            Ok(std::array::from_fn(|i| x[i]))
+        })
         .collect()
 }
 

@@ -1,4 +1,4 @@
-//! Step 2 of the fit: guided PCA (Bailly, Badin & Vilain 1998; METHOD.md).
+//! Step 2 of the fit: guided PCA (Bailly, Badin & Vilain 1998).
 //!
 //! `X` stacks the aligned markers of each configuration (configurations × 3·markers). With
 //! `R⁰ = X − X̄` and, for k = 1…6, a driving subset `S_k` of its columns:

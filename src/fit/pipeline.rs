@@ -1,4 +1,4 @@
-//! The whole fit, step by step (issue 8): session → aligned markers → guided PCA → neutral match
+//! The whole fit, step by step: session → aligned markers → guided PCA → neutral match
 //! (for each `rw`, the last one kept) → configuration meshes → regression → appearance → clone
 //! directory and report.
 

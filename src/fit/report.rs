@@ -1,4 +1,4 @@
-//! `REPORT.json`: what a fit measured, in the order of the pipeline (issue 8, step 7).
+//! `REPORT.json`: what a fit measured, in the order of the pipeline.
 
 use std::collections::BTreeMap;
 

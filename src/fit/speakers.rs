@@ -1,4 +1,4 @@
-//! Speaker-specific versus speaker-independent articulation (issue 9, part 2): a multilinear
+//! Speaker-specific versus speaker-independent articulation: a multilinear
 //! analysis of several clones' linear models `P_s = M_s + A_s·a` on the common mesh.
 //!
 //! For each parameter k the S skin actions `A_sk` (3V numbers each, mm per unit of the speaker's
@@ -14,25 +14,23 @@
 //! Everything is computed from the inner products `⟨A_sk, A_tl⟩` over a set of vertices (the whole
 //! skin, or the lower face around the mouth), so the three-way HOSVD of the speakers × parameters ×
 //! coordinates tensor comes from the same (6S)×(6S) matrix.
+//!
+//! *Length.* About 735 lines besides the tests.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Once;
+
+use glam::DVec3;
 
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 use serde::{Deserialize, Serialize};
 
 use crate::linalg::sym_eigen;
+pub use crate::model::mouth::{LOWER_FACE_RADIUS_MM, MOUTH_FDPS};
 use crate::model::SpeakerClone;
 use crate::params::{NAMES, N_PARAMS};
-
-/// The mouth's MPEG-4 feature points (FDP 8.1–8.4: mid upper lip, mid lower lip, left and right
-/// lip corners) around which the lower-face region is taken.
-pub const MOUTH_FDPS: [&str; 4] = ["8.1", "8.2", "8.3", "8.4"];
-
-/// Default radius of the lower-face region, mm.
-pub const LOWER_FACE_RADIUS_MM: f64 = 45.0;
 
 /// What can be wrong with the speakers to compare.
 #[derive(Debug, thiserror::Error)]
@@ -186,7 +184,10 @@ impl Region {
             fdps.push(p);
         }
         let vertices: Vec<usize> = (0..n)
-            .filter(|&v| fdps.iter().any(|f| dist(&mean[v], f) <= radius_mm))
+            .filter(|&v| {
+                fdps.iter()
+                    .any(|f| DVec3::from(mean[v]).distance((*f).into()) <= radius_mm)
+            })
             .collect();
         if vertices.is_empty() {
             return Err(SpeakersError::EmptyRegion { radius_mm });
@@ -202,10 +203,6 @@ impl Region {
             vertices,
         })
     }
-}
-
-fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 fn mean_shape(models: &[SpeakerModel], n: usize) -> Vec<[f64; 3]> {
@@ -224,7 +221,7 @@ fn mean_shape(models: &[SpeakerModel], n: usize) -> Vec<[f64; 3]> {
 fn dot(a: &[[f64; 3]], b: &[[f64; 3]], vertices: &[usize]) -> f64 {
     vertices
         .iter()
-        .map(|&v| a[v][0] * b[v][0] + a[v][1] * b[v][1] + a[v][2] * b[v][2])
+        .map(|&v| DVec3::from(a[v]).dot(b[v].into()))
         .sum()
 }
 
@@ -351,7 +348,7 @@ pub fn neutral_deviation(neutrals: &[&[[f64; 3]]], vertices: &[usize]) -> Neutra
             }
         }
         for (i, n) in neutrals.iter().enumerate() {
-            let d = dist(&n[v], &m);
+            let d = DVec3::from(n[v]).distance(m.into());
             rms[i] += d * d;
             max[i] = max[i].max(d);
         }

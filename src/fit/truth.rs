@@ -8,6 +8,8 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use glam::DVec3;
+
 use super::align::Aligned;
 use super::matching::project::Surface;
 use super::report::{ParameterRecovery, Stat, TruthScores};
@@ -16,7 +18,7 @@ use crate::linalg::sym_eigen;
 use crate::model::read_glb;
 use crate::params::{Params, NAMES, N_PARAMS};
 use crate::session::read_trc;
-use crate::synth::generate::TruthFile;
+use crate::session::TruthFile;
 
 #[derive(Debug, thiserror::Error)]
 pub enum TruthError {
@@ -38,10 +40,6 @@ pub struct Fitted<'a> {
     pub paired_feature_points: &'a [u32],
     pub params: &'a [Params],
     pub variance_explained: f64,
-}
-
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 /// Scores `fit` against the truth in `dir`.
@@ -99,7 +97,7 @@ pub fn score(dir: &Path, fit: &Fitted) -> Result<TruthScores, TruthError> {
     let map = |p: &[[f64; 3]]| -> Vec<[f64; 3]> { p.iter().map(|&v| to_truth.apply(v)).collect() };
 
     let skin_markers = al.indices(|g| g.on_skin());
-    // The region: skin within 10 mm of a bead (the session's `beads`, throat included;
+    // The scored region: skin within 10 mm of a bead (the session's `beads`, throat included;
     // not the lip-contour or skull markers).
     let beads =
         al.indices(|g| matches!(g, super::align::Group::Bead | super::align::Group::Throat));
@@ -109,7 +107,11 @@ pub fn score(dir: &Path, fit: &Fitted) -> Result<TruthScores, TruthError> {
     let near_beads = |true_pts: &[[f64; 3]], verts: &[[f64; 3]]| -> Vec<usize> {
         // Vertices within 10 mm of a bead (a brute-force pass is cheap at this size).
         (0..verts.len())
-            .filter(|&v| true_pts.iter().any(|m| dist(*m, verts[v]) < 10.0))
+            .filter(|&v| {
+                true_pts
+                    .iter()
+                    .any(|m| DVec3::from(*m).distance(verts[v].into()) < 10.0)
+            })
             .collect()
     };
     let measure =
@@ -137,7 +139,8 @@ pub fn score(dir: &Path, fit: &Fitted) -> Result<TruthScores, TruthError> {
         };
     let ours_neutral = map(fit.neutral_skin);
     let (nf, ns) = measure(&ours_neutral, &true_neutral, neutral_frame);
-    let fdp_error = |v: u32| dist(ours_neutral[v as usize], true_neutral[v as usize]);
+    let fdp_error =
+        |v: u32| DVec3::from(ours_neutral[v as usize]).distance(true_neutral[v as usize].into());
     let fdp: Vec<f64> = fit
         .paired_feature_points
         .iter()
@@ -205,7 +208,7 @@ pub fn score(dir: &Path, fit: &Fitted) -> Result<TruthScores, TruthError> {
         true_variance_explained_skin: truth.variance_explained_skin,
         fitted_variance_explained: fit.variance_explained,
         frame_rotation_deg: to_truth.angle_degrees(),
-        frame_shift_mm: dist(to_truth.translation, [0.0; 3]),
+        frame_shift_mm: DVec3::from(to_truth.translation).length(),
     })
 }
 

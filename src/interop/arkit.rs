@@ -35,13 +35,14 @@ use std::collections::BTreeMap;
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
+use glam::{DMat3, DVec3};
 use serde::Serialize;
 
 use super::At;
-use crate::fit::speakers::{LOWER_FACE_RADIUS_MM, MOUTH_FDPS};
-use crate::linalg::sym_eigen;
+use crate::linalg::{solve_spd, sym_eigen};
 use crate::model::generic::GenericHead;
 use crate::model::mesh::{MeshSet, MorphTarget, Part};
+use crate::model::mouth::{LOWER_FACE_RADIUS_MM, MOUTH_FDPS};
 use crate::model::{read_glb, write_glb, SpeakerClone};
 use crate::params::{Param, Params, N_PARAMS};
 
@@ -300,56 +301,18 @@ pub fn write(dir: &Path, mesh: &MeshSet) -> Result<(), ArkitError> {
     })
 }
 
+/// A 3×3 matrix, row-major (`m[row][col]`).
 type Mat3 = [[f64; 3]; 3];
 
 /// Columns e1, e2 and the normal scaled to √|e1 × e2| of a triangle, and its doubled area.
-fn triangle_frame(p: &[[f32; 3]], t: &[u32]) -> (Mat3, f64) {
-    let v = |i: u32| p[i as usize].map(f64::from);
+fn triangle_frame(p: &[[f32; 3]], t: &[u32]) -> (DMat3, f64) {
+    let v = |i: u32| DVec3::from(p[i as usize].map(f64::from));
     let (a, b, c) = (v(t[0]), v(t[1]), v(t[2]));
-    let e1 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-    let e2 = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-    let n = [
-        e1[1] * e2[2] - e1[2] * e2[1],
-        e1[2] * e2[0] - e1[0] * e2[2],
-        e1[0] * e2[1] - e1[1] * e2[0],
-    ];
-    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    let (e1, e2) = (b - a, c - a);
+    let n = e1.cross(e2);
+    let len = n.length();
     let s = if len > 0.0 { 1.0 / len.sqrt() } else { 0.0 };
-    let m = std::array::from_fn(|r| [e1[r], e2[r], n[r] * s]);
-    (m, len)
-}
-
-fn inverse3(m: &Mat3) -> Option<Mat3> {
-    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
-    let scale: f64 = m.iter().flatten().map(|x| x.abs()).fold(0.0, f64::max);
-    if !det.is_finite() || det.abs() <= 1e-12 * scale.powi(3) {
-        return None;
-    }
-    let c =
-        |r0: usize, c0: usize, r1: usize, c1: usize| m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0];
-    Some([
-        [
-            c(1, 1, 2, 2) / det,
-            -c(0, 1, 2, 2) / det,
-            c(0, 1, 1, 2) / det,
-        ],
-        [
-            -c(1, 0, 2, 2) / det,
-            c(0, 0, 2, 2) / det,
-            -c(0, 0, 1, 2) / det,
-        ],
-        [
-            c(1, 0, 2, 1) / det,
-            -c(0, 0, 2, 1) / det,
-            c(0, 0, 1, 1) / det,
-        ],
-    ])
-}
-
-fn mul3(a: &Mat3, b: &Mat3) -> Mat3 {
-    std::array::from_fn(|r| std::array::from_fn(|c| (0..3).map(|k| a[r][k] * b[k][c]).sum()))
+    (DMat3::from_cols(e1, e2, n * s), len)
 }
 
 /// Per vertex, the local linear map from `src` to `dst` (same triangles): the area-weighted mean
@@ -357,31 +320,32 @@ fn mul3(a: &Mat3, b: &Mat3) -> Mat3 {
 /// triangle with an area.
 pub fn vertex_jacobians(src: &[[f32; 3]], dst: &[[f32; 3]], indices: &[u32]) -> Vec<Mat3> {
     let n = src.len();
-    let mut acc = vec![[[0.0f64; 3]; 3]; n];
+    let mut acc = vec![DMat3::ZERO; n];
     let mut weight = vec![0.0f64; n];
     for t in indices.chunks_exact(3) {
         let (s, area) = triangle_frame(src, t);
         let (d, _) = triangle_frame(dst, t);
-        let Some(s_inv) = inverse3(&s) else { continue };
-        let j = mul3(&d, &s_inv);
+        // A degenerate source triangle has no deformation gradient.
+        let scale = s.to_cols_array().iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let det = s.determinant();
+        if !det.is_finite() || det.abs() <= 1e-12 * scale.powi(3) {
+            continue;
+        }
+        let j = d * s.inverse();
         for &v in t {
-            let v = v as usize;
-            for r in 0..3 {
-                for c in 0..3 {
-                    acc[v][r][c] += area * j[r][c];
-                }
-            }
-            weight[v] += area;
+            acc[v as usize] += j * area;
+            weight[v as usize] += area;
         }
     }
     acc.iter()
         .zip(&weight)
         .map(|(m, &w)| {
-            if w > 0.0 {
-                m.map(|row| row.map(|x| x / w))
+            let m = if w > 0.0 {
+                *m * (1.0 / w)
             } else {
-                [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
-            }
+                DMat3::IDENTITY
+            };
+            m.transpose().to_cols_array_2d()
         })
         .collect()
 }
@@ -827,38 +791,6 @@ impl ReconstructionSum {
     }
 }
 
-/// Cholesky solve of the symmetric positive definite `m` (n × n, row-major) against `b`, with a
-/// ridge of 1e-12 of its mean diagonal against round-off.
-fn cholesky_solve(n: usize, m: &[f64], b: &[f64]) -> Vec<f64> {
-    let mean_diag = (0..n).map(|i| m[i * n + i]).sum::<f64>() / n.max(1) as f64;
-    let ridge = 1e-12 * mean_diag.max(1e-300);
-    let mut l = vec![0.0; n * n];
-    for i in 0..n {
-        for j in 0..=i {
-            let mut s = m[i * n + j] + if i == j { ridge } else { 0.0 };
-            for k in 0..j {
-                s -= l[i * n + k] * l[j * n + k];
-            }
-            l[i * n + j] = if i == j {
-                s.max(ridge).sqrt()
-            } else {
-                s / l[j * n + j]
-            };
-        }
-    }
-    let mut y = vec![0.0; n];
-    for i in 0..n {
-        let s: f64 = (0..i).map(|k| l[i * n + k] * y[k]).sum();
-        y[i] = (b[i] - s) / l[i * n + i];
-    }
-    let mut x = vec![0.0; n];
-    for i in (0..n).rev() {
-        let s: f64 = (i + 1..n).map(|k| l[k * n + i] * x[k]).sum();
-        x[i] = (y[i] - s) / l[i * n + i];
-    }
-    x
-}
-
 /// argmin over 0 ≤ w ≤ 1 of ½·wᵀGw − cᵀw (G = UᵀU, c = Uᵀy: the least squares |Uw − y|²), the
 /// variables not `usable` held at 0. An active-set method after Stark and Parker's BVLS: free the
 /// bound variable whose gradient points inside most, solve on the free set, step back to the
@@ -910,7 +842,10 @@ pub fn bounded_least_squares(n: usize, g: &[f64], c: &[f64], usable: &[bool]) ->
                     gff[a * m + b] = g[i * n + j];
                 }
             }
-            let z = cholesky_solve(m, &gff, &rhs);
+            let mut z: Vec<[f64; 1]> = rhs.iter().map(|&v| [v]).collect();
+            // A ridge of 1e-12 of the mean diagonal against round-off.
+            solve_spd(m, &gff, 1e-12, &mut z);
+            let z: Vec<f64> = z.into_iter().map(|[v]| v).collect();
             if z.iter().all(|&x| (0.0..=1.0).contains(&x)) {
                 for (a, &i) in free.iter().enumerate() {
                     w[i] = z[a];

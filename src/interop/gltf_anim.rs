@@ -113,22 +113,7 @@ impl Glb {
             self.bin.push(0);
         }
         self.json["buffers"] = json!([{"byteLength": self.bin.len()}]);
-        let mut json_bytes = serde_json::to_vec(&self.json).map_err(|e| e.to_string())?;
-        while !json_bytes.len().is_multiple_of(4) {
-            json_bytes.push(b' ');
-        }
-        let total = 12 + 8 + json_bytes.len() + 8 + self.bin.len();
-        let mut out = Vec::with_capacity(total);
-        out.extend_from_slice(b"glTF");
-        out.extend_from_slice(&2u32.to_le_bytes());
-        out.extend_from_slice(&(total as u32).to_le_bytes());
-        out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
-        out.extend_from_slice(b"JSON");
-        out.extend_from_slice(&json_bytes);
-        out.extend_from_slice(&(self.bin.len() as u32).to_le_bytes());
-        out.extend_from_slice(b"BIN\0");
-        out.extend_from_slice(&self.bin);
-        Ok(out)
+        crate::model::glb::glb_container(&self.json, &self.bin)
     }
 }
 

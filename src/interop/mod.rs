@@ -14,31 +14,5 @@ pub mod arkit;
 pub mod gltf_anim;
 pub mod visemes;
 
-use std::fmt;
-use std::path::{Path, PathBuf};
-
 /// A place in an input file, printed `file:line` (line 0: the file as a whole).
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct At {
-    pub path: PathBuf,
-    pub line: usize,
-}
-
-impl At {
-    pub fn new(path: &Path, line: usize) -> At {
-        At {
-            path: path.to_path_buf(),
-            line,
-        }
-    }
-}
-
-impl fmt::Display for At {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.line == 0 {
-            write!(f, "{}", self.path.display())
-        } else {
-            write!(f, "{}:{}", self.path.display(), self.line)
-        }
-    }
-}
+pub use crate::phonetics::script::At;

@@ -111,7 +111,7 @@ pub fn events(script: &PhonemeScript) -> Visemes {
         if ph.start > t + 1e-9 {
             out.push((sil(t, ph.start), false));
         }
-        let sampa = to_sampa(&ph.phone, script.alphabet);
+        let sampa = to_sampa(&ph.phone, script.alphabet, &script.language);
         let event = |start: f64, end: f64, viseme: &'static str| Event {
             start,
             end,

@@ -1,5 +1,5 @@
 //! A speaker clone directory loaded and checked: `clone.glb`, `textures/{neutral,u,a,i}.png` and
-//! `speaker.ron` (DESIGN.md, "Speaker clone"), plus where the bundled speakers live.
+//! `speaker.ron` (docs/ARCHITECTURE.md, "Speaker clone"), plus where the bundled speakers live.
 //!
 //! Everything the renderer relies on is checked here, once, so that the GPU code can index
 //! without further tests: the skin carries exactly the six targets in parameter order, every

@@ -327,11 +327,18 @@ pub fn glb_bytes(set: &MeshSet) -> Result<Vec<u8>, String> {
         "bufferViews": b.views,
         "accessors": b.accessors,
     });
-    let mut json_bytes = serde_json::to_vec(&doc).map_err(|e| e.to_string())?;
+    glb_container(&doc, &b.bin)
+}
+
+/// A binary glTF container: the 12-byte header, the JSON chunk (padded with spaces) and the
+/// binary chunk (`bin`, whose length must already be a multiple of 4).
+pub fn glb_container(doc: &serde_json::Value, bin: &[u8]) -> Result<Vec<u8>, String> {
+    debug_assert!(bin.len().is_multiple_of(4));
+    let mut json_bytes = serde_json::to_vec(doc).map_err(|e| e.to_string())?;
     while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
-    let total = 12 + 8 + json_bytes.len() + 8 + b.bin.len();
+    let total = 12 + 8 + json_bytes.len() + 8 + bin.len();
     let mut out = Vec::with_capacity(total);
     out.extend_from_slice(b"glTF");
     out.extend_from_slice(&2u32.to_le_bytes());
@@ -339,9 +346,9 @@ pub fn glb_bytes(set: &MeshSet) -> Result<Vec<u8>, String> {
     out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
     out.extend_from_slice(b"JSON");
     out.extend_from_slice(&json_bytes);
-    out.extend_from_slice(&(b.bin.len() as u32).to_le_bytes());
+    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
     out.extend_from_slice(b"BIN\0");
-    out.extend_from_slice(&b.bin);
+    out.extend_from_slice(bin);
     Ok(out)
 }
 

@@ -3,6 +3,8 @@
 //! A [`MeshSet`] is what a `.glb` of this project holds: named parts (skin, upper and lower teeth,
 //! tongue, eyes), each a [`Part`] with its own morph targets stored as position deltas.
 
+use crate::params::{Params, NAMES, N_PARAMS};
+
 /// One morph target: a position delta per vertex (mm), and optionally a normal delta.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MorphTarget {
@@ -125,4 +127,20 @@ pub fn bounds_of(points: &[[f32; 3]]) -> Option<([f32; 3], [f32; 3])> {
         }
     }
     Some((lo, hi))
+}
+/// The deformed positions of a part for parameters `a` (CPU reference: P = M + Σ a_k A_k).
+pub fn deform(part: &Part, a: &Params) -> Vec<[f32; 3]> {
+    let mut out = part.positions.clone();
+    for t in &part.targets {
+        if let Some(k) = NAMES.iter().position(|n| *n == t.name) {
+            if k < N_PARAMS && a[k] != 0.0 {
+                for (p, d) in out.iter_mut().zip(&t.deltas) {
+                    for c in 0..3 {
+                        p[c] += a[k] as f32 * d[c];
+                    }
+                }
+            }
+        }
+    }
+    out
 }

@@ -7,7 +7,6 @@ pub mod makehuman;
 pub mod mesh;
 pub mod mouth;
 pub mod raster;
-pub mod rig;
 pub mod ron_error;
 pub mod speaker;
 pub mod test_clone;

@@ -21,12 +21,25 @@
 //! onto the incisors' edge, or lifts every crossed pair back to contact. The trajectory applies
 //! these corrections, so what the screen shows is also what a trajectory CSV, a FAP stream or a
 //! glTF animation of the same script carries: the clone itself stays linear.
+//!
+//! *Length.* About 900 lines: finding the rig and solving its contacts use the same stations, pairs
+//! and gap functions, so they stay side by side.
 
 use std::collections::BTreeMap;
 
-use crate::params::{Params, N_PARAMS};
+use glam::DVec3;
+
+use crate::params::{dot, Params, N_PARAMS};
 
 use super::mesh::{MeshSet, Part};
+
+/// The mouth's MPEG-4 feature points (FDP 8.1–8.4: mid upper lip, mid lower lip, left and right
+/// lip corners) around which the lower-face region is taken (the speaker comparison, the ARKit
+/// solve).
+pub const MOUTH_FDPS: [&str; 4] = ["8.1", "8.2", "8.3", "8.4"];
+
+/// Default radius of the lower-face region around them, mm.
+pub const LOWER_FACE_RADIUS_MM: f64 = 45.0;
 
 /// Where, across the mouth, inner-lip pairs are taken: fractions of the half-width from the
 /// middle towards each corner.
@@ -115,10 +128,6 @@ fn fdp(fp: &BTreeMap<String, u32>, name: &'static str, count: usize) -> Result<u
 
 fn f64s(p: [f32; 3]) -> [f64; 3] {
     [p[0] as f64, p[1] as f64, p[2] as f64]
-}
-
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 /// The mouth slit: y and z as parabolas in x through the two corners and the middle point.
@@ -325,14 +334,17 @@ impl MouthRig {
     pub fn measure(&self, skin: &[[f32; 3]], upper: &[[f32; 3]], lower: &[[f32; 3]]) -> Measures {
         let s = |v: usize| f64s(skin[v]);
         let (u, l) = (s(self.upper_mid), s(self.lower_mid));
-        let d = dist(u, l);
+        let d = DVec3::from(u).distance(l.into());
         let inner_gap = if u[1] >= l[1] { d } else { -d };
         let gaps: Vec<f64> = self.pairs.iter().map(|&(a, b)| s(a)[1] - s(b)[1]).collect();
         let edge: Vec<[f64; 3]> = self.incisor_edge.iter().map(|&v| f64s(upper[v])).collect();
         let lip_to_incisor = self
             .lower_lip
             .iter()
-            .flat_map(|&v| edge.iter().map(move |e| dist(s(v), *e)))
+            .flat_map(|&v| {
+                edge.iter()
+                    .map(move |e| DVec3::from(s(v)).distance((*e).into()))
+            })
             .fold(f64::INFINITY, f64::min);
         let edge_y = edge.iter().map(|e| e[1]).fold(f64::INFINITY, f64::min);
         let edge_z = edge.iter().map(|e| e[2]).fold(f64::NEG_INFINITY, f64::max);
@@ -340,7 +352,7 @@ impl MouthRig {
             inner_gap,
             min_pair_gap: gaps.iter().copied().fold(f64::INFINITY, f64::min),
             max_pair_gap: gaps.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-            width: dist(s(self.corners[0]), s(self.corners[1])),
+            width: DVec3::from(s(self.corners[0])).distance(s(self.corners[1]).into()),
             protrusion: 0.5 * (s(self.outer[0])[2] + s(self.outer[1])[2]) - edge_z,
             lip_to_incisor,
             jaw_opening: edge_y - f64s(lower[self.lower_incisor])[1],
@@ -568,25 +580,20 @@ pub fn closest_on_triangle(
     b: [f64; 3],
     c: [f64; 3],
 ) -> ([f64; 3], [f64; 3]) {
-    let sub = |x: [f64; 3], y: [f64; 3]| [x[0] - y[0], x[1] - y[1], x[2] - y[2]];
-    let dotp = |x: [f64; 3], y: [f64; 3]| x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
-    let at = |w: [f64; 3]| {
-        (
-            [
-                w[0] * a[0] + w[1] * b[0] + w[2] * c[0],
-                w[0] * a[1] + w[1] * b[1] + w[2] * c[1],
-                w[0] * a[2] + w[1] * b[2] + w[2] * c[2],
-            ],
-            w,
-        )
-    };
-    let (ab, ac, ap) = (sub(b, a), sub(c, a), sub(p, a));
-    let (d1, d2) = (dotp(ab, ap), dotp(ac, ap));
+    let (p, a, b, c) = (
+        DVec3::from(p),
+        DVec3::from(a),
+        DVec3::from(b),
+        DVec3::from(c),
+    );
+    let at = |w: [f64; 3]| ((a * w[0] + b * w[1] + c * w[2]).to_array(), w);
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
     if d1 <= 0.0 && d2 <= 0.0 {
         return at([1.0, 0.0, 0.0]);
     }
-    let bp = sub(p, b);
-    let (d3, d4) = (dotp(ab, bp), dotp(ac, bp));
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
     if d3 >= 0.0 && d4 <= d3 {
         return at([0.0, 1.0, 0.0]);
     }
@@ -595,8 +602,8 @@ pub fn closest_on_triangle(
         let v = d1 / (d1 - d3);
         return at([1.0 - v, v, 0.0]);
     }
-    let cp = sub(p, c);
-    let (d5, d6) = (dotp(ab, cp), dotp(ac, cp));
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
     if d6 >= 0.0 && d5 <= d6 {
         return at([0.0, 0.0, 1.0]);
     }
@@ -691,10 +698,6 @@ pub struct ContactModel {
     edge: Vec<[f64; 3]>,
     /// The signed midline gap of the neutral.
     pub neutral_gap: f64,
-}
-
-fn dot(a: &Params, b: &Params) -> f64 {
-    (0..N_PARAMS).map(|k| a[k] * b[k]).sum()
 }
 
 impl ContactModel {
@@ -835,7 +838,7 @@ impl ContactModel {
         for (i, v) in self.lower_lip.iter().enumerate() {
             let p = v.at(a);
             for e in &self.edge {
-                let d = dist(p, *e);
+                let d = DVec3::from(p).distance((*e).into());
                 if best.is_none_or(|(_, _, b)| d < b) {
                     best = Some((i, *e, d));
                 }

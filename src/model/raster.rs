@@ -84,55 +84,69 @@ impl ZBuffer {
     }
 }
 
-/// For each texel of a `size`² texture (row 0 at v = 0, glTF's top-left origin), the part's
-/// position (mm) interpolated over the triangle covering it in UV space; `None` outside the
-/// UV islands. This is how shape-free textures are painted by anatomy: a texel knows where on
-/// the neutral face it lies.
-pub fn uv_position_map(part: &Part, size: usize) -> Vec<Option<[f32; 3]>> {
+/// Where each texel of a part's UV space lies: (triangle, barycentric weights), or `None`
+/// outside the UV islands. Row 0 is v = 0 (glTF's top-left origin), texel centres at
+/// `(col + ½)/size`.
+pub fn texel_map(part: &Part, size: usize) -> Vec<Option<(u32, [f32; 3])>> {
     let mut out = vec![None; size * size];
+    // The best (least negative) barycentric weight so far, so that the tolerance band around a
+    // triangle never overwrites a texel that lies properly inside its neighbour.
+    let mut best = vec![f32::NEG_INFINITY; size * size];
     let s = size as f32;
-    for tri in part.indices.chunks_exact(3) {
-        let t = [tri[0] as usize, tri[1] as usize, tri[2] as usize];
-        let uv = t.map(|i| [part.uvs[i][0] * s - 0.5, part.uvs[i][1] * s - 0.5]);
-        let p = t.map(|i| part.positions[i]);
+    for (t, tri) in part.indices.chunks_exact(3).enumerate() {
+        let idx = [tri[0] as usize, tri[1] as usize, tri[2] as usize];
+        let uv = idx.map(|i| [part.uvs[i][0] * s - 0.5, part.uvs[i][1] * s - 0.5]);
         let area = (uv[1][0] - uv[0][0]) * (uv[2][1] - uv[0][1])
             - (uv[1][1] - uv[0][1]) * (uv[2][0] - uv[0][0]);
-        if area.abs() < 1e-12 {
+        if area.abs() < 1e-12 || !area.is_finite() {
             continue;
         }
-        let lo_x = uv
-            .iter()
-            .map(|q| q[0])
-            .fold(f32::MAX, f32::min)
-            .floor()
-            .max(0.0) as usize;
-        let lo_y = uv
-            .iter()
-            .map(|q| q[1])
-            .fold(f32::MAX, f32::min)
-            .floor()
-            .max(0.0) as usize;
-        let hi_x = (uv.iter().map(|q| q[0]).fold(f32::MIN, f32::max).ceil() as usize).min(size - 1);
-        let hi_y = (uv.iter().map(|q| q[1]).fold(f32::MIN, f32::max).ceil() as usize).min(size - 1);
+        let fold =
+            |f: fn(f32, f32) -> f32, init: f32, k: usize| uv.iter().map(|q| q[k]).fold(init, f);
+        let lo_x = fold(f32::min, f32::MAX, 0).floor().max(0.0) as usize;
+        let lo_y = fold(f32::min, f32::MAX, 1).floor().max(0.0) as usize;
+        let hi_x = fold(f32::max, f32::MIN, 0).ceil();
+        let hi_y = fold(f32::max, f32::MIN, 1).ceil();
+        if hi_x < 0.0 || hi_y < 0.0 {
+            continue;
+        }
+        let hi_x = (hi_x as usize).min(size - 1);
+        let hi_y = (hi_y as usize).min(size - 1);
         for row in lo_y..=hi_y {
             for col in lo_x..=hi_x {
                 let (x, y) = (col as f32, row as f32);
                 let w0 = ((uv[1][0] - x) * (uv[2][1] - y) - (uv[1][1] - y) * (uv[2][0] - x)) / area;
                 let w1 = ((uv[2][0] - x) * (uv[0][1] - y) - (uv[2][1] - y) * (uv[0][0] - x)) / area;
                 let w2 = 1.0 - w0 - w1;
+                let m = w0.min(w1).min(w2);
                 // A small tolerance closes hairline cracks between neighbouring triangles.
-                if w0 < -1e-3 || w1 < -1e-3 || w2 < -1e-3 {
+                let k = row * size + col;
+                if m < -1e-3 || m <= best[k] {
                     continue;
                 }
-                out[row * size + col] = Some([
-                    w0 * p[0][0] + w1 * p[1][0] + w2 * p[2][0],
-                    w0 * p[0][1] + w1 * p[1][1] + w2 * p[2][1],
-                    w0 * p[0][2] + w1 * p[1][2] + w2 * p[2][2],
-                ]);
+                best[k] = m;
+                out[k] = Some((t as u32, [w0, w1, w2]));
             }
         }
     }
     out
+}
+
+/// For each texel of a `size`² texture (row 0 at v = 0, glTF's top-left origin), the part's
+/// position (mm) interpolated over the triangle covering it in UV space ([`texel_map`]); `None`
+/// outside the UV islands. This is how shape-free textures are painted by anatomy: a texel knows
+/// where on the neutral face it lies.
+pub fn uv_position_map(part: &Part, size: usize) -> Vec<Option<[f32; 3]>> {
+    texel_map(part, size)
+        .into_iter()
+        .map(|hit| {
+            hit.map(|(t, w)| {
+                let tri = &part.indices[3 * t as usize..3 * t as usize + 3];
+                let p = [0, 1, 2].map(|k| part.positions[tri[k] as usize]);
+                [0, 1, 2].map(|c| w[0] * p[0][c] + w[1] * p[1][c] + w[2] * p[2][c])
+            })
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -1,4 +1,4 @@
-//! `speaker.ron`: what a speaker clone directory says about its speaker (DESIGN.md, "Speaker clone").
+//! `speaker.ron`: what a speaker clone directory says about its speaker (docs/ARCHITECTURE.md, "Speaker clone").
 //!
 //! A clone directory holds `clone.glb` (skin, teeth, tongue, eyes; the skin and the lower teeth
 //! carry the six morph targets named after the parameters), `textures/{neutral,u,a,i}.png` and this

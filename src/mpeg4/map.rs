@@ -296,7 +296,7 @@ impl FapMap {
     pub fn faps(&self, a: &Params) -> Vec<(u8, f64)> {
         self.rows
             .iter()
-            .map(|r| (r.def.number, dot(&r.gains, a)))
+            .map(|r| (r.def.number, crate::params::dot(&r.gains, a)))
             .collect()
     }
 
@@ -394,27 +394,11 @@ impl FapMap {
     }
 }
 
-fn dot(a: &Params, b: &Params) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
-/// x = N⁺ b for a symmetric positive semi-definite N (Jacobi eigen-decomposition; eigenvalues
-/// below 1e-10 of the largest count as zero, which gives the minimum-norm solution).
+/// x = N⁺ b for a symmetric positive semi-definite N (eigenvalues below 1e-10 of the largest
+/// count as zero, which gives the minimum-norm solution; zero when N is).
 fn pinv_solve<const M: usize>(n: [[f64; M]; M], b: [f64; M]) -> [f64; M] {
     let flat: Vec<f64> = n.iter().flatten().copied().collect();
-    let (vals, vecs) = crate::linalg::sym_eigen(M, flat);
-    let largest = vals.iter().map(|l| l.abs()).fold(0.0, f64::max);
-    let mut x = [0.0; M];
-    for (lambda, v) in vals.iter().zip(&vecs) {
-        if largest == 0.0 || *lambda <= 1e-10 * largest {
-            continue;
-        }
-        let proj: f64 = (0..M).map(|i| v[i] * b[i]).sum::<f64>() / lambda;
-        for i in 0..M {
-            x[i] += v[i] * proj;
-        }
-    }
-    x
+    crate::linalg::solve_psd(M, flat, &b, 1e-10).map_or([0.0; M], |x| std::array::from_fn(|i| x[i]))
 }
 
 #[cfg(test)]

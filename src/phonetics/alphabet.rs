@@ -222,11 +222,18 @@ pub fn arpabet_to_sampa(label: &str) -> Option<&'static str> {
         .map(|(_, s)| *s)
 }
 
-/// The SAMPA spelling of a label written in `alphabet`. IPA characters without a SAMPA
-/// equivalent are kept as they are (the target lookup then reports them as unknown).
-pub fn to_sampa(label: &str, alphabet: Alphabet) -> String {
+/// The SAMPA spelling of a label written in `alphabet`, for a script in `language` (ISO 639-1;
+/// an IPA phone whose spelling differs between languages takes the language's, see
+/// [`ipa_phone_to_sampa`]). IPA characters without a SAMPA equivalent are kept as they are (the
+/// target lookup then reports them as unknown).
+pub fn to_sampa(label: &str, alphabet: Alphabet, language: &str) -> String {
     let label = label.trim();
     match alphabet {
+        Alphabet::Ipa if language_spelling(label, language).is_some() => {
+            language_spelling(label, language)
+                .unwrap_or_default()
+                .to_string()
+        }
         Alphabet::Sampa => label.to_string(),
         Alphabet::Arpabet => {
             arpabet_to_sampa(label).map_or_else(|| label.to_string(), str::to_string)
@@ -248,6 +255,110 @@ pub fn to_sampa(label: &str, alphabet: Alphabet) -> String {
             }
             out
         }
+    }
+}
+
+/// The SAMPA of one whole IPA phone in `language`: the language's own spelling when it has one
+/// (English SAMPA writes the DRESS vowel `e` and long vowels with `:`, French SAMPA has `R` for
+/// every r), else the general table, provided that gives a phoneme of the inventory. `None`
+/// when neither does.
+pub fn ipa_phone_to_sampa(ipa: &str, language: &str) -> Option<String> {
+    if let Some(s) = language_spelling(ipa, language) {
+        return Some(s.to_string());
+    }
+    let s = to_sampa(ipa, Alphabet::Ipa, "");
+    super::inventory::info(&s).is_some().then_some(s)
+}
+
+/// The SAMPA spellings that differ between the languages the tools meet (espeak-ng's voices and
+/// aligners' dictionaries): whole phones, looked up before the general table.
+fn language_spelling(ipa: &str, language: &str) -> Option<&'static str> {
+    match language {
+        // German, Spanish and Italian: their vowels are close to French ones, their trills and
+        // flaps alveolar; dorsal fricatives and affricates by place.
+        "de" | "es" | "it" => match ipa {
+            "e" | "eː" => Some("e"),
+            "ɛ" | "ɛː" => Some("E"),
+            "o" | "oː" => Some("o"),
+            "ɔ" => Some("O"),
+            "y" | "yː" | "ʏ" => Some("y"),
+            "ø" | "øː" => Some("2"),
+            "œ" => Some("9"),
+            "ɔø" | "ɔʏ" | "oi" | "ɔi" => Some("OI"),
+            "aɪ" | "ai" | "aj" => Some("aI"),
+            "aʊ" | "au" | "aw" => Some("aU"),
+            "ɐ" | "ɜ" => Some("@"),
+            "ɑ" | "ɑː" | "aː" => Some("a"),
+            "iː" => Some("i"),
+            "uː" => Some("u"),
+            "ɪ" => Some("I"),
+            "ʊ" => Some("U"),
+            "ç" => Some("C"),
+            "x" | "χ" => Some("x"),
+            "ɣ" => Some("g"),
+            "β" => Some("b"),
+            "ʎ" | "ʝ" => Some("j"),
+            "θ" => Some("T"),
+            "ð" => Some("D"),
+            "r" | "ɾ" => Some("4"),
+            "ʁ" | "ʀ" => Some("R"),
+            "ts" => Some("s"),
+            "dz" => Some("z"),
+            "pf" => Some("f"),
+            "tʃ" => Some("tS"),
+            "dʒ" => Some("dZ"),
+            "ʔ" => Some("?"),
+            _ => None,
+        },
+        "fr" => match ipa {
+            "ɛ̃" => Some("e~"),
+            "ɑ̃" => Some("a~"),
+            "ɔ̃" | "õ" => Some("o~"),
+            "œ̃" => Some("9~"),
+            "ʁ" | "r" | "ɹ" => Some("R"),
+            "ɐ" => Some("a"),
+            _ => None,
+        },
+        "en" => match ipa {
+            "ɪ" | "ᵻ" => Some("I"),
+            "e" | "ɛ" => Some("e"),
+            "ʌ" | "ɐ" => Some("V"),
+            "iː" => Some("i:"),
+            "ɑː" | "ɑ" => Some("A:"),
+            "ɔː" | "ɔ" => Some("O:"),
+            "uː" => Some("u:"),
+            "ɜː" | "ɜ" | "ɝ" => Some("3:"),
+            "əʊ" | "oʊ" | "o" => Some("@U"),
+            "ɹ" | "r" => Some("r"),
+            "l̩" => Some("l"),
+            "n̩" => Some("n"),
+            _ => None,
+        },
+        _ => None,
+    }
+}
+
+/// The phoneme of the inventory that stands for an IPA phone no table knows: vowels by their
+/// openness and rounding, consonants by their place of articulation (by the first character).
+pub fn by_class(ipa: &str) -> &'static str {
+    let Some(c) = ipa.chars().next() else {
+        return "_";
+    };
+    match c {
+        'i' | 'ɪ' | 'ɨ' | 'e' | 'ɘ' | 'ᵻ' => "i",
+        'y' | 'ʏ' | 'ʉ' | 'u' | 'ʊ' | 'ɯ' | 'o' | 'ɵ' | 'ø' | 'ɤ' => "u",
+        'ɛ' | 'œ' | 'ɜ' | 'ɞ' | 'ʌ' | 'ɔ' => "E",
+        'a' | 'æ' | 'ɐ' | 'ɑ' | 'ɒ' | 'ɶ' => "a",
+        'ə' | 'ɚ' | 'ɝ' => "@",
+        'p' | 'b' | 'm' | 'ɓ' | 'ʙ' | 'ɸ' | 'β' => "p",
+        'f' | 'v' | 'ʋ' | 'ɱ' => "f",
+        'θ' | 'ð' | 't' | 'd' | 'n' | 's' | 'z' | 'ɾ' | 'ɗ' | 'ʈ' | 'ɖ' | 'ɳ' | 'ɬ' | 'ɮ' | 'l'
+        | 'ɭ' => "t",
+        'ʃ' | 'ʒ' | 'ʂ' | 'ʐ' | 'ɕ' | 'ʑ' | 'ç' | 'ʝ' | 'c' | 'ɟ' => "S",
+        'k' | 'g' | 'ɡ' | 'x' | 'ɣ' | 'ŋ' | 'q' | 'ɢ' | 'χ' | 'ʁ' | 'ɴ' | 'ʀ' => "k",
+        'j' | 'ʎ' | 'ɥ' | 'w' | 'ʍ' | 'ɰ' | 'ɹ' | 'r' | 'ɻ' => "j",
+        'h' | 'ɦ' | 'ʔ' | 'ħ' | 'ʕ' => "h",
+        _ => "@",
     }
 }
 
@@ -350,7 +461,7 @@ pub fn detect_language(labels: &[&str], alphabet: Alphabet) -> Option<&'static s
     let mut fr = 0usize;
     let mut en = 0usize;
     for l in labels {
-        let s = to_sampa(l, alphabet);
+        let s = to_sampa(l, alphabet, "");
         if FRENCH_ONLY.contains(&s.as_str()) {
             fr += 1;
         }
@@ -368,6 +479,21 @@ pub fn detect_language(labels: &[&str], alphabet: Alphabet) -> Option<&'static s
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_phone_reads_the_same_from_a_script_and_from_espeak() {
+        // [ɐ] is French [a] and English [V]; in a language without its own spelling it is
+        // SAMPA's [6].
+        for (lang, want) in [("fr", "a"), ("en", "V"), ("de", "@"), ("", "6")] {
+            assert_eq!(to_sampa("ɐ", Alphabet::Ipa, lang), want, "{lang}");
+        }
+        assert_eq!(ipa_phone_to_sampa("ɐ", "en").as_deref(), Some("V"));
+        assert_eq!(ipa_phone_to_sampa("ɾ", "en").as_deref(), Some("4"));
+        assert_eq!(ipa_phone_to_sampa("ʔ", "en").as_deref(), Some("?"));
+        // Not a phoneme of the inventory: left to the caller (espeak maps it by class).
+        assert_eq!(ipa_phone_to_sampa("ɸ", "fr"), None);
+        assert_eq!(by_class("ɸ"), "p");
+    }
 
     #[test]
     fn ipa_to_sampa_for_french_and_english() {
@@ -395,15 +521,15 @@ mod tests {
             ("ʉː", "u:"),
         ];
         for (ipa, sampa) in cases {
-            assert_eq!(to_sampa(ipa, Alphabet::Ipa), sampa, "{ipa}");
+            assert_eq!(to_sampa(ipa, Alphabet::Ipa, ""), sampa, "{ipa}");
         }
-        assert_eq!(to_sampa("S", Alphabet::Sampa), "S");
+        assert_eq!(to_sampa("S", Alphabet::Sampa, ""), "S");
     }
 
     #[test]
     fn reverse_spelling_round_trips() {
         for s in ["S", "e~", "a~", "tS", "i:", "aI", "R", "2", "{", "g"] {
-            assert_eq!(to_sampa(&sampa_to_ipa(s), Alphabet::Ipa), s, "{s}");
+            assert_eq!(to_sampa(&sampa_to_ipa(s), Alphabet::Ipa, ""), s, "{s}");
         }
     }
 

@@ -5,9 +5,9 @@
 
 use std::fmt::Write as _;
 
+use crate::model::mesh::deform;
 use crate::model::mesh::MeshSet;
 use crate::model::mouth::{Measures, MouthRig};
-use crate::model::rig::deform;
 use crate::params::Params;
 
 use super::alphabet::Alphabet;

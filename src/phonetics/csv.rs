@@ -1,4 +1,4 @@
-//! The trajectory CSV of DESIGN.md: header
+//! The trajectory CSV (docs/ARCHITECTURE.md): header
 //! `time,jaw_open,jaw_advance,lip_protrusion,lip_opening,lip_raise,larynx`, one row per frame
 //! k = 0 … ⌈duration·fps⌉ − 1 at t = k/fps. Written from any [`ParamSource`]'s samples and read
 //! back as a [`CsvTrajectory`], itself a `ParamSource` (linear interpolation between rows), so

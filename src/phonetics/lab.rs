@@ -7,10 +7,7 @@
 
 use std::path::Path;
 
-use super::script::{
-    parse_number, settle_alphabet_and_language, validate, At, LoadOptions, Phone, PhonemeScript,
-    ScriptError,
-};
+use super::script::{parse_number, script_of, At, LoadOptions, Phone, PhonemeScript, ScriptError};
 
 /// HTK time units per second (100 ns each); dividing keeps 2000000 → 0.2 exact.
 const HTK_PER_SECOND: f64 = 1e7;
@@ -99,14 +96,7 @@ pub fn parse(path: &Path, text: &str, opts: &LoadOptions) -> Result<PhonemeScrip
         });
         lines.push(line);
     }
-    validate(path, &phones, &lines)?;
-    let (alphabet, language) = settle_alphabet_and_language(path, &phones, opts)?;
-    Ok(PhonemeScript {
-        language,
-        alphabet,
-        audio: None,
-        phones,
-    })
+    script_of(path, phones, &lines, opts)
 }
 
 #[cfg(test)]

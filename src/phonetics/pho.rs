@@ -4,10 +4,7 @@
 
 use std::path::Path;
 
-use super::script::{
-    parse_number, settle_alphabet_and_language, validate, At, LoadOptions, Phone, PhonemeScript,
-    ScriptError,
-};
+use super::script::{parse_number, script_of, At, LoadOptions, Phone, PhonemeScript, ScriptError};
 
 /// Parses the text of a .pho file (language and alphabet detected unless forced).
 pub fn parse(path: &Path, text: &str, opts: &LoadOptions) -> Result<PhonemeScript, ScriptError> {
@@ -96,14 +93,7 @@ pub fn parse(path: &Path, text: &str, opts: &LoadOptions) -> Result<PhonemeScrip
         lines.push(line);
         t = end;
     }
-    validate(path, &phones, &lines)?;
-    let (alphabet, language) = settle_alphabet_and_language(path, &phones, opts)?;
-    Ok(PhonemeScript {
-        language,
-        alphabet,
-        audio: None,
-        phones,
-    })
+    script_of(path, phones, &lines, opts)
 }
 
 #[cfg(test)]

@@ -1,4 +1,4 @@
-//! The native RON form of a phoneme script (DESIGN.md, "Phoneme script"), read and written:
+//! The native RON form of a phoneme script (docs/ARCHITECTURE.md, "Phoneme script"), read and written:
 //!
 //! ```text
 //! PhonemeScript(language: "fr", alphabet: Sampa, audio: Some("bonjour.wav"),
@@ -33,7 +33,7 @@ pub fn parse(path: &Path, text: &str, opts: &LoadOptions) -> Result<PhonemeScrip
             } else {
                 ScriptError::Syntax {
                     at,
-                    message: format!("{message} (expected the PhonemeScript(...) of DESIGN.md)"),
+                    message: format!("{message} (expected PhonemeScript(language: \"fr\", alphabet: Sampa, phones: [(phone: \"a\", start: 0.0, end: 0.1), ...]))"),
                 }
             }
         })?;

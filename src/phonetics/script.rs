@@ -39,7 +39,7 @@ impl Phone {
     }
 }
 
-/// A timed phoneme script: the native form of DESIGN.md ("Phoneme script"), whatever file it
+/// A timed phoneme script: the native form (docs/ARCHITECTURE.md, "Phoneme script"), whatever file it
 /// was read from. Phones are sorted, do not overlap and have positive durations; gaps between
 /// them are pauses.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -109,7 +109,7 @@ impl ScriptFormat {
 }
 
 /// A place in a file, printed `file:line` (line 0 = the file as a whole).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct At {
     pub path: PathBuf,
     pub line: usize,
@@ -286,6 +286,24 @@ pub fn validate(path: &Path, phones: &[Phone], lines: &[usize]) -> Result<(), Sc
         previous = Some(p);
     }
     Ok(())
+}
+
+/// The script of phones read from a file with no sound of its own: checked ([`validate`], `lines`
+/// the line of each phone), its alphabet and language settled.
+pub fn script_of(
+    path: &Path,
+    phones: Vec<Phone>,
+    lines: &[usize],
+    opts: &LoadOptions,
+) -> Result<PhonemeScript, ScriptError> {
+    validate(path, &phones, lines)?;
+    let (alphabet, language) = settle_alphabet_and_language(path, &phones, opts)?;
+    Ok(PhonemeScript {
+        language,
+        alphabet,
+        audio: None,
+        phones,
+    })
 }
 
 /// Decides the alphabet (forced, else detected from the labels) and the language (forced, else

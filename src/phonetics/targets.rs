@@ -5,7 +5,7 @@
 //! is known, or under `--lenient` a stand-in of the same class, warned once per symbol).
 //!
 //! Units: a = 0 is the speaker's rest, 1 one standard deviation of the parameter over the
-//! session (DESIGN.md). How strongly each phoneme constrains each parameter is a property of its
+//! session. How strongly each phoneme constrains each parameter is a property of its
 //! class and lives with the coarticulation constants (`coarticulation.rs`).
 
 use std::collections::BTreeMap;
@@ -274,7 +274,8 @@ impl UnitMap {
                     ata[i + 1][i + 1] += 0.05 * n as f64;
                 }
             }
-            let Some(sol) = solve(ata, atb) else {
+            let flat: Vec<f64> = ata.into_iter().flatten().collect();
+            let Some(sol) = crate::linalg::solve_psd(m, flat, &atb, 1e-12) else {
                 continue;
             };
             map.offset[k] = sol[0];
@@ -295,25 +296,6 @@ impl UnitMap {
     pub fn vector(&self, d: &Params) -> Params {
         std::array::from_fn(|k| (0..N_PARAMS).map(|j| self.linear[k][j] * d[j]).sum())
     }
-}
-
-/// The solution of the symmetric positive semi-definite system `a·x = b` through the shared
-/// eigen-solver (directions with no weight left out); `None` when nothing is determined.
-fn solve(a: Vec<Vec<f64>>, b: Vec<f64>) -> Option<Vec<f64>> {
-    let n = b.len();
-    let (values, vectors) = crate::linalg::sym_eigen(n, a.into_iter().flatten().collect());
-    let top = values.first().copied().unwrap_or(0.0);
-    if top <= 0.0 {
-        return None;
-    }
-    let mut x = vec![0.0; n];
-    for (l, v) in values.iter().zip(&vectors) {
-        if *l > 1e-12 * top {
-            let c = v.iter().zip(&b).map(|(vi, bi)| vi * bi).sum::<f64>() / l;
-            x.iter_mut().zip(v).for_each(|(xi, vi)| *xi += c * vi);
-        }
-    }
-    Some(x)
 }
 
 /// Adds to `table` every inventory phoneme it lacks, derived from the speaker's own measured

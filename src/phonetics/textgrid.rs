@@ -10,10 +10,7 @@
 
 use std::path::Path;
 
-use super::script::{
-    is_pause, settle_alphabet_and_language, validate, At, LoadOptions, Phone, PhonemeScript,
-    ScriptError,
-};
+use super::script::{is_pause, script_of, At, LoadOptions, Phone, PhonemeScript, ScriptError};
 
 #[derive(Clone, Debug, PartialEq)]
 enum Value {
@@ -444,14 +441,7 @@ pub fn parse(path: &Path, text: &str, opts: &LoadOptions) -> Result<PhonemeScrip
         });
         lines.push(*line);
     }
-    validate(path, &phones, &lines)?;
-    let (alphabet, language) = settle_alphabet_and_language(path, &phones, opts)?;
-    Ok(PhonemeScript {
-        language,
-        alphabet,
-        audio: None,
-        phones,
-    })
+    script_of(path, phones, &lines, opts)
 }
 
 #[cfg(test)]
@@ -582,7 +572,7 @@ mod mfa_tests {
         let sampa: Vec<String> = s
             .phones
             .iter()
-            .map(|p| to_sampa(&p.phone, s.alphabet))
+            .map(|p| to_sampa(&p.phone, s.alphabet, &s.language))
             .collect();
         assert!(sampa.contains(&"A:".to_string()), "{sampa:?}");
         assert_eq!(sampa.iter().filter(|p| *p == "b").count(), 2, "{sampa:?}");
@@ -601,7 +591,7 @@ mod mfa_tests {
             ("ɫ", "l"),
             ("ç", "C"),
         ] {
-            assert_eq!(to_sampa(ipa, Alphabet::Ipa), sampa, "{ipa}");
+            assert_eq!(to_sampa(ipa, Alphabet::Ipa, "en"), sampa, "{ipa}");
         }
         let table = crate::phonetics::TargetTable::default_speaker();
         for s in ["4", "?", "C", "x"] {

@@ -21,7 +21,7 @@ pub trait ParamSource {
     fn at(&self, t: f64) -> Params;
     /// The end of the source in seconds (it starts at 0).
     fn duration(&self) -> f64;
-    /// Rows k = 0 … ⌈duration·fps⌉ − 1 at t = k/fps (DESIGN.md, "Trajectory CSV").
+    /// Rows k = 0 … ⌈duration·fps⌉ − 1 at t = k/fps (docs/ARCHITECTURE.md, "Trajectory CSV").
     fn sample(&self, fps: f64) -> Vec<(f64, Params)> {
         (0..frame_count(self.duration(), fps))
             .map(|k| {
@@ -220,7 +220,7 @@ impl Trajectory {
             if ph.start > t + 1e-9 {
                 raws.push(pause(t, ph.start));
             }
-            let sampa = to_sampa(&ph.phone, script.alphabet);
+            let sampa = to_sampa(&ph.phone, script.alphabet, &script.language);
             let info = inventory::info(&sampa);
             if let Some((a, b)) = info.and_then(|i| i.parts) {
                 // A diphthong glides from its first vowel to its second: two half segments.

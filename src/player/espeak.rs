@@ -12,7 +12,7 @@ use std::sync::Mutex;
 use std::path::PathBuf;
 
 use super::audio::Pcm;
-use crate::phonetics::{Alphabet, Phone as TimedPhone, PhonemeScript};
+use crate::phonetics::{alphabet, Alphabet, Phone as TimedPhone, PhonemeScript};
 
 mod ffi {
     use super::*;
@@ -307,172 +307,18 @@ fn ipa_to_sampa(ipa: &str, lang: &str) -> Mapped {
             Mapped::Skip
         };
     }
-    if let Some(s) = lookup(&clean, lang) {
-        return Mapped::Known(s.to_string());
+    if let Some(s) = alphabet::ipa_phone_to_sampa(&clean, lang) {
+        return Mapped::Known(s);
     }
     // Without length or secondary marks.
     let base: String = clean
         .chars()
         .filter(|c| !matches!(c, 'ː' | 'ˑ' | '\u{325}' | '\u{32a}' | 'ʰ' | 'ʲ' | 'ʷ'))
         .collect();
-    if let Some(s) = lookup(&base, lang) {
-        return Mapped::Known(s.to_string());
+    if let Some(s) = alphabet::ipa_phone_to_sampa(&base, lang) {
+        return Mapped::Known(s);
     }
-    Mapped::ByClass(by_class(&base).to_string())
-}
-
-fn lookup(ipa: &str, lang: &str) -> Option<&'static str> {
-    let common = match ipa {
-        "p" => "p",
-        "b" => "b",
-        "t" => "t",
-        "d" => "d",
-        "k" => "k",
-        "ɡ" | "g" => "g",
-        "f" => "f",
-        "v" => "v",
-        "s" => "s",
-        "z" => "z",
-        "ʃ" => "S",
-        "ʒ" => "Z",
-        "m" => "m",
-        "n" => "n",
-        "ɲ" => "J",
-        "ŋ" => "N",
-        "l" => "l",
-        "w" => "w",
-        "j" => "j",
-        "h" => "h",
-        "i" => "i",
-        "u" => "u",
-        "a" => "a",
-        "ə" => "@",
-        _ => "",
-    };
-    if !common.is_empty() {
-        return Some(common);
-    }
-    // German, Spanish and Italian: their vowels are close to French ones, their trills and
-    // flaps alveolar; dorsal fricatives and affricates by place.
-    if matches!(lang, "de" | "es" | "it") {
-        let other = match ipa {
-            "e" | "eː" => Some("e"),
-            "ɛ" | "ɛː" => Some("E"),
-            "o" | "oː" => Some("o"),
-            "ɔ" => Some("O"),
-            "y" | "yː" | "ʏ" => Some("y"),
-            "ø" | "øː" => Some("2"),
-            "œ" => Some("9"),
-            "ɔø" | "ɔʏ" | "oi" | "ɔi" => Some("OI"),
-            "aɪ" | "ai" | "aj" => Some("aI"),
-            "aʊ" | "au" | "aw" => Some("aU"),
-            "ɐ" | "ɜ" => Some("@"),
-            "ɑ" | "ɑː" | "aː" => Some("a"),
-            "iː" => Some("i"),
-            "uː" => Some("u"),
-            "ɪ" => Some("I"),
-            "ʊ" => Some("U"),
-            "ç" => Some("C"),
-            "x" | "χ" => Some("x"),
-            "ɣ" => Some("g"),
-            "β" => Some("b"),
-            "ʎ" | "ʝ" => Some("j"),
-            "θ" => Some("T"),
-            "ð" => Some("D"),
-            "r" | "ɾ" => Some("4"),
-            "ʁ" | "ʀ" => Some("R"),
-            "ts" => Some("s"),
-            "dz" => Some("z"),
-            "pf" => Some("f"),
-            "tʃ" => Some("tS"),
-            "dʒ" => Some("dZ"),
-            "ʔ" => Some("?"),
-            _ => None,
-        };
-        if other.is_some() {
-            return other;
-        }
-    }
-    let s = if lang == "fr" {
-        match ipa {
-            "e" => "e",
-            "ɛ" => "E",
-            "ɑ" => "A",
-            "ɔ" => "O",
-            "o" => "o",
-            "y" => "y",
-            "ø" => "2",
-            "œ" => "9",
-            "ɛ̃" => "e~",
-            "ɑ̃" => "a~",
-            "ɔ̃" | "õ" => "o~",
-            "œ̃" => "9~",
-            "ʁ" | "r" | "ɹ" => "R",
-            "ɥ" => "H",
-            "ɐ" => "a",
-            _ => return None,
-        }
-    } else {
-        match ipa {
-            "ɪ" | "ᵻ" => "I",
-            "e" | "ɛ" => "e",
-            "æ" => "{",
-            "ɒ" => "Q",
-            "ʌ" | "ɐ" => "V",
-            "ʊ" => "U",
-            "iː" => "i:",
-            "ɑː" => "A:",
-            "ɔː" => "O:",
-            "uː" => "u:",
-            "ɜː" | "ɜ" | "ɝ" => "3:",
-            "ɚ" => "@",
-            "eɪ" => "eI",
-            "aɪ" => "aI",
-            "ɔɪ" => "OI",
-            "əʊ" | "oʊ" => "@U",
-            "aʊ" => "aU",
-            "ɪə" => "I@",
-            "eə" | "ɛə" => "e@",
-            "ʊə" => "U@",
-            "tʃ" => "tS",
-            "dʒ" => "dZ",
-            "θ" => "T",
-            "ð" => "D",
-            "ɹ" | "r" | "ɾ" => "r",
-            "ɑ" => "A:",
-            "ɔ" => "O:",
-            "o" => "@U",
-            "ʔ" => "_",
-            "l̩" => "l",
-            "n̩" => "n",
-            _ => return None,
-        }
-    };
-    Some(s)
-}
-
-/// A phoneme outside the tables becomes the inventory's member of its class: vowels by their
-/// openness and rounding, consonants by their place of articulation.
-fn by_class(ipa: &str) -> &'static str {
-    let Some(c) = ipa.chars().next() else {
-        return "_";
-    };
-    match c {
-        'i' | 'ɪ' | 'ɨ' | 'e' | 'ɘ' | 'ᵻ' => "i",
-        'y' | 'ʏ' | 'ʉ' | 'u' | 'ʊ' | 'ɯ' | 'o' | 'ɵ' | 'ø' | 'ɤ' => "u",
-        'ɛ' | 'œ' | 'ɜ' | 'ɞ' | 'ʌ' | 'ɔ' => "E",
-        'a' | 'æ' | 'ɐ' | 'ɑ' | 'ɒ' | 'ɶ' => "a",
-        'ə' | 'ɚ' | 'ɝ' => "@",
-        'p' | 'b' | 'm' | 'ɓ' | 'ʙ' | 'ɸ' | 'β' => "p",
-        'f' | 'v' | 'ʋ' | 'ɱ' => "f",
-        'θ' | 'ð' | 't' | 'd' | 'n' | 's' | 'z' | 'ɾ' | 'ɗ' | 'ʈ' | 'ɖ' | 'ɳ' | 'ɬ' | 'ɮ' | 'l'
-        | 'ɭ' => "t",
-        'ʃ' | 'ʒ' | 'ʂ' | 'ʐ' | 'ɕ' | 'ʑ' | 'ç' | 'ʝ' | 'c' | 'ɟ' => "S",
-        'k' | 'g' | 'ɡ' | 'x' | 'ɣ' | 'ŋ' | 'q' | 'ɢ' | 'χ' | 'ʁ' | 'ɴ' | 'ʀ' => "k",
-        'j' | 'ʎ' | 'ɥ' | 'w' | 'ʍ' | 'ɰ' | 'ɹ' | 'r' | 'ɻ' => "j",
-        'h' | 'ɦ' | 'ʔ' | 'ħ' | 'ʕ' => "h",
-        _ => "@",
-    }
+    Mapped::ByClass(alphabet::by_class(&base).to_string())
 }
 
 /// The espeak-ng version string (for reports).

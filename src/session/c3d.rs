@@ -12,6 +12,9 @@
 //! The writer writes any of the three processor types, float or integer points; labels past the
 //! 255 that one `POINT:LABELS` parameter can hold go to `POINT:LABELS2`, `LABELS3`… as Vicon and
 //! Qualisys write them; a gap (NaN) is an invalid point (residual −1).
+//!
+//! *Length.* One file of about 830 lines (plus its tests) on purpose: the reader, the writer and
+//! the processor formats they share are one format, and the fuzz target compiles this file alone.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -1,4 +1,4 @@
-//! `session.ron`: what a motion-capture session says about its marker file (DESIGN.md,
+//! `session.ron`: what a motion-capture session says about its marker file (docs/ARCHITECTURE.md,
 //! "Session"): which markers are rigid with the skull, on the lower teeth, on the lip contours, on
 //! the skin and the throat; which frame holds which configuration; feature-point pairings; the
 //! camera of the photos. Loading checks it against itself and against the marker file.

@@ -8,8 +8,8 @@ use image::{GrayImage, Rgba, RgbaImage};
 use crate::model::mesh::Part;
 use crate::params::{Params, N_PARAMS};
 
-use super::rng::Rng;
 use super::spec::Appearance;
+use crate::rng::Rng;
 
 /// For each texel of a `size`² texture: the skin triangle covering it and the barycentric
 /// weights (texel centres; `None` outside every triangle).

@@ -188,37 +188,35 @@ impl Lips {
             .zip(&need)
             .map(|(&(a, b), &o)| if o > 0.0 { pos[b][2] - pos[a][2] } else { 0.0 })
             .collect();
+        self.move_lips(pos, &need, &depth);
+    }
+
+    /// Moves each lip by half of `dy` and `dz` (given per station, interpolated across the mouth)
+    /// in opposite directions: the upper lip up and forward, the lower lip down and back, for
+    /// positive values, each vertex by its lip's weight.
+    fn move_lips(&self, pos: &mut [[f32; 3]], dy: &[f32], dz: &[f32]) {
         for (v, p) in pos.iter_mut().enumerate() {
             let (wu, wl) = (self.upper_w[v], self.lower_w[v]);
             if wu <= 0.0 && wl <= 0.0 {
                 continue;
             }
             let u = self.station_u[v];
-            let (o, dz) = (Self::across(&need, u), Self::across(&depth, u));
-            p[1] += 0.5 * o * (wu - wl);
-            p[2] += 0.5 * dz * (wu - wl);
+            p[1] += 0.5 * Self::across(dy, u) * (wu - wl);
+            p[2] += 0.5 * Self::across(dz, u) * (wu - wl);
         }
     }
 
     /// Moves the lips of `pos` towards each other until every inner-lip pair is at most `gap`
     /// apart and the pairs meet in depth (a neutral resting lightly closed).
     pub fn close_to(&self, pos: &mut [[f32; 3]], gap: f32) {
-        let excess: Vec<f32> = self.gaps(pos).iter().map(|g| (g - gap).max(0.0)).collect();
+        let closing: Vec<f32> = self.gaps(pos).iter().map(|g| -(g - gap).max(0.0)).collect();
         let depth: Vec<f32> = self
             .rig
             .pairs
             .iter()
             .map(|&(a, b)| pos[b][2] - pos[a][2])
             .collect();
-        for (v, p) in pos.iter_mut().enumerate() {
-            let (wu, wl) = (self.upper_w[v], self.lower_w[v]);
-            if wu <= 0.0 && wl <= 0.0 {
-                continue;
-            }
-            let u = self.station_u[v];
-            p[1] -= 0.5 * Self::across(&excess, u) * (wu - wl);
-            p[2] += 0.5 * Self::across(&depth, u) * (wu - wl);
-        }
+        self.move_lips(pos, &closing, &depth);
     }
 
     /// [`Lips::part_to`] repeated until the pairs settle (each pass's interpolation across the

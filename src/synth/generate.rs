@@ -6,8 +6,6 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use serde::{Deserialize, Serialize};
-
 use crate::model::clone::CloneTextures;
 use crate::model::generic::GenericHead;
 use crate::model::glb::write_glb;
@@ -22,9 +20,10 @@ use crate::session::{write_c3d, write_trc, BitePlane, Configuration, MarkerData,
 use super::appearance::{blend, blend_matrix, mask_at, Skin};
 use super::markers::{place, Layout};
 use super::photos::{front_camera, PhotoRenderer};
-use super::rng::Rng;
-use super::spec::{HeadMotion, SynthSpec};
+use super::spec::SynthSpec;
 use super::truth::TrueSpeaker;
+use crate::rng::Rng;
+use crate::session::truth::{TruthConfiguration, TruthFile};
 
 /// How a consonant's parameters move from its vowel context towards its own target (Öhman's
 /// coarticulation: 1 = fully the consonant's, 0 = fully the vowel's).
@@ -49,33 +48,6 @@ pub enum SynthError {
     Write { path: PathBuf, why: String },
     #[error("cannot read {path}: {why}")]
     Read { path: PathBuf, why: String },
-}
-
-/// `truth/truth.ron`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct TruthFile {
-    pub speaker: String,
-    /// One unit of each parameter (its σ over the corpus) in the phonetic table's units.
-    pub param_sigma_table_units: Params,
-    /// 1 − ‖X − (M + A·a)‖² / ‖X − X̄‖² over the configurations, for the noise-free markers
-    /// (bite-plane frame) and for every skin vertex.
-    pub variance_explained_markers: f64,
-    pub variance_explained_skin: f64,
-    pub noise_mm: f64,
-    pub head_motion: HeadMotion,
-    pub configurations: Vec<TruthConfiguration>,
-}
-
-/// One configuration's truth.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct TruthConfiguration {
-    pub label: String,
-    pub frame: usize,
-    /// True parameters (unit σ over the corpus, neutral 0).
-    pub params: Params,
-    /// Head motion applied to the markers: p' = Rz·Ry·Rx·p + t; degrees and mm.
-    pub head_rotation_deg: [f64; 3],
-    pub head_translation_mm: [f64; 3],
 }
 
 /// What a run produced, for the summary line.
@@ -272,7 +244,7 @@ pub fn generate(
             speaker.configure_as(a, is_labiodental(label))
         })
         .collect();
-    // One unit of each parameter is its σ over the corpus (DESIGN.md), neutral stays 0.
+    // One unit of each parameter is its σ over the corpus, neutral stays 0.
     let n = corpus.len() as f64;
     let sigma: Params = std::array::from_fn(|k| {
         let mean = table_a.iter().map(|a| a[k]).sum::<f64>() / n;
@@ -688,7 +660,7 @@ files in metres as usual. No head motion and no marker noise anywhere in this fo
 - `markers.trc` — the true marker positions (same labels and frames as the session's markers,\n\
   without head motion or noise).\n\
 - `params.csv` — `frame,label,jaw_open,…,larynx`: the true parameters of each configuration, in\n\
-  DESIGN.md's units (one σ over this corpus; neutral 0). One unit is, in the phonetic table's\n\
+  the parameters' units (one σ over this corpus; neutral 0). One unit is, in the phonetic table's\n\
   units: {sigma:?}.\n\
 - `truth.ron` — the same with the head motion applied to each frame's markers\n\
   (`p' = Rz·Ry·Rx·p + t`, degrees and mm), the noise σ ({noise} mm), and the variance of the true\n\

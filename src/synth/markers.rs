@@ -4,11 +4,13 @@
 //! teeth, on the skull (forehead, temples, a head band) and three on the upper teeth (the bite
 //! plane). Each marker is a barycentric point on one triangle of one part, so it moves with it.
 
+use glam::Vec3;
+
 use crate::model::generic::GenericHead;
 use crate::model::mesh::Part;
 
-use super::rng::Rng;
 use super::spec::MarkerCounts;
+use crate::rng::Rng;
 
 /// A marker glued to a part's surface: a bead whose centre sits `lift_mm` off the surface point
 /// along the outward normal of its triangle.
@@ -169,8 +171,9 @@ fn at_vertex(part: &Part, v: u32) -> Option<([u32; 3], [f64; 3])> {
         })
 }
 
+/// Squared distance, mm².
 fn dist2(a: [f32; 3], b: [f32; 3]) -> f32 {
-    (0..3).map(|k| (a[k] - b[k]).powi(2)).sum()
+    Vec3::from(a).distance_squared(b.into())
 }
 
 /// Farthest-point sampling: `count` more points among `candidates` (positions), away from the

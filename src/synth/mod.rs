@@ -1,4 +1,4 @@
-//! Synthetic speakers and motion-capture sessions with ground truth (issue 7): a spec names an
+//! Synthetic speakers and motion-capture sessions with ground truth: a spec names an
 //! anatomy, a gesture recruitment, a corpus and a marker layout; [`generate`] writes the session
 //! the clone builder reads (session.ron, C3D/TRC markers, photos) and `truth/`, what it is
 //! measured against.
@@ -11,9 +11,8 @@ pub mod contact;
 pub mod generate;
 pub mod markers;
 pub mod photos;
-pub mod rng;
 pub mod spec;
 pub mod truth;
 
-pub use generate::{generate, Summary, SynthError, TruthFile};
+pub use generate::{generate, Summary, SynthError};
 pub use spec::{default_corpus, SynthSpec};

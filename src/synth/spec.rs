@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::params::NAMES;
 use crate::phonetics::inventory;
+pub use crate::session::truth::HeadMotion;
 
 /// The contents of a synth spec.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -82,24 +83,6 @@ impl Default for MarkerCounts {
             skull: 29,
             radius_mm: 0.0,
             landmark_offset_mm: (0.0, 0.0),
-        }
-    }
-}
-
-/// σ of the rigid head motion per configuration.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct HeadMotion {
-    /// Per axis, mm.
-    pub mm: f64,
-    /// Per axis (rotation about x, y, z through the bite-plane origin), degrees.
-    pub degrees: f64,
-}
-
-impl Default for HeadMotion {
-    fn default() -> Self {
-        HeadMotion {
-            mm: 2.0,
-            degrees: 1.5,
         }
     }
 }

@@ -10,8 +10,8 @@ use crate::model::mouth::MouthRig;
 use crate::params::{Param, Params, NAMES, N_PARAMS};
 
 use super::contact::Lips;
-use super::rng::Rng;
 use super::spec::SynthSpec;
+use crate::rng::Rng;
 
 /// The inner-lip gap (mm) the neutral rests at: lightly closed.
 pub const REST_GAP_MM: f32 = 0.0;
@@ -111,31 +111,10 @@ fn fit_jaw_motion(positions: &[[f32; 3]], deltas: &[[f32; 3]], pivot: [f64; 3]) 
     }
 }
 
-/// Gaussian elimination with partial pivoting on a 4×4 system (singular → zeros).
-pub fn solve4(mut a: [[f64; 4]; 4], mut b: [f64; 4]) -> [f64; 4] {
-    for c in 0..4 {
-        let p = (c..4)
-            .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
-            .unwrap_or(c);
-        if a[p][c].abs() < 1e-12 {
-            return [0.0; 4];
-        }
-        a.swap(c, p);
-        b.swap(c, p);
-        for r in c + 1..4 {
-            let f = a[r][c] / a[c][c];
-            for k in c..4 {
-                a[r][k] -= f * a[c][k];
-            }
-            b[r] -= f * b[c];
-        }
-    }
-    let mut x = [0.0; 4];
-    for c in (0..4).rev() {
-        let s: f64 = (c + 1..4).map(|k| a[c][k] * x[k]).sum();
-        x[c] = (b[c] - s) / a[c][c];
-    }
-    x
+/// The solution of a 4×4 system (row-major rows), zeros when it is singular.
+pub fn solve4(a: [[f64; 4]; 4], b: [f64; 4]) -> [f64; 4] {
+    let a: Vec<f64> = a.iter().flatten().copied().collect();
+    crate::linalg::solve(4, &a, &b).map_or([0.0; 4], |x| std::array::from_fn(|i| x[i]))
 }
 
 impl TrueSpeaker {

@@ -1,5 +1,5 @@
 //! The 3D-to-3D matching of the generic mesh onto a speaker's neutral fleshpoints (the paper's
-//! §3.2; METHOD.md "3D-to-3D matching").
+//! §3.2).
 //!
 //! `T = similarity ∘ octree spline` ([`Deformation`]): the similarity (rotation, translation,
 //! uniform scale) comes from the feature-point pairs in closed form (Horn); the octree spline
@@ -21,6 +21,10 @@
 //! each Levenberg–Marquardt iteration solves one sparse system `(JᵀJ + R + λ·diag) d = …`
 //! ([`SpdSystem`]), then re-projects every fleshpoint through the refit BVH and accepts the
 //! step only if the true cost fell (else λ grows tenfold and the step is retried).
+//!
+//! *Length.* About 840 lines besides the tests: the cost, its Jacobian and the Levenberg–Marquardt
+//! loop share one `Problem` and are read together; the field and the projections have their own
+//! modules.
 
 #![allow(clippy::needless_range_loop)]
 
@@ -31,6 +35,8 @@ pub mod score;
 use std::collections::{HashMap, HashSet};
 use std::hash::{BuildHasherDefault, Hasher};
 use std::time::Instant;
+
+use glam::DVec3;
 
 pub use octree::{Deformation, Level};
 
@@ -267,26 +273,6 @@ struct State {
     cost: f64,
 }
 
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn norm(a: [f64; 3]) -> f64 {
-    dot(a, a).sqrt()
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
 struct Problem<'a> {
     input: &'a MatchInput<'a>,
     options: &'a MatchOptions,
@@ -346,15 +332,16 @@ impl Problem<'_> {
             // The direction from the closest point to the fleshpoint: the face normal inside a
             // triangle, and at an edge or at the border of the mesh the true gradient of the
             // distance (a face normal there would let the point slide off for free).
-            let r = sub(f.position, hit.point);
-            let lr = norm(r);
+            let r = DVec3::from(f.position) - DVec3::from(hit.point);
+            let lr = r.length();
             let n = if lr > 1e-9 {
-                [r[0] / lr, r[1] / lr, r[2] / lr]
+                (r / lr).to_array()
             } else {
-                let n = cross(sub(d[b], d[a]), sub(d[c], d[a]));
-                let len = norm(n);
+                let [a, b, c] = [d[a], d[b], d[c]].map(DVec3::from);
+                let n = (b - a).cross(c - a);
+                let len = n.length();
                 if len > 1e-12 {
-                    [n[0] / len, n[1] / len, n[2] / len]
+                    (n / len).to_array()
                 } else {
                     [0.0; 3]
                 }
@@ -368,10 +355,8 @@ impl Problem<'_> {
             .pairs
             .iter()
             .map(|p| {
-                norm(sub(
-                    deformed[p.part][p.vertex as usize],
-                    self.input.fleshpoints[p.fleshpoint].position,
-                ))
+                DVec3::from(deformed[p.part][p.vertex as usize])
+                    .distance(self.input.fleshpoints[p.fleshpoint].position.into())
             })
             .collect();
         cost += self.options.rw * feature.iter().map(|e| e * e).sum::<f64>();
@@ -400,8 +385,8 @@ impl Problem<'_> {
                         m[k] += s;
                         match level.nodes.get(&m) {
                             // Each free–free edge is met twice.
-                            Some(o) => e += 0.5 * w * norm(sub(*d, *o)).powi(2),
-                            None => e += w * norm(*d).powi(2),
+                            Some(o) => e += 0.5 * w * DVec3::from(*d).distance((*o).into()).powi(2),
+                            None => e += w * DVec3::from(*d).length().powi(2),
                         }
                     }
                 }
@@ -449,7 +434,7 @@ impl Problem<'_> {
                 }
                 unknowns.stencil(field, y, b, &mut st);
             }
-            let a0 = dot(nrm, sub(x0, f.position));
+            let a0 = DVec3::from(nrm).dot(DVec3::from(x0) - DVec3::from(f.position));
             let nn: [f64; 9] = std::array::from_fn(|k| nrm[k / 3] * nrm[k % 3]);
             for (p, &(u, wu)) in st.iter().enumerate() {
                 for c in 0..3 {
@@ -466,7 +451,9 @@ impl Problem<'_> {
             for p in &self.input.pairs {
                 let y = self.y[p.part][p.vertex as usize];
                 let held = field.displace_levels(y, unknowns.first);
-                let r0 = sub(held, self.input.fleshpoints[p.fleshpoint].position);
+                let r0 = (DVec3::from(held)
+                    - DVec3::from(self.input.fleshpoints[p.fleshpoint].position))
+                .to_array();
                 st.clear();
                 unknowns.stencil(field, y, 1.0, &mut st);
                 for (i, &(u, wu)) in st.iter().enumerate() {

@@ -4,7 +4,7 @@
 //! speech excursion, and paints the three shape-free textures ([`textures`]).
 //!
 //! `talkinghead rig assets/speakers/rigged-recipe.ron -o assets/speakers/rigged` writes the
-//! clone directory of DESIGN.md: `clone.glb`, `textures/{neutral,u,a,i}.png`, `speaker.ron`.
+//! clone directory (docs/ARCHITECTURE.md): `clone.glb`, `textures/{neutral,u,a,i}.png`, `speaker.ron`.
 
 pub mod textures;
 
@@ -13,10 +13,10 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::generic::{GenericError, GenericHead};
-use super::mesh::{MeshSet, MorphTarget, Part};
-use super::speaker::{PhonemeTarget, Provenance, SpeakerFile};
-use crate::params::{Params, NAMES, N_PARAMS};
+use crate::model::generic::{GenericError, GenericHead};
+use crate::model::mesh::{MeshSet, MorphTarget, Part};
+use crate::model::speaker::{PhonemeTarget, Provenance, SpeakerFile};
+use crate::params::NAMES;
 
 /// The parts that carry the six targets; the others (upper teeth, eyes) are rigid with the skull.
 pub const MOVING_PARTS: [&str; 3] = ["skin", "lower_teeth", "tongue"];
@@ -362,7 +362,7 @@ pub fn write_clone(r: &Rigged, dir: &Path) -> Result<(), RigError> {
     let tex = dir.join("textures");
     std::fs::create_dir_all(&tex).map_err(|e| werr(tex.clone(), e.to_string()))?;
     let glb = dir.join("clone.glb");
-    super::write_glb(&r.mesh, &glb).map_err(|e| werr(glb.clone(), e.to_string()))?;
+    crate::model::write_glb(&r.mesh, &glb).map_err(|e| werr(glb.clone(), e.to_string()))?;
     crate::interop::arkit::write(dir, &r.arkit)
         .map_err(|e| werr(dir.join(crate::interop::arkit::FILE), e.to_string()))?;
     for (img, name) in r.textures.iter().zip(textures::NAMES) {
@@ -416,23 +416,6 @@ fn gaussian_centre(skin: &Part, y: f64) -> Option<usize> {
             p[0].abs() < 0.5 && (p[1] as f64 - y).abs() < 3.0
         })
         .max_by(|&a, &b| skin.positions[a][2].total_cmp(&skin.positions[b][2]))
-}
-
-/// The deformed positions of a part for parameters `a` (CPU reference: P = M + Σ a_k A_k).
-pub fn deform(part: &Part, a: &Params) -> Vec<[f32; 3]> {
-    let mut out = part.positions.clone();
-    for t in &part.targets {
-        if let Some(k) = NAMES.iter().position(|n| *n == t.name) {
-            if k < N_PARAMS && a[k] != 0.0 {
-                for (p, d) in out.iter_mut().zip(&t.deltas) {
-                    for c in 0..3 {
-                        p[c] += a[k] as f32 * d[c];
-                    }
-                }
-            }
-        }
-    }
-    out
 }
 
 #[cfg(test)]

@@ -1,0 +1,580 @@
+//! The appearance model (§2.2 of the paper, step 6 of the clone builder): shape-free textures,
+//! their linear model on the six parameters, and the three textures [u], [a], [i] with the blend
+//! matrix the renderer uses.
+//!
+//! 1. **Shape-free textures.** Every texel of the skin's UV space lies on one triangle of the
+//!    skin; on a configuration's matched mesh it is a 3D point, which the session's pinhole camera
+//!    takes to a pixel of that configuration's photo (bilinear sample). The texel is hidden when
+//!    its triangle faces away from the camera, when it projects outside the photo, or when a
+//!    software z-buffer of the configuration (skin and occluder parts, perspective-correct depth)
+//!    holds a nearer surface anywhere in the bilinear footprint (depth tolerance grows with the
+//!    pixel's size on the surface at grazing angles). Hidden texels of the neutral are filled by
+//!    push-pull from visible neighbours; those of the other configurations from the neutral.
+//!    Texels outside the UV islands of the output textures are filled by push-pull as well, so
+//!    bilinear filtering on the GPU never bleeds background.
+//! 2. **Linear model.** Per texel, RGB (8-bit sRGB values, as the textures are stored and as the
+//!    synthetic truth blends them) is regressed on `[1, a]` — seven textures `T₀ + Σ a_k G_k` —
+//!    by weighted least squares: weight 1 where the configuration saw the texel, 10⁻³ where it was
+//!    filled (which keeps every texel's system well-posed).
+//! 3. **Three textures.** [u], [a], [i] are the (mean) shape-free textures of the configurations
+//!    so labelled. The blend `neutral + Σ w_k (T_k − neutral)`, `w = clamp(B·[1, a], 0, 1)` is fit
+//!    *directly* on the texture error over visible texels: each configuration's error is a
+//!    quadratic in its weights (3×3 Gram over its visible texels); B is first the unclamped
+//!    least-squares minimiser of the summed error, then refined by Gauss–Newton steps on the
+//!    clamped error (the clamped weights held at their bound), kept only while the clamped error
+//!    decreases. The per-configuration best weights (box-constrained to [0, 1], exact) are
+//!    reported beside B's.
+//! 4. **Report.** Visible fraction and both reconstruction errors per configuration, RMS over
+//!    visible skin texels in 8-bit units, also over the lip region when a lip mask is given.
+
+use std::time::Instant;
+
+use glam::DVec3;
+use image::{GrayImage, RgbaImage};
+use serde::Serialize;
+
+use crate::linalg::solve_spd;
+use crate::model::clone::CloneTextures;
+use crate::model::mesh::Part;
+use crate::model::raster::texel_map;
+use crate::params::Params;
+use crate::session::CameraCalibration;
+
+mod blend;
+mod fill;
+mod project;
+
+use blend::*;
+pub use fill::{fill_on_surface, push_pull, SEED_LUMINANCE};
+pub use project::shape_free_texture;
+use project::*;
+
+/// Weight, in the per-texel regression, of a texel a configuration did not see (filled from the
+/// neutral).
+pub const HIDDEN_WEIGHT: f64 = 1e-3;
+
+/// Depth tolerance (mm) of the visibility test, before the grazing-angle allowance.
+pub const DEPTH_TOLERANCE_MM: f64 = 0.5;
+
+/// Texels seen at more than acos(MIN_COS) ≈ 73° from the line of sight count as hidden.
+pub const MIN_COS: f64 = 0.3;
+
+/// Pixels around a texel's footprint that must show the same surface (no silhouette, no
+/// occluding edge), and how far in depth (mm, plus the texel's own slope allowance) they may be.
+pub const EDGE_PIXELS: i64 = 2;
+pub const EDGE_DEPTH_MM: f64 = 4.0;
+
+/// Everything the appearance model is built from.
+pub struct AppearanceInput<'a> {
+    /// The matched neutral skin: its `uvs` and `indices` are used (its positions are not: every
+    /// configuration brings its own).
+    pub skin: &'a Part,
+    /// Other parts (index list, part id) that may hide the skin from the camera.
+    pub occluders: Vec<(&'a [u32], usize)>,
+    pub configurations: Vec<ConfigurationImage<'a>>,
+    /// The photos' calibration; `None`: the images are already shape-free textures.
+    pub camera: Option<&'a CameraCalibration>,
+    /// Side of the output textures (512 by default in the pipeline).
+    pub texture_size: u32,
+    /// A UV-space lip mask (`assets/generic/masks/lips.png`, any size; > 127 is lip) for the
+    /// report's lip-region errors; `None` leaves them out.
+    pub lip_mask: Option<&'a GrayImage>,
+}
+
+/// One configuration: its label, parameters, matched meshes and image.
+pub struct ConfigurationImage<'a> {
+    /// `neutral`, `a`, `u`, `i`, `p_a`…
+    pub label: &'a str,
+    /// Its six parameters (guided-PCA scores, neutral = 0).
+    pub params: Params,
+    /// The matched skin of this configuration (bite-plane frame, mm), one per skin vertex.
+    pub skin_positions: &'a [[f64; 3]],
+    /// The occluders' positions in this configuration, in the order of `occluders`.
+    pub other_positions: Vec<&'a [[f64; 3]]>,
+    /// The photo, or the shape-free texture when there is no camera.
+    pub image: &'a RgbaImage,
+}
+
+/// The clone's appearance: what `textures/` and `speaker.ron`'s `texture_blend` hold.
+pub struct AppearanceModel {
+    pub textures: CloneTextures,
+    /// `w = B·[1, a]` (clamped to [0, 1] by the renderer).
+    pub blend: [[f64; 7]; 3],
+    pub report: AppearanceReport,
+}
+
+/// The fit report's `appearance`.
+#[derive(Clone, Debug, Serialize)]
+pub struct AppearanceReport {
+    pub texture_size: u32,
+    /// How B was fit.
+    pub blend_method: String,
+    /// Over all configurations pooled: RMS (8-bit units) over visible skin texels of the
+    /// 7-texture linear model and of the 3-texture blend (with the renderer's clamping).
+    pub linear_rms: f64,
+    pub blend_rms: f64,
+    /// The same over the lip region (when a lip mask was given).
+    pub linear_lips_rms: Option<f64>,
+    pub blend_lips_rms: Option<f64>,
+    pub configurations: Vec<ConfigurationAppearance>,
+    pub seconds: f64,
+}
+
+/// One configuration's line of the appearance report.
+#[derive(Clone, Debug, Serialize)]
+pub struct ConfigurationAppearance {
+    pub label: String,
+    /// Fraction of the skin's texels (inside the UV islands) the camera saw.
+    pub visible_fraction: f64,
+    pub linear_rms: f64,
+    pub blend_rms: f64,
+    pub linear_lips_rms: Option<f64>,
+    pub blend_lips_rms: Option<f64>,
+    /// `clamp(B·[1, a])`, the renderer's weights of [u], [a], [i].
+    pub weights: [f64; 3],
+    /// The best weights in [0, 1]³ for this configuration alone.
+    pub best_weights: [f64; 3],
+}
+
+/// What can be wrong with the appearance input. Each message names what was expected.
+#[derive(Debug, thiserror::Error)]
+pub enum AppearanceError {
+    #[error("appearance: no configurations were given (at least `neutral`, `u`, `a` and `i` are needed)")]
+    NoConfigurations,
+    #[error("appearance: texture size {0} is outside 8..=8192 texels")]
+    TextureSize(u32),
+    #[error(
+        "appearance: the skin has {positions} positions but {uvs} UVs (one UV per vertex expected)"
+    )]
+    SkinUvs { positions: usize, uvs: usize },
+    #[error("appearance: the skin's index list refers to vertex {index} of {vertices}")]
+    SkinIndex { index: u32, vertices: usize },
+    #[error("appearance: the session camera is malformed (expected 4 intrinsics, a 16-value pose and a 2-value size, fx and fy non-zero)")]
+    Camera,
+    #[error("appearance: configuration `{label}`: its image is {got:?} pixels but the session's camera calibration says {expected:?}")]
+    ImageSize {
+        label: String,
+        got: (u32, u32),
+        expected: (u32, u32),
+    },
+    #[error("appearance: configuration `{label}`: its image is empty")]
+    EmptyImage { label: String },
+    #[error("appearance: no configuration is labelled `{0}` (the clone's textures need `neutral`, `u`, `a` and `i`)")]
+    MissingLabel(String),
+    #[error("appearance: configuration `{label}`: {what} has {got} vertices, expected {expected}")]
+    VertexCount {
+        label: String,
+        what: String,
+        got: usize,
+        expected: usize,
+    },
+    #[error("appearance: configuration `{label}`: {got} occluder position lists for {expected} occluders")]
+    OccluderCount {
+        label: String,
+        got: usize,
+        expected: usize,
+    },
+    #[error("appearance: configuration `{label}`: a parameter or position is not finite")]
+    NotFinite { label: String },
+}
+
+/// A configuration's shape-free texture: RGB (8-bit units, as f32) per texel, row-major, and
+/// whether the camera saw the texel (always false outside the UV islands).
+#[derive(Clone, Debug)]
+pub struct ShapeFree {
+    pub rgb: Vec<[f32; 3]>,
+    pub visible: Vec<bool>,
+}
+
+/// Ridge of the appearance model's normal equations, relative to their mean diagonal: it keeps
+/// a texel's system solvable when the configurations that saw it do not span the parameters.
+const RIDGE: f64 = 1e-10;
+
+fn design(params: &Params) -> [f64; 7] {
+    let mut x = [1.0; 7];
+    x[1..].copy_from_slice(params);
+    x
+}
+
+/// Builds the appearance model; `progress(done, total)` after each configuration and stage.
+pub fn build_appearance(
+    input: &AppearanceInput,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<AppearanceModel, AppearanceError> {
+    let start = Instant::now();
+    let configs = &input.configurations;
+    if configs.is_empty() {
+        return Err(AppearanceError::NoConfigurations);
+    }
+    let size = input.texture_size;
+    if !(8..=8192).contains(&size) {
+        return Err(AppearanceError::TextureSize(size));
+    }
+    let size = size as usize;
+    let skin = input.skin;
+    let nv = skin.uvs.len();
+    if input.camera.is_some() && skin.positions.len() != nv {
+        return Err(AppearanceError::SkinUvs {
+            positions: skin.positions.len(),
+            uvs: nv,
+        });
+    }
+    if let Some(&index) = skin.indices.iter().find(|&&i| i as usize >= nv) {
+        return Err(AppearanceError::SkinIndex {
+            index,
+            vertices: nv,
+        });
+    }
+    if let Some(cam) = input.camera {
+        Pinhole::of(cam)?;
+    }
+    for c in configs {
+        let label = c.label.to_string();
+        if c.params.iter().any(|v| !v.is_finite()) {
+            return Err(AppearanceError::NotFinite { label });
+        }
+        if input.camera.is_none() {
+            continue;
+        }
+        if c.skin_positions.len() != nv {
+            return Err(AppearanceError::VertexCount {
+                label,
+                what: "the skin".into(),
+                got: c.skin_positions.len(),
+                expected: nv,
+            });
+        }
+        if c.other_positions.len() != input.occluders.len() {
+            return Err(AppearanceError::OccluderCount {
+                label,
+                got: c.other_positions.len(),
+                expected: input.occluders.len(),
+            });
+        }
+        for ((indices, part), pos) in input.occluders.iter().zip(&c.other_positions) {
+            let need = indices.iter().map(|&i| i as usize + 1).max().unwrap_or(0);
+            if pos.len() < need {
+                return Err(AppearanceError::VertexCount {
+                    label,
+                    what: format!("occluder part {part}"),
+                    got: pos.len(),
+                    expected: need,
+                });
+            }
+        }
+        if c.skin_positions
+            .iter()
+            .chain(c.other_positions.iter().flat_map(|p| p.iter()))
+            .any(|p| p.iter().any(|v| !v.is_finite()))
+        {
+            return Err(AppearanceError::NotFinite { label });
+        }
+    }
+    let with_label = |l: &str| -> Result<Vec<usize>, AppearanceError> {
+        let v: Vec<usize> = (0..configs.len())
+            .filter(|&c| configs[c].label == l)
+            .collect();
+        if v.is_empty() {
+            Err(AppearanceError::MissingLabel(l.to_string()))
+        } else {
+            Ok(v)
+        }
+    };
+    let neutral_ids = with_label("neutral")?;
+    let uai = [with_label("u")?, with_label("a")?, with_label("i")?];
+
+    let total = configs.len() + 2;
+    let map = texel_map(skin, size);
+    let inside: Vec<bool> = map.iter().map(|m| m.is_some()).collect();
+    let n_inside = inside.iter().filter(|&&b| b).count().max(1);
+    let lips: Option<Vec<bool>> = input.lip_mask.map(|m| {
+        let m = if m.dimensions() == (size as u32, size as u32) {
+            m.clone()
+        } else {
+            image::imageops::resize(
+                m,
+                size as u32,
+                size as u32,
+                image::imageops::FilterType::Triangle,
+            )
+        };
+        m.as_raw()
+            .iter()
+            .zip(&inside)
+            .map(|(&v, &i)| i && v > 127)
+            .collect()
+    });
+
+    // 1. Shape-free textures.
+    let mut textures = Vec::with_capacity(configs.len());
+    for (c, config) in configs.iter().enumerate() {
+        textures.push(shape_free_texture(
+            skin,
+            &input.occluders,
+            config,
+            input.camera,
+            &map,
+            size,
+        )?);
+        progress(c + 1, total);
+    }
+    // The neutral: mean of the neutral configurations where seen, push-pull elsewhere.
+    let mut neutral = vec![[0.0f32; 3]; size * size];
+    let mut neutral_seen = vec![false; size * size];
+    for k in 0..size * size {
+        let seen: Vec<&ShapeFree> = neutral_ids
+            .iter()
+            .map(|&c| &textures[c])
+            .filter(|t| t.visible[k])
+            .collect();
+        if !seen.is_empty() {
+            let n = seen.len() as f32;
+            neutral[k] = [0, 1, 2].map(|ch| seen.iter().map(|t| t.rgb[k][ch]).sum::<f32>() / n);
+            neutral_seen[k] = true;
+        }
+    }
+    // Texels no photo saw take the colour of the nearest seen skin *on the surface* (a smooth
+    // colour field over 3D cells), so that the two sides of a UV seam agree; push-pull then only
+    // dilates the islands' borders.
+    fill_on_surface(
+        &mut neutral,
+        &mut neutral_seen,
+        &map,
+        configs[neutral_ids[0]].skin_positions,
+        &input.skin.indices,
+    );
+    push_pull(&mut neutral, &neutral_seen, size);
+    for t in textures.iter_mut() {
+        for k in 0..size * size {
+            if inside[k] && !t.visible[k] {
+                t.rgb[k] = neutral[k];
+            }
+        }
+    }
+
+    // 2. The linear model, texel by texel.
+    let xs: Vec<[f64; 7]> = configs.iter().map(|c| design(&c.params)).collect();
+    let n_cfg = configs.len();
+    let mut linear_err = vec![[0.0f64; 2]; n_cfg]; // [all, lips] sums of squares
+    let mut full_gram = vec![0.0; 49];
+    for x in &xs {
+        for i in 0..7 {
+            for j in 0..7 {
+                full_gram[i * 7 + j] += x[i] * x[j];
+            }
+        }
+    }
+    // (XᵀX)⁻¹ for texels every configuration saw.
+    let mut full_inv = [[0.0f64; 7]; 7];
+    for (i, row) in full_inv.iter_mut().enumerate() {
+        row[i] = 1.0;
+    }
+    solve_spd(7, &full_gram, RIDGE, &mut full_inv);
+    let mut gram = vec![0.0; 49];
+    for k in 0..size * size {
+        if !inside[k] {
+            continue;
+        }
+        let all_seen = textures.iter().all(|t| t.visible[k]);
+        let mut rhs = [[0.0f64; 3]; 7];
+        for (c, x) in xs.iter().enumerate() {
+            let w = if textures[c].visible[k] {
+                1.0
+            } else {
+                HIDDEN_WEIGHT
+            };
+            let y = textures[c].rgb[k];
+            for i in 0..7 {
+                for ch in 0..3 {
+                    rhs[i][ch] += w * x[i] * y[ch] as f64;
+                }
+            }
+        }
+        let beta: [[f64; 3]; 7] = if all_seen {
+            let mut out = [[0.0; 3]; 7];
+            for i in 0..7 {
+                for j in 0..7 {
+                    for ch in 0..3 {
+                        out[i][ch] += full_inv[i][j] * rhs[j][ch];
+                    }
+                }
+            }
+            out
+        } else {
+            gram.iter_mut().for_each(|g| *g = 0.0);
+            for (c, x) in xs.iter().enumerate() {
+                let w = if textures[c].visible[k] {
+                    1.0
+                } else {
+                    HIDDEN_WEIGHT
+                };
+                for i in 0..7 {
+                    for j in 0..=i {
+                        gram[i * 7 + j] += w * x[i] * x[j];
+                    }
+                }
+            }
+            for i in 0..7 {
+                for j in 0..i {
+                    gram[j * 7 + i] = gram[i * 7 + j];
+                }
+            }
+            let mut out = rhs;
+            solve_spd(7, &gram, RIDGE, &mut out);
+            out
+        };
+        for (c, x) in xs.iter().enumerate() {
+            if !textures[c].visible[k] {
+                continue;
+            }
+            let y = textures[c].rgb[k];
+            let mut e2 = 0.0;
+            for ch in 0..3 {
+                let pred: f64 = (0..7).map(|i| beta[i][ch] * x[i]).sum();
+                e2 += (pred - y[ch] as f64).powi(2);
+            }
+            linear_err[c][0] += e2;
+            if lips.as_ref().is_some_and(|l| l[k]) {
+                linear_err[c][1] += e2;
+            }
+        }
+    }
+    progress(configs.len() + 1, total);
+
+    // 3. The three textures and the blend.
+    let mean_of = |ids: &[usize]| -> Vec<[f32; 3]> {
+        let n = ids.len() as f32;
+        (0..size * size)
+            .map(|k| {
+                [0, 1, 2].map(|ch| ids.iter().map(|&c| textures[c].rgb[k][ch]).sum::<f32>() / n)
+            })
+            .collect()
+    };
+    let tk: [Vec<[f32; 3]>; 3] = [mean_of(&uai[0]), mean_of(&uai[1]), mean_of(&uai[2])];
+    let quads: Vec<BlendQuadratic> = (0..n_cfg)
+        .map(|c| {
+            let mut q = BlendQuadratic {
+                h: [[0.0; 3]; 3],
+                g: [0.0; 3],
+                e0: 0.0,
+                x: xs[c],
+            };
+            let t = &textures[c];
+            for k in 0..size * size {
+                if !t.visible[k] {
+                    continue;
+                }
+                for ch in 0..3 {
+                    let n = neutral[k][ch] as f64;
+                    let r = t.rgb[k][ch] as f64 - n;
+                    let d = [0, 1, 2].map(|i| tk[i][k][ch] as f64 - n);
+                    q.e0 += r * r;
+                    for i in 0..3 {
+                        q.g[i] += d[i] * r;
+                        for j in 0..3 {
+                            q.h[i][j] += d[i] * d[j];
+                        }
+                    }
+                }
+            }
+            q
+        })
+        .collect();
+    let blend = fit_blend(&quads);
+    let weights: Vec<[f64; 3]> = xs.iter().map(|x| clamped_weights(&blend, x)).collect();
+    let mut blend_err = vec![[0.0f64; 2]; n_cfg];
+    let mut counts = vec![[0usize; 2]; n_cfg];
+    for (c, t) in textures.iter().enumerate() {
+        let w = weights[c];
+        for k in 0..size * size {
+            if !t.visible[k] {
+                continue;
+            }
+            let in_lips = lips.as_ref().is_some_and(|l| l[k]);
+            let mut e2 = 0.0;
+            for ch in 0..3 {
+                let n = neutral[k][ch] as f64;
+                let pred = n
+                    + (0..3)
+                        .map(|i| w[i] * (tk[i][k][ch] as f64 - n))
+                        .sum::<f64>();
+                e2 += (pred - t.rgb[k][ch] as f64).powi(2);
+            }
+            blend_err[c][0] += e2;
+            counts[c][0] += 1;
+            if in_lips {
+                blend_err[c][1] += e2;
+                counts[c][1] += 1;
+            }
+        }
+    }
+    progress(total, total);
+
+    // 4. Report and output textures.
+    let rms = |sum: f64, n: usize| {
+        if n == 0 {
+            0.0
+        } else {
+            (sum / (3 * n) as f64).sqrt()
+        }
+    };
+    let has_lips = lips.is_some();
+    let opt = |sum: f64, n: usize| {
+        if has_lips && n > 0 {
+            Some(rms(sum, n))
+        } else {
+            None
+        }
+    };
+    let lines: Vec<ConfigurationAppearance> = (0..n_cfg)
+        .map(|c| ConfigurationAppearance {
+            label: configs[c].label.to_string(),
+            visible_fraction: counts[c][0] as f64 / n_inside as f64,
+            linear_rms: rms(linear_err[c][0], counts[c][0]),
+            blend_rms: rms(blend_err[c][0], counts[c][0]),
+            linear_lips_rms: opt(linear_err[c][1], counts[c][1]),
+            blend_lips_rms: opt(blend_err[c][1], counts[c][1]),
+            weights: weights[c],
+            best_weights: box_qp(&quads[c].h, &quads[c].g),
+        })
+        .collect();
+    let sum = |v: &[[f64; 2]], i: usize| v.iter().map(|e| e[i]).sum::<f64>();
+    let cnt = |i: usize| counts.iter().map(|n| n[i]).sum::<usize>();
+    let to_image = |mut v: Vec<[f32; 3]>| -> RgbaImage {
+        push_pull(&mut v, &inside, size);
+        let raw: Vec<u8> = v
+            .iter()
+            .flat_map(|p| {
+                let [r, g, b] = p.map(|x| x.round().clamp(0.0, 255.0) as u8);
+                [r, g, b, 255]
+            })
+            .collect();
+        RgbaImage::from_raw(size as u32, size as u32, raw).expect("size² RGBA texels")
+    };
+    let [tu, ta, ti] = tk;
+    let report = AppearanceReport {
+        texture_size: size as u32,
+        blend_method: "B fit directly on the texture error over visible texels: unclamped least \
+                       squares, then Gauss-Newton on the renderer's clamped weights"
+            .into(),
+        linear_rms: rms(sum(&linear_err, 0), cnt(0)),
+        blend_rms: rms(sum(&blend_err, 0), cnt(0)),
+        linear_lips_rms: opt(sum(&linear_err, 1), cnt(1)),
+        blend_lips_rms: opt(sum(&blend_err, 1), cnt(1)),
+        configurations: lines,
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    Ok(AppearanceModel {
+        textures: CloneTextures {
+            neutral: to_image(neutral),
+            u: to_image(tu),
+            a: to_image(ta),
+            i: to_image(ti),
+        },
+        blend,
+        report,
+    })
+}
+
+#[cfg(test)]
+mod tests;
