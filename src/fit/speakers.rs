@@ -245,7 +245,7 @@ pub struct ActionShares {
     pub action_rms_mm: Vec<f64>,
     /// RMS over the region's vertices of the common action Ā_k (mm per unit).
     pub common_rms_mm: f64,
-    /// cosine[s][t]: the cosine similarity of speakers s and t's actions.
+    /// `cosine[s][t]`: the cosine similarity of speakers s and t's actions.
     pub cosine: Vec<Vec<f64>>,
 }
 

@@ -9,12 +9,12 @@
 //!
 //! - both: [p b m] PP, [f v] FF, [t d] DD, [k g ŋ] kk, [ʃ ʒ tʃ dʒ] CH, [s z] SS, [n l ɲ] nn,
 //!   [i ɪ iː j] ih, [e ɛ ɛ̃] E, [a ɑ æ ɑː ʌ ɑ̃] aa, [o ɔ ɔ̃ ɒ ɔː] oh, [u y ʊ uː w ɥ] ou;
-//! - English [θ ð] TH and [ɹ] (`r`) RR, whose lips round; its schwa and [ɜː] E;
-//! - French [ʁ] (`R`) kk: a dorsal consonant with no lip gesture of its own, unlike English r;
-//!   its schwa, [ø œ œ̃] oh, since French [ə] is rounded;
+//! - English [θ ð] TH and \[ɹ\] (`r`) RR, whose lips round; its schwa and \[ɜː\] E;
+//! - French \[ʁ\] (`R`) kk: a dorsal consonant with no lip gesture of its own, unlike English r;
+//!   its schwa, [ø œ œ̃] oh, since French \[ə\] is rounded;
 //! - English diphthongs are two events, one per vowel (the first half of the interval to the
 //!   first), as the trajectory splits them;
-//! - [h], which takes the shape of the next sound, takes the next event's viseme;
+//! - \[h\], which takes the shape of the next sound, takes the next event's viseme;
 //! - a symbol outside the inventories takes the viseme of the known phoneme of its class that
 //!   `--lenient` would use (with a warning).
 //!

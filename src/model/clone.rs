@@ -209,13 +209,13 @@ impl SpeakerClone {
         (lo, hi)
     }
 
-    /// Texture weights `w = B·[1, a]` for the [u], [a] and [i] textures.
+    /// Texture weights `w = B·[1, a]` for the \[u\], \[a\] and \[i\] textures.
     pub fn texture_weights(&self, params: &Params) -> [f64; 3] {
         texture_weights(&self.file.texture_blend, params)
     }
 }
 
-/// `w = B·[1, a]`, each clamped to [0, 1]: the weights of the [u], [a] and [i] textures.
+/// `w = B·[1, a]`, each clamped to [0, 1]: the weights of the \[u\], \[a\] and \[i\] textures.
 ///
 /// Each texture is the appearance at one extreme viseme, so a weight is how far the face has gone
 /// towards it. A negative weight would extrapolate away from the viseme (with w_i = −0.5·rounding,

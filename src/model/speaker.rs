@@ -16,7 +16,7 @@ pub struct SpeakerFile {
     pub name: String,
     /// Min and max of each parameter seen in the session, keyed by parameter name.
     pub ranges: BTreeMap<String, (f64, f64)>,
-    /// B, 3×7: texture weights `w = B·[1, a]`, rows for the [u], [a] and [i] textures.
+    /// B, 3×7: texture weights `w = B·[1, a]`, rows for the \[u\], \[a\] and \[i\] textures.
     pub texture_blend: [[f64; 7]; 3],
     /// Phoneme (SAMPA) → target in the six parameters.
     pub targets: BTreeMap<String, PhonemeTarget>,

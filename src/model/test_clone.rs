@@ -219,7 +219,7 @@ pub fn test_clone_mesh() -> MeshSet {
     }
 }
 
-/// Four 64×64 textures: a skin tone, and [u], [a], [i] variants that differ around the lips.
+/// Four 64×64 textures: a skin tone, and \[u\], \[a\], \[i\] variants that differ around the lips.
 pub fn test_clone_textures() -> CloneTextures {
     let size = 64;
     let make = |lip: [f32; 3], fold: f32| {

@@ -196,7 +196,7 @@ fn check_fapu(f: &Fapu, path: &Path) -> Result<(), FapError> {
 pub struct FapRow {
     pub def: &'static FapDef,
     pub vertex: u32,
-    /// FAP units per unit of each parameter: (A_k[vertex] · axis) / (FAPU / 1024).
+    /// FAP units per unit of each parameter: (A_k\[vertex\] · axis) / (FAPU / 1024).
     pub gains: Params,
 }
 

@@ -3,7 +3,7 @@
 //! A clone carries its FDP feature points (`SpeakerFile::feature_points`, FDP name → skin vertex)
 //! and its FAPU distances (`SpeakerFile::fapu`, mm; measured from the FDPs by
 //! [`measure_fapu`] when absent). The skin's six morph targets are the parameters' deltas, so the
-//! displacement of an FDP for parameters `a` is Σ a_k A_k[v]: every FAP is linear in `a`,
+//! displacement of an FDP for parameters `a` is Σ a_k A_k\[v\]: every FAP is linear in `a`,
 //! `FAP = F·a` with `F[j][k] = (A_k[v_j] · axis_j) / (FAPU_j / 1024)`. [`FapMap`] holds F;
 //! [`FapMap::export`] writes the stream of a trajectory, [`FapMap::import`] solves each frame for
 //! the parameters by least squares over the FAPs present.

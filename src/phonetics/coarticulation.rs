@@ -19,19 +19,19 @@
 //! a one-hour script costs a few dozen segments.
 //!
 //! # What Cohen–Massaro gets wrong, and the fixes
-//! - **Closures averaged away.** A short [p] between open vowels never closes the lips when its
+//! - **Closures averaged away.** A short \[p\] between open vowels never closes the lips when its
 //!   dominance is blended with theirs. Bilabials get a dominant, sharp lip-opening dominance, and
 //!   on top of the blend every *enforced* (class, parameter) — lip opening for [p b m], lip raise
 //!   for [f v] — is pulled to its target by a bump `k(t) = 1 − smoothstep(d/w)`, d the distance to
 //!   the core: `x = (1 − Σk)·F + Σ k·T`. k = 1 on the core, so the closure (labiodental contact)
 //!   is exact at the centre however short the phone; w = `enforce_reach`, shrunk where two
 //!   enforced cores are closer so that Σk ≤ 1 and each still reaches its own target.
-//! - **Rounding not anticipated across consonants.** With centre-based dominance, [y] in
-//!   [istry] has little influence on [s]. Following Abry & Lallouache's movement expansion
+//! - **Rounding not anticipated across consonants.** With centre-based dominance, \[y\] in
+//!   \[istry\] has little influence on \[s\]. Following Abry & Lallouache's movement expansion
 //!   model, a rounded vowel's lip-protrusion core is extended back over the consonants before it
 //!   to `lookahead_onset` after the end of the previous vowel (at most `lookahead_max` earlier
 //!   than its own core), and consonants barely constrain protrusion (small α), so the lips round
-//!   during [str] and stay spread in [istri].
+//!   during [str] and stay spread in \[istri\].
 //! - **Pauses.** A pause is a segment whose target is the rest posture for every parameter, with
 //!   a moderate dominance over its whole plateau: long pauses relax to rest, short ones between
 //!   words only soften the movement. Gaps between phones and the time before the first one are

@@ -28,9 +28,9 @@ pub enum Class {
     Sibilant,
     /// [ʃ ʒ tʃ dʒ]: protruded lips, high jaw.
     Postalveolar,
-    /// [l].
+    /// \[l\].
     Lateral,
-    /// [ʁ] (French uvular).
+    /// \[ʁ\] (French uvular).
     Rhotic,
     /// [w ɥ ɹ]: rounded approximants.
     RoundedGlide,
@@ -38,7 +38,7 @@ pub enum Class {
     Palatal,
     /// [k g ŋ].
     Velar,
-    /// [h]: takes the shape of its neighbours.
+    /// \[h\]: takes the shape of its neighbours.
     Glottal,
 }
 

@@ -31,7 +31,7 @@ pub struct Recipe {
     pub params: BTreeMap<String, ParamRecipe>,
     /// Parameter name → (min, max) written to `speaker.ron`.
     pub ranges: BTreeMap<String, (f64, f64)>,
-    /// B (3×7): rows [u], [a], [i]; columns [1, jaw_open, …, larynx].
+    /// B (3×7): rows \[u\], \[a\], \[i\]; columns [1, jaw_open, …, larynx].
     pub texture_blend: [[f64; 7]; 3],
     pub textures: textures::TextureRecipe,
     /// Phoneme (SAMPA) → target.

@@ -3,9 +3,9 @@
 //! texel knows its place on the neutral face ([`uv_position_map`]), so the nasolabial
 //! (nasogenian) fold, the chin crease, brows and cheeks are drawn where they are on the head.
 //!
-//! What changes, after the paper (§2.2): [u] darker, more saturated lips with the fine creases of
-//! compressed rounded lips; [a] stretched, paler lips and the crease between the lower lip and
-//! the chin; [i] the nasolabial fold darker. The forehead never changes.
+//! What changes, after the paper (§2.2): \[u\] darker, more saturated lips with the fine creases of
+//! compressed rounded lips; \[a\] stretched, paler lips and the crease between the lower lip and
+//! the chin; \[i\] the nasolabial fold darker. The forehead never changes.
 
 use std::path::Path;
 
@@ -35,7 +35,7 @@ pub struct TextureRecipe {
     pub i: Appearance,
 }
 
-/// How one of the [u], [a], [i] textures differs from the neutral one.
+/// How one of the \[u\], \[a\], \[i\] textures differs from the neutral one.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Appearance {
     /// The lip colour in this configuration.
@@ -159,7 +159,7 @@ pub fn load_mask(generic_dir: &Path, name: &str, size: u32) -> Result<GrayImage,
     })
 }
 
-/// Paints neutral, [u], [a], [i].
+/// Paints neutral, \[u\], \[a\], \[i\].
 pub fn paint(
     rec: &TextureRecipe,
     generic: &GenericHead,

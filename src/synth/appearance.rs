@@ -1,7 +1,7 @@
 //! The true speaker's skin appearance: shape-free textures in the skin's UV space whose colour
 //! follows the articulation (creases darken where the skin is compressed, the lips' colour thins
 //! where they stretch), the blend matrix B that the renderer uses (`w = B·[1, a]`, exact at
-//! neutral, [u], [a] and [i]), and the photos of each configuration from a calibrated camera.
+//! neutral, \[u\], \[a\] and \[i\]), and the photos of each configuration from a calibrated camera.
 
 use image::{GrayImage, Rgba, RgbaImage};
 
@@ -158,7 +158,7 @@ impl Skin {
     }
 }
 
-/// B (3×7) with `B·[1, a_c] = e_c` for the [u], [a] and [i] configurations and 0 at neutral: the
+/// B (3×7) with `B·[1, a_c] = e_c` for the \[u\], \[a\] and \[i\] configurations and 0 at neutral: the
 /// minimum-norm solution, so other configurations blend smoothly between them.
 pub fn blend_matrix(u: &Params, a: &Params, i: &Params) -> [[f64; 7]; 3] {
     let cols: [[f64; 7]; 4] = [[0.0; 6], *u, *a, *i].map(|p: Params| {

@@ -1,5 +1,5 @@
 //! Synthetic speakers and motion-capture sessions with ground truth: a spec names an
-//! anatomy, a gesture recruitment, a corpus and a marker layout; [`generate`] writes the session
+//! anatomy, a gesture recruitment, a corpus and a marker layout; [`generate()`] writes the session
 //! the clone builder reads (session.ron, C3D/TRC markers, photos) and `truth/`, what it is
 //! measured against.
 

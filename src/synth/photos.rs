@@ -67,7 +67,7 @@ impl PhotoRenderer {
         Ok(PhotoRenderer { frame })
     }
 
-    /// The photo of `mesh` with texture weights `w` for the [u], [a], [i] textures.
+    /// The photo of `mesh` with texture weights `w` for the \[u\], \[a\], \[i\] textures.
     pub fn photo(
         &mut self,
         mesh: &MeshSet,

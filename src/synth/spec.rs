@@ -159,7 +159,7 @@ impl Default for Appearance {
 
 /// The 10 French oral vowels of the corpus.
 pub const VOWELS: [&str; 10] = ["i", "e", "E", "a", "O", "o", "u", "y", "2", "9"];
-/// The 13 consonants, each held in [a], [i] and [u].
+/// The 13 consonants, each held in \[a\], \[i\] and \[u\].
 pub const CONSONANTS: [&str; 13] = [
     "p", "t", "k", "f", "s", "S", "l", "R", "m", "n", "v", "z", "Z",
 ];

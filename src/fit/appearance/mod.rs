@@ -1,5 +1,5 @@
 //! The appearance model (§2.2 of the paper, step 6 of the clone builder): shape-free textures,
-//! their linear model on the six parameters, and the three textures [u], [a], [i] with the blend
+//! their linear model on the six parameters, and the three textures \[u\], \[a\], \[i\] with the blend
 //! matrix the renderer uses.
 //!
 //! 1. **Shape-free textures.** Every texel of the skin's UV space lies on one triangle of the
@@ -16,7 +16,7 @@
 //!    synthetic truth blends them) is regressed on `[1, a]` — seven textures `T₀ + Σ a_k G_k` —
 //!    by weighted least squares: weight 1 where the configuration saw the texel, 10⁻³ where it was
 //!    filled (which keeps every texel's system well-posed).
-//! 3. **Three textures.** [u], [a], [i] are the (mean) shape-free textures of the configurations
+//! 3. **Three textures.** \[u\], \[a\], \[i\] are the (mean) shape-free textures of the configurations
 //!    so labelled. The blend `neutral + Σ w_k (T_k − neutral)`, `w = clamp(B·[1, a], 0, 1)` is fit
 //!    *directly* on the texture error over visible texels: each configuration's error is a
 //!    quadratic in its weights (3×3 Gram over its visible texels); B is first the unclamped
@@ -130,7 +130,7 @@ pub struct ConfigurationAppearance {
     pub blend_rms: f64,
     pub linear_lips_rms: Option<f64>,
     pub blend_lips_rms: Option<f64>,
-    /// `clamp(B·[1, a])`, the renderer's weights of [u], [a], [i].
+    /// `clamp(B·[1, a])`, the renderer's weights of \[u\], \[a\], \[i\].
     pub weights: [f64; 3],
     /// The best weights in [0, 1]³ for this configuration alone.
     pub best_weights: [f64; 3],
