@@ -13,7 +13,7 @@ use super::appearance::{build_appearance, AppearanceInput, ConfigurationImage};
 use super::articulate::{configuration_meshes, regress, regression_operator, Anchor, SkinField};
 use super::gpca::{guided_pca, GuidedPca, Subset};
 use super::matching::{
-    match_mesh, Fleshpoint, MatchInput, MatchIteration, MatchOptions, MatchResult, Pair,
+    match_mesh, Fleshpoint, MatchInput, MatchIteration, MatchOptions, MatchResult, Pair, Projection,
 };
 use super::report::{ConfigurationFit, Report};
 use crate::model::clone::CloneTextures;
@@ -21,7 +21,7 @@ use crate::model::generic::GenericHead;
 use crate::model::mesh::{MeshSet, MorphTarget, Part};
 use crate::model::speaker::{ranges_of, targets_of, Provenance, SpeakerFile};
 use crate::model::write_glb;
-use crate::params::{NAMES, N_PARAMS};
+use crate::params::{Params, NAMES, N_PARAMS};
 use crate::phonetics::targets::complete;
 use crate::session::Session;
 
@@ -296,53 +296,28 @@ fn f32s(p: &[[f64; 3]]) -> Vec<[f32; 3]> {
     p.iter().map(|v| v.map(|c| c as f32)).collect()
 }
 
-/// Runs the fit of the session at `session_path` into the clone directory `out`.
-pub fn fit(
+/// The index of the generic head's part called `name`.
+fn part_of(generic: &GenericHead, name: &str) -> Option<usize> {
+    generic.mesh.parts.iter().position(|p| p.name == name)
+}
+
+/// The neutral match's input: every aligned marker of the neutral as a fleshpoint on its part
+/// (upper teeth, lower teeth, else skin), and a pair for every session feature point the generic
+/// head also names. Also the paired generic vertices and the skin's part index.
+fn match_input<'g>(
+    generic: &'g GenericHead,
+    al: &Aligned,
     session_path: &Path,
-    out: &Path,
-    opts: &FitOptions,
-    progress: &mut dyn FnMut(Progress),
-) -> Result<Fitted, FitError> {
-    let start = Instant::now();
-    let mut stages: BTreeMap<String, f64> = BTreeMap::new();
-    let mut lap = Instant::now();
-    let mut stage = |name: &str, lap: &mut Instant| {
-        stages.insert(name.to_string(), lap.elapsed().as_secs_f64());
-        *lap = Instant::now();
-    };
-    let session_path = session_file(session_path);
-    progress(Progress::Stage("reading the session"));
-    let session = Session::load(&session_path)?;
-    let data = session.load_markers(&session_path)?;
-    let mut al = align(&session, &data, &session_path)?;
-    stage("align", &mut lap);
-
-    progress(Progress::Stage("guided PCA"));
-    let sub = subsets(&al).map_err(|what| FitError::Session2 {
-        path: session_path.clone(),
-        what,
-    })?;
-    let x: Vec<Vec<f64>> = al
-        .configurations
-        .iter()
-        .map(|c| c.markers.iter().flatten().copied().collect())
-        .collect();
-    let gp: GuidedPca = guided_pca(&x, &sub, al.neutral).map_err(|source| FitError::Gpca {
-        path: session_path.clone(),
-        source,
-    })?;
-    stage("guided_pca", &mut lap);
-
-    // The neutral match.
-    let generic = GenericHead::load(&opts.generic)?;
-    let part_index = |name: &str| generic.mesh.parts.iter().position(|p| p.name == name);
+    generic_dir: &Path,
+) -> Result<(MatchInput<'g>, Vec<u32>, usize), FitError> {
+    let part_index = |name: &str| part_of(generic, name);
     let (Some(si), Some(ui), Some(li)) = (
         part_index("skin"),
         part_index("upper_teeth"),
         part_index("lower_teeth"),
     ) else {
         return Err(FitError::Session2 {
-            path: opts.generic.join("head.glb"),
+            path: generic_dir.join("head.glb"),
             what: "needs the parts skin, upper_teeth and lower_teeth".into(),
         });
     };
@@ -382,7 +357,7 @@ pub fn fit(
     }
     if pairs.len() < 3 {
         return Err(FitError::Session2 {
-            path: session_path.clone(),
+            path: session_path.to_path_buf(),
             what: format!(
                 "pairs {} feature point{} with the generic head's FDPs; the initial alignment needs at least 3 (`feature_points`, e.g. (\"2.1\", \"B012\"))",
                 pairs.len(),
@@ -391,11 +366,234 @@ pub fn fit(
         });
     }
     let paired: Vec<u32> = pairs.iter().map(|p| p.vertex).collect();
-    let mut input = MatchInput {
+    let input = MatchInput {
         mesh: &generic.mesh,
         fleshpoints,
         pairs,
     };
+    Ok((input, paired, si))
+}
+
+/// The clone's parts regressed on the parameters: the skin and the parts that follow the jaw
+/// get `P = M + A·a` over the configuration meshes (`op`, the regression operator), the static
+/// parts (upper teeth, eyes) keep their matched neutral and no targets. Also each part's model.
+fn regress_clone(
+    generic: &MeshSet,
+    neutral_pos: &[Vec<[f64; 3]>],
+    meshes: &[Vec<Vec<[f64; 3]>>],
+    op: &[[f64; 7]],
+    si: usize,
+    jaw_parts: &[usize],
+) -> (MeshSet, Vec<PartModel>) {
+    let mut clone = generic.clone();
+    let mut models: Vec<PartModel> = Vec::new();
+    for (pi, part) in clone.parts.iter_mut().enumerate() {
+        let moving = pi == si || jaw_parts.contains(&pi);
+        // Static parts (upper teeth, eyes) keep their matched neutral exactly and no targets.
+        let (base, slopes) = if moving {
+            regress(meshes, pi, op)
+        } else {
+            let n = neutral_pos[pi].len();
+            (neutral_pos[pi].clone(), vec![vec![[0.0; 3]; n]; N_PARAMS])
+        };
+        part.positions = f32s(&base);
+        part.normals = Part::compute_normals(&part.positions, &part.indices);
+        part.targets = if moving {
+            NAMES
+                .iter()
+                .zip(&slopes)
+                .map(|(name, d)| MorphTarget {
+                    name: name.to_string(),
+                    deltas: f32s(d),
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        models.push((base, slopes));
+    }
+    (clone, models)
+}
+
+/// Each configuration's markers against their points on the clone at its parameters.
+fn configuration_fits(
+    al: &Aligned,
+    scores: &[Params],
+    projections: &[Projection],
+    mesh: &MeshSet,
+    models: &[PartModel],
+) -> BTreeMap<String, ConfigurationFit> {
+    let mut configurations = BTreeMap::new();
+    for (c, conf) in al.configurations.iter().enumerate() {
+        let a = scores[c];
+        let mut ss = 0.0;
+        for (i, pr) in projections.iter().enumerate() {
+            let part = &mesh.parts[pr.part];
+            let t = &part.indices[3 * pr.triangle as usize..3 * pr.triangle as usize + 3];
+            let (base, slopes) = &models[pr.part];
+            let mut p = [0.0; 3];
+            for (k, &v) in t.iter().enumerate() {
+                let v = v as usize;
+                let mut q = base[v];
+                for (j, s) in slopes.iter().enumerate() {
+                    for x in 0..3 {
+                        q[x] += a[j] * s[v][x];
+                    }
+                }
+                for x in 0..3 {
+                    p[x] += pr.barycentric[k] * q[x];
+                }
+            }
+            let m = conf.markers[i];
+            ss += (0..3).map(|x| (p[x] - m[x]).powi(2)).sum::<f64>();
+        }
+        configurations.insert(
+            conf.label.clone(),
+            ConfigurationFit {
+                frame: conf.frame,
+                params: a,
+                rms_mm: (ss / projections.len() as f64).sqrt(),
+            },
+        );
+    }
+    configurations
+}
+
+/// What the clone's textures come from: the appearance model of the configurations that have a
+/// photo or texture (their matched meshes, the session's camera), or flat textures, with a
+/// warning, when none has. The textures, the blend matrix and the report's appearance entry.
+#[allow(clippy::too_many_arguments)]
+fn appearance_of(
+    al: &Aligned,
+    scores: &[Params],
+    generic: &GenericHead,
+    neutral_skin_pos: &[[f64; 3]],
+    meshes: &[Vec<Vec<[f64; 3]>>],
+    si: usize,
+    session: &Session,
+    session_path: &Path,
+    opts: &FitOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(CloneTextures, [[f64; 7]; 3], serde_json::Value), FitError> {
+    let images: Vec<Option<RgbaImage>> = al
+        .configurations
+        .iter()
+        .map(|c| match &c.texture {
+            Some(p) => image::open(p)
+                .map(|i| Some(i.to_rgba8()))
+                .map_err(|e| FitError::Read {
+                    path: p.clone(),
+                    why: e.to_string(),
+                }),
+            None => Ok(None),
+        })
+        .collect::<Result<_, _>>()?;
+    let with_image: Vec<usize> = (0..images.len()).filter(|&c| images[c].is_some()).collect();
+    Ok(if with_image.is_empty() {
+        log::warn!(
+            "{}: no configuration has a photo or texture, so the clone's textures are flat",
+            session_path.display()
+        );
+        let flat = RgbaImage::from_pixel(
+            opts.texture_size,
+            opts.texture_size,
+            image::Rgba([200, 160, 140, 255]),
+        );
+        (
+            CloneTextures {
+                neutral: flat.clone(),
+                u: flat.clone(),
+                a: flat.clone(),
+                i: flat,
+            },
+            [[0.0; 7]; 3],
+            serde_json::json!({"none": "the session has no photos or textures"}),
+        )
+    } else {
+        progress(Progress::Stage("appearance"));
+        let occluders: Vec<(&[u32], usize)> = generic
+            .mesh
+            .parts
+            .iter()
+            .enumerate()
+            .filter(|(pi, _)| *pi != si)
+            .map(|(pi, p)| (p.indices.as_slice(), pi))
+            .collect();
+        let configs: Vec<ConfigurationImage> = with_image
+            .iter()
+            .map(|&c| ConfigurationImage {
+                label: &al.configurations[c].label,
+                params: scores[c],
+                skin_positions: &meshes[c][si],
+                other_positions: occluders
+                    .iter()
+                    .map(|(_, pi)| meshes[c][*pi].as_slice())
+                    .collect(),
+                image: images[c].as_ref().expect("filtered"),
+            })
+            .collect();
+        let mut neutral_skin = generic.mesh.parts[si].clone();
+        neutral_skin.positions = f32s(neutral_skin_pos);
+        // The generic head's UV-space lip mask, for the lip-region errors (optional).
+        let lip_mask = image::open(opts.generic.join("masks/lips.png"))
+            .ok()
+            .map(|m| m.to_luma8());
+        let input = AppearanceInput {
+            lip_mask: lip_mask.as_ref(),
+            skin: &neutral_skin,
+            occluders: occluders.clone(),
+            configurations: configs,
+            camera: session.camera.as_ref(),
+            texture_size: opts.texture_size,
+        };
+        let model = build_appearance(&input, &mut |i, n| progress(Progress::Image(i, n)))
+            .map_err(|e| FitError::Appearance(e.to_string()))?;
+        let rep = serde_json::to_value(&model.report).unwrap_or(serde_json::Value::Null);
+        (model.textures, model.blend, rep)
+    })
+}
+
+/// Runs the fit of the session at `session_path` into the clone directory `out`.
+pub fn fit(
+    session_path: &Path,
+    out: &Path,
+    opts: &FitOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Fitted, FitError> {
+    let start = Instant::now();
+    let mut stages: BTreeMap<String, f64> = BTreeMap::new();
+    let mut lap = Instant::now();
+    let mut stage = |name: &str, lap: &mut Instant| {
+        stages.insert(name.to_string(), lap.elapsed().as_secs_f64());
+        *lap = Instant::now();
+    };
+    let session_path = session_file(session_path);
+    progress(Progress::Stage("reading the session"));
+    let session = Session::load(&session_path)?;
+    let data = session.load_markers(&session_path)?;
+    let mut al = align(&session, &data, &session_path)?;
+    stage("align", &mut lap);
+
+    progress(Progress::Stage("guided PCA"));
+    let sub = subsets(&al).map_err(|what| FitError::Session2 {
+        path: session_path.clone(),
+        what,
+    })?;
+    let x: Vec<Vec<f64>> = al
+        .configurations
+        .iter()
+        .map(|c| c.markers.iter().flatten().copied().collect())
+        .collect();
+    let gp: GuidedPca = guided_pca(&x, &sub, al.neutral).map_err(|source| FitError::Gpca {
+        path: session_path.clone(),
+        source,
+    })?;
+    stage("guided_pca", &mut lap);
+
+    // The neutral match.
+    let generic = GenericHead::load(&opts.generic)?;
+    let (mut input, paired, si) = match_input(&generic, &al, &session_path, &opts.generic)?;
+    let part_index = |name: &str| part_of(&generic, name);
     let mut history = Vec::new();
     let mut table1 = Vec::new();
     let mut matched: Option<MatchResult> = None;
@@ -495,146 +693,28 @@ pub fn fit(
     // Regression.
     progress(Progress::Stage("regressing the vertices on the parameters"));
     let op = regression_operator(&gp.scores)?;
-    let mut clone = generic.mesh.clone();
-    let mut models: Vec<PartModel> = Vec::new();
-    for (pi, part) in clone.parts.iter_mut().enumerate() {
-        let moving = pi == si || jaw_parts.contains(&pi);
-        // Static parts (upper teeth, eyes) keep their matched neutral exactly and no targets.
-        let (base, slopes) = if moving {
-            regress(&meshes, pi, &op)
-        } else {
-            let n = neutral_pos[pi].len();
-            (neutral_pos[pi].clone(), vec![vec![[0.0; 3]; n]; N_PARAMS])
-        };
-        part.positions = f32s(&base);
-        part.normals = Part::compute_normals(&part.positions, &part.indices);
-        part.targets = if moving {
-            NAMES
-                .iter()
-                .zip(&slopes)
-                .map(|(name, d)| MorphTarget {
-                    name: name.to_string(),
-                    deltas: f32s(d),
-                })
-                .collect()
-        } else {
-            Vec::new()
-        };
-        models.push((base, slopes));
-    }
-    // Each configuration: its markers against their points on the clone at its parameters.
-    let mut configurations = BTreeMap::new();
-    for (c, conf) in al.configurations.iter().enumerate() {
-        let a = gp.scores[c];
-        let mut ss = 0.0;
-        for (i, pr) in matched.projections.iter().enumerate() {
-            let part = &generic.mesh.parts[pr.part];
-            let t = &part.indices[3 * pr.triangle as usize..3 * pr.triangle as usize + 3];
-            let (base, slopes) = &models[pr.part];
-            let mut p = [0.0; 3];
-            for (k, &v) in t.iter().enumerate() {
-                let v = v as usize;
-                let mut q = base[v];
-                for (j, s) in slopes.iter().enumerate() {
-                    for x in 0..3 {
-                        q[x] += a[j] * s[v][x];
-                    }
-                }
-                for x in 0..3 {
-                    p[x] += pr.barycentric[k] * q[x];
-                }
-            }
-            let m = conf.markers[i];
-            ss += (0..3).map(|x| (p[x] - m[x]).powi(2)).sum::<f64>();
-        }
-        configurations.insert(
-            conf.label.clone(),
-            ConfigurationFit {
-                frame: conf.frame,
-                params: a,
-                rms_mm: (ss / matched.projections.len() as f64).sqrt(),
-            },
-        );
-    }
+    let (clone, models) = regress_clone(&generic.mesh, neutral_pos, &meshes, &op, si, &jaw_parts);
+    let configurations = configuration_fits(
+        &al,
+        &gp.scores,
+        &matched.projections,
+        &generic.mesh,
+        &models,
+    );
     stage("regression", &mut lap);
 
-    // Appearance.
-    let images: Vec<Option<RgbaImage>> = al
-        .configurations
-        .iter()
-        .map(|c| match &c.texture {
-            Some(p) => image::open(p)
-                .map(|i| Some(i.to_rgba8()))
-                .map_err(|e| FitError::Read {
-                    path: p.clone(),
-                    why: e.to_string(),
-                }),
-            None => Ok(None),
-        })
-        .collect::<Result<_, _>>()?;
-    let with_image: Vec<usize> = (0..images.len()).filter(|&c| images[c].is_some()).collect();
-    let (textures, blend, appearance) = if with_image.is_empty() {
-        log::warn!(
-            "{}: no configuration has a photo or texture, so the clone's textures are flat",
-            session_path.display()
-        );
-        let flat = RgbaImage::from_pixel(
-            opts.texture_size,
-            opts.texture_size,
-            image::Rgba([200, 160, 140, 255]),
-        );
-        (
-            CloneTextures {
-                neutral: flat.clone(),
-                u: flat.clone(),
-                a: flat.clone(),
-                i: flat,
-            },
-            [[0.0; 7]; 3],
-            serde_json::json!({"none": "the session has no photos or textures"}),
-        )
-    } else {
-        progress(Progress::Stage("appearance"));
-        let occluders: Vec<(&[u32], usize)> = generic
-            .mesh
-            .parts
-            .iter()
-            .enumerate()
-            .filter(|(pi, _)| *pi != si)
-            .map(|(pi, p)| (p.indices.as_slice(), pi))
-            .collect();
-        let configs: Vec<ConfigurationImage> = with_image
-            .iter()
-            .map(|&c| ConfigurationImage {
-                label: &al.configurations[c].label,
-                params: gp.scores[c],
-                skin_positions: &meshes[c][si],
-                other_positions: occluders
-                    .iter()
-                    .map(|(_, pi)| meshes[c][*pi].as_slice())
-                    .collect(),
-                image: images[c].as_ref().expect("filtered"),
-            })
-            .collect();
-        let mut neutral_skin = generic.mesh.parts[si].clone();
-        neutral_skin.positions = f32s(&neutral_pos[si]);
-        // The generic head's UV-space lip mask, for the lip-region errors (optional).
-        let lip_mask = image::open(opts.generic.join("masks/lips.png"))
-            .ok()
-            .map(|m| m.to_luma8());
-        let input = AppearanceInput {
-            lip_mask: lip_mask.as_ref(),
-            skin: &neutral_skin,
-            occluders: occluders.clone(),
-            configurations: configs,
-            camera: session.camera.as_ref(),
-            texture_size: opts.texture_size,
-        };
-        let model = build_appearance(&input, &mut |i, n| progress(Progress::Image(i, n)))
-            .map_err(|e| FitError::Appearance(e.to_string()))?;
-        let rep = serde_json::to_value(&model.report).unwrap_or(serde_json::Value::Null);
-        (model.textures, model.blend, rep)
-    };
+    let (textures, blend, appearance) = appearance_of(
+        &al,
+        &gp.scores,
+        &generic,
+        &neutral_pos[si],
+        &meshes,
+        si,
+        &session,
+        &session_path,
+        opts,
+        progress,
+    )?;
     stage("appearance", &mut lap);
 
     // speaker.ron.
