@@ -196,12 +196,9 @@ fn design(params: &Params) -> [f64; 7] {
     x
 }
 
-/// Builds the appearance model; `progress(done, total)` after each configuration and stage.
-pub fn build_appearance(
-    input: &AppearanceInput,
-    progress: &mut dyn FnMut(usize, usize),
-) -> Result<AppearanceModel, AppearanceError> {
-    let start = Instant::now();
+/// Checks what the appearance model is built from before anything is computed: sizes, indices,
+/// the camera, and every configuration's positions (finite, one per vertex).
+fn check(input: &AppearanceInput) -> Result<(), AppearanceError> {
     let configs = &input.configurations;
     if configs.is_empty() {
         return Err(AppearanceError::NoConfigurations);
@@ -210,7 +207,6 @@ pub fn build_appearance(
     if !(8..=8192).contains(&size) {
         return Err(AppearanceError::TextureSize(size));
     }
-    let size = size as usize;
     let skin = input.skin;
     let nv = skin.uvs.len();
     if input.camera.is_some() && skin.positions.len() != nv {
@@ -270,6 +266,116 @@ pub fn build_appearance(
             return Err(AppearanceError::NotFinite { label });
         }
     }
+    Ok(())
+}
+
+/// Per configuration, the squared error of the per-texel linear model `T₀ + Σ a_k G_k` over the
+/// texels it saw: [all, lips]. Each texel's model is the weighted least squares of the
+/// configurations (weight 1 where seen, [`HIDDEN_WEIGHT`] where filled).
+fn linear_model_errors(
+    configs: &[ConfigurationImage],
+    textures: &[ShapeFree],
+    inside: &[bool],
+    lips: Option<&[bool]>,
+) -> Vec<[f64; 2]> {
+    let xs: Vec<[f64; 7]> = configs.iter().map(|c| design(&c.params)).collect();
+    let mut linear_err = vec![[0.0f64; 2]; configs.len()]; // [all, lips] sums of squares
+    let mut full_gram = vec![0.0; 49];
+    for x in &xs {
+        for i in 0..7 {
+            for j in 0..7 {
+                full_gram[i * 7 + j] += x[i] * x[j];
+            }
+        }
+    }
+    // (XᵀX)⁻¹ for texels every configuration saw.
+    let mut full_inv = [[0.0f64; 7]; 7];
+    for (i, row) in full_inv.iter_mut().enumerate() {
+        row[i] = 1.0;
+    }
+    solve_spd(7, &full_gram, RIDGE, &mut full_inv);
+    let mut gram = vec![0.0; 49];
+    for k in 0..inside.len() {
+        if !inside[k] {
+            continue;
+        }
+        let all_seen = textures.iter().all(|t| t.visible[k]);
+        let mut rhs = [[0.0f64; 3]; 7];
+        for (c, x) in xs.iter().enumerate() {
+            let w = if textures[c].visible[k] {
+                1.0
+            } else {
+                HIDDEN_WEIGHT
+            };
+            let y = textures[c].rgb[k];
+            for i in 0..7 {
+                for ch in 0..3 {
+                    rhs[i][ch] += w * x[i] * y[ch] as f64;
+                }
+            }
+        }
+        let beta: [[f64; 3]; 7] = if all_seen {
+            let mut out = [[0.0; 3]; 7];
+            for i in 0..7 {
+                for j in 0..7 {
+                    for ch in 0..3 {
+                        out[i][ch] += full_inv[i][j] * rhs[j][ch];
+                    }
+                }
+            }
+            out
+        } else {
+            gram.iter_mut().for_each(|g| *g = 0.0);
+            for (c, x) in xs.iter().enumerate() {
+                let w = if textures[c].visible[k] {
+                    1.0
+                } else {
+                    HIDDEN_WEIGHT
+                };
+                for i in 0..7 {
+                    for j in 0..=i {
+                        gram[i * 7 + j] += w * x[i] * x[j];
+                    }
+                }
+            }
+            for i in 0..7 {
+                for j in 0..i {
+                    gram[j * 7 + i] = gram[i * 7 + j];
+                }
+            }
+            let mut out = rhs;
+            solve_spd(7, &gram, RIDGE, &mut out);
+            out
+        };
+        for (c, x) in xs.iter().enumerate() {
+            if !textures[c].visible[k] {
+                continue;
+            }
+            let y = textures[c].rgb[k];
+            let mut e2 = 0.0;
+            for ch in 0..3 {
+                let pred: f64 = (0..7).map(|i| beta[i][ch] * x[i]).sum();
+                e2 += (pred - y[ch] as f64).powi(2);
+            }
+            linear_err[c][0] += e2;
+            if lips.is_some_and(|l| l[k]) {
+                linear_err[c][1] += e2;
+            }
+        }
+    }
+    linear_err
+}
+
+/// Builds the appearance model; `progress(done, total)` after each configuration and stage.
+pub fn build_appearance(
+    input: &AppearanceInput,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<AppearanceModel, AppearanceError> {
+    let start = Instant::now();
+    let configs = &input.configurations;
+    check(input)?;
+    let size = input.texture_size as usize;
+    let skin = input.skin;
     let with_label = |l: &str| -> Result<Vec<usize>, AppearanceError> {
         let v: Vec<usize> = (0..configs.len())
             .filter(|&c| configs[c].label == l)
@@ -355,90 +461,7 @@ pub fn build_appearance(
     // 2. The linear model, texel by texel.
     let xs: Vec<[f64; 7]> = configs.iter().map(|c| design(&c.params)).collect();
     let n_cfg = configs.len();
-    let mut linear_err = vec![[0.0f64; 2]; n_cfg]; // [all, lips] sums of squares
-    let mut full_gram = vec![0.0; 49];
-    for x in &xs {
-        for i in 0..7 {
-            for j in 0..7 {
-                full_gram[i * 7 + j] += x[i] * x[j];
-            }
-        }
-    }
-    // (XᵀX)⁻¹ for texels every configuration saw.
-    let mut full_inv = [[0.0f64; 7]; 7];
-    for (i, row) in full_inv.iter_mut().enumerate() {
-        row[i] = 1.0;
-    }
-    solve_spd(7, &full_gram, RIDGE, &mut full_inv);
-    let mut gram = vec![0.0; 49];
-    for k in 0..size * size {
-        if !inside[k] {
-            continue;
-        }
-        let all_seen = textures.iter().all(|t| t.visible[k]);
-        let mut rhs = [[0.0f64; 3]; 7];
-        for (c, x) in xs.iter().enumerate() {
-            let w = if textures[c].visible[k] {
-                1.0
-            } else {
-                HIDDEN_WEIGHT
-            };
-            let y = textures[c].rgb[k];
-            for i in 0..7 {
-                for ch in 0..3 {
-                    rhs[i][ch] += w * x[i] * y[ch] as f64;
-                }
-            }
-        }
-        let beta: [[f64; 3]; 7] = if all_seen {
-            let mut out = [[0.0; 3]; 7];
-            for i in 0..7 {
-                for j in 0..7 {
-                    for ch in 0..3 {
-                        out[i][ch] += full_inv[i][j] * rhs[j][ch];
-                    }
-                }
-            }
-            out
-        } else {
-            gram.iter_mut().for_each(|g| *g = 0.0);
-            for (c, x) in xs.iter().enumerate() {
-                let w = if textures[c].visible[k] {
-                    1.0
-                } else {
-                    HIDDEN_WEIGHT
-                };
-                for i in 0..7 {
-                    for j in 0..=i {
-                        gram[i * 7 + j] += w * x[i] * x[j];
-                    }
-                }
-            }
-            for i in 0..7 {
-                for j in 0..i {
-                    gram[j * 7 + i] = gram[i * 7 + j];
-                }
-            }
-            let mut out = rhs;
-            solve_spd(7, &gram, RIDGE, &mut out);
-            out
-        };
-        for (c, x) in xs.iter().enumerate() {
-            if !textures[c].visible[k] {
-                continue;
-            }
-            let y = textures[c].rgb[k];
-            let mut e2 = 0.0;
-            for ch in 0..3 {
-                let pred: f64 = (0..7).map(|i| beta[i][ch] * x[i]).sum();
-                e2 += (pred - y[ch] as f64).powi(2);
-            }
-            linear_err[c][0] += e2;
-            if lips.as_ref().is_some_and(|l| l[k]) {
-                linear_err[c][1] += e2;
-            }
-        }
-    }
+    let linear_err = linear_model_errors(configs, &textures, &inside, lips.as_deref());
     progress(configs.len() + 1, total);
 
     // 3. The three textures and the blend.
