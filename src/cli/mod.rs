@@ -15,6 +15,7 @@ pub mod rig;
 #[cfg(feature = "espeak")]
 pub mod say;
 pub mod speakers;
+pub mod strip;
 pub mod synth;
 pub mod trajectory;
 pub mod visemes;
