@@ -1,11 +1,19 @@
-// The clone's deformation, every frame: P = M + sum_k a_k A_k for every vertex, then smooth
-// normals from the deformed triangles. All parts share one vertex array; a part without targets
-// has zero deltas and no adjacency, so it keeps its neutral position and normal.
+// The clone's deformation, every frame: P = M + sum_k a_k A_k for every vertex, then the channel
+// Face Units (eyelids, eye rotation) with their weights, then the head's rotation about a pivot;
+// then smooth normals from the deformed triangles. All parts share one vertex array; a part
+// without targets has zero deltas and no adjacency, so it keeps its neutral position and normal
+// (turned with the head).
 
 struct Weights {
-    // a_0..a_3 and a_4, a_5 (the six parameters), then the vertex count.
+    // a_0..a_3 and a_4, a_5 (the six parameters).
     a: array<vec4<f32>, 2>,
+    // The channel units' weights, unit_count of them.
+    u: array<vec4<f32>, 3>,
+    // The head's rotation about its pivot, applied when `rotate` is 1.
+    head: mat4x4<f32>,
     vertex_count: u32,
+    rotate: u32,
+    unit_count: u32,
 }
 
 struct Vertex {
@@ -23,9 +31,15 @@ struct Vertex {
 @group(0) @binding(4) var<storage, read> adjacency: array<u32>;
 @group(0) @binding(5) var<storage, read> indices: array<u32>;
 @group(0) @binding(6) var<storage, read_write> deformed: array<Vertex>;
+// Unit-major, as `targets`: the delta of vertex v for channel unit j is units[j * vertex_count + v].
+@group(0) @binding(7) var<storage, read> units: array<vec4<f32>>;
 
 fn weight(k: u32) -> f32 {
     return weights.a[k / 4u][k % 4u];
+}
+
+fn unit_weight(j: u32) -> f32 {
+    return weights.u[j / 4u][j % 4u];
 }
 
 @compute @workgroup_size(64)
@@ -39,6 +53,15 @@ fn deform_positions(@builtin(global_invocation_id) id: vec3<u32>) {
     for (var k = 0u; k < 6u; k = k + 1u) {
         p = p + weight(k) * targets[k * n + v].xyz;
     }
+    for (var j = 0u; j < weights.unit_count; j = j + 1u) {
+        let w = unit_weight(j);
+        if (w != 0.0) {
+            p = p + w * units[j * n + v].xyz;
+        }
+    }
+    if (weights.rotate != 0u) {
+        p = (weights.head * vec4<f32>(p, 1.0)).xyz;
+    }
     deformed[v].position = vec4<f32>(p, 1.0);
 }
 
@@ -50,8 +73,12 @@ fn deform_normals(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     let first = offsets[v];
     let last = offsets[v + 1u];
+    var fallback = neutral[v].normal;
+    if (weights.rotate != 0u) {
+        fallback = vec4<f32>((weights.head * vec4<f32>(fallback.xyz, 0.0)).xyz, 0.0);
+    }
     if (first == last) {
-        deformed[v].normal = neutral[v].normal;
+        deformed[v].normal = fallback;
         return;
     }
     var acc = vec3<f32>(0.0);
@@ -66,6 +93,6 @@ fn deform_normals(@builtin(global_invocation_id) id: vec3<u32>) {
     if (len > 0.0) {
         deformed[v].normal = vec4<f32>(acc / len, 0.0);
     } else {
-        deformed[v].normal = neutral[v].normal;
+        deformed[v].normal = fallback;
     }
 }

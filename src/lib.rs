@@ -1,6 +1,7 @@
 //! talkinghead: a generic talking head after "Towards a generic talking head" (Bérar, Bailly et
 //! al., ICP Grenoble). Six articulatory parameters drive a speaker clone `P = M + A·a`.
 
+pub mod channels;
 pub mod experiment;
 pub mod fit;
 pub mod interop;
@@ -13,5 +14,6 @@ pub mod player;
 pub mod render;
 pub mod session;
 pub mod synth;
+pub mod utterance;
 
 pub use params::{Param, Params, N_PARAMS};

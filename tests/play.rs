@@ -109,7 +109,8 @@ fn window_screenshot_matches_the_offscreen_frame_of_its_time() {
         .arg(&clone)
         .arg("--audio")
         .arg(&wav)
-        .args(["--frames", "20", "--screenshot"])
+        // The offscreen frame it is compared with has no blinks, gaze or head motion.
+        .args(["--still", "--frames", "20", "--screenshot"])
         .arg(&shot)
         .output()
         .unwrap();

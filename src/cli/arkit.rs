@@ -139,7 +139,7 @@ fn export(args: ExportArgs) -> Result<()> {
     check_fps(args.fps)?;
     let clone = playback::load_speaker(args.speaker.as_deref())?;
     let input = playback::load(&script, &clone, args.lenient)?;
-    let rows = input.source.sample(args.fps);
+    let rows = input.track.sample(args.fps);
     if rows.is_empty() {
         anyhow::bail!("{} has no frame at {} fps", script.display(), args.fps);
     }

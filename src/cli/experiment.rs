@@ -12,6 +12,8 @@ use talkinghead::experiment::stimuli::{read_list, Defaults, DEFAULT_BACKGROUND};
 use talkinghead::experiment::timing::parse_size;
 use talkinghead::experiment::Fps;
 
+use super::channels::ChannelArgs;
+
 /// Render a list of audiovisual stimuli, one CSV row each, into OUTDIR/<id>.mp4 with
 /// manifest.csv and manifest.json (every parameter, the tool version, SHA-256 of every file and
 /// of its decoded frames and samples).
@@ -28,6 +30,9 @@ use talkinghead::experiment::Fps;
 ///   blur                       Gaussian σ in pixels
 ///   audio_snr_db, noise, noise_seed   noise at that SNR: white or speech(-shaped); seed (default: from id)
 ///   background                 #rrggbb
+///   blink, gaze, head_motion   on | off (default off, or as the flags below say): blinks, eye
+///                              movements, small head rotations; never the six parameters
+///   seed                       their seed (default: --seed, else one from the id)
 /// An unknown column stops the run before anything renders. A bad row is reported (row, id,
 /// reason) and the others render; the exit code is then 1. Stimuli whose file and manifest entry
 /// already match are skipped, so a run can be resumed.
@@ -73,6 +78,10 @@ pub struct Args {
     /// of failing.
     #[arg(long)]
     pub lenient: bool,
+    /// Channels for rows with empty `blink`, `gaze`, `head_motion` or `seed` cells (all off
+    /// unless turned on here).
+    #[command(flatten)]
+    pub channels: ChannelArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -128,6 +137,8 @@ pub fn run(args: Args) -> Result<()> {
         size: args.size,
         fps: args.fps,
         background: args.background.unwrap_or(DEFAULT_BACKGROUND),
+        channels: args.channels.options(false),
+        seed: args.channels.seed,
     };
     let list = read_list(list_path, &defaults)?;
     let backend = GpuBackend {

@@ -1,6 +1,7 @@
 //! One module per subcommand: its clap arguments and its `run`.
 
 pub mod arkit;
+pub mod channels;
 pub mod experiment;
 pub mod fap;
 pub mod fit;

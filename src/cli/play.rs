@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 
+use super::channels::ChannelArgs;
 use super::playback::{self, RunOptions};
 
 /// Play a phoneme script (or a trajectory CSV with --audio) in a window, with its sound.
@@ -18,6 +19,9 @@ use super::playback::{self, RunOptions};
 /// H prints the controls, Esc quits.
 ///
 /// Example: talkinghead say "Bonjour" -o bonjour && talkinghead play bonjour/script.ron
+///
+/// Blinks, gaze and small head motion are on (seeded: --seed N gives the same face every run);
+/// --no-blink, --no-gaze and --no-head-motion turn one off, --still all three.
 ///
 /// Example (testing the window): xvfb-run -a talkinghead play S.ron --frames 20 --screenshot s.png
 #[derive(clap::Args)]
@@ -50,11 +54,14 @@ pub struct Args {
     /// Window size in pixels, WIDTHxHEIGHT.
     #[arg(long, default_value = "640x480", value_parser = playback::parse_size)]
     pub size: (u32, u32),
+    #[command(flatten)]
+    pub channels: ChannelArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
     let clone = playback::load_speaker(args.speaker.as_deref())?;
     let mut input = playback::load(&args.script, &clone, args.lenient)?;
+    let (channels, units) = playback::channels_for(&clone, &args.channels)?;
     if let Some(a) = args.audio {
         input.audio = Some(a);
     }
@@ -75,6 +82,8 @@ pub fn run(args: Args) -> Result<()> {
             stats: args.stats,
             pcm: None,
             clone,
+            channels,
+            units,
         },
     )
 }

@@ -1,64 +1,76 @@
-//! What `play` and `say` share: reading what to play (a phoneme script in any format the
-//! phonetics module reads, or a trajectory CSV), choosing the clock (the sound card when there is
-//! sound, else monotonic, said in one line), opening the window and reporting what it measured.
+//! What `play` and `say` share: loading what to play through the library's utterance path
+//! (showing its warnings), choosing the clock (the sound card when there is sound, else
+//! monotonic, said in one line), opening the window with the channels and reporting what it
+//! measured.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{Context, Result};
-use talkinghead::model::{resolve_speaker, SpeakerClone};
-use talkinghead::phonetics::{
-    load_script, read_csv, LoadOptions, ParamSource, PhonemeScript, SpeakerModel,
-};
+use talkinghead::channels::{ChannelOptions, Envelope};
+use talkinghead::model::SpeakerClone;
+use talkinghead::phonetics::PhonemeScript;
 use talkinghead::player::audio::{self, Pcm};
 use talkinghead::player::clock::{Clock, MonotonicClock, SystemWall};
 use talkinghead::player::scene::HeadScene;
-use talkinghead::player::track::{phones_of_labels, TimedPhone};
 use talkinghead::player::window::{self, Show, WindowOptions};
+use talkinghead::render::FaceUnits;
+use talkinghead::utterance::{self, Speaker, Utterance};
 
-/// What there is to play.
-pub struct Input {
-    pub phones: Vec<TimedPhone>,
-    pub source: Box<dyn ParamSource>,
-    pub audio: Option<PathBuf>,
-}
+use super::channels::ChannelArgs;
 
 /// The clone `--speaker` names (a directory or a bundled name; none: the default speaker).
 pub fn load_speaker(arg: Option<&str>) -> Result<SpeakerClone> {
-    let dir = resolve_speaker(arg)?;
-    Ok(SpeakerClone::load(&dir)?)
+    Ok(utterance::load_speaker(arg)?)
 }
 
 /// Reads a trajectory CSV (`.csv`) or a phoneme script (.ron, .TextGrid, .pho, .lab), whose
-/// trajectory is built with the clone's targets and coarticulation model.
-pub fn load(path: &Path, clone: &SpeakerClone, lenient: bool) -> Result<Input> {
-    let is_csv = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
-    if is_csv {
-        return Ok(Input {
-            phones: Vec::new(),
-            source: Box::new(read_csv(path)?),
-            audio: None,
-        });
-    }
-    let script = load_script(path, &LoadOptions::default())?;
-    from_script(&script, clone, lenient).with_context(|| format!("in {}", path.display()))
+/// trajectory is built with the clone's targets and coarticulation model; prints its warnings.
+pub fn load(path: &Path, clone: &SpeakerClone, lenient: bool) -> Result<Utterance> {
+    let u = Utterance::load(path, Speaker::Clone(clone), lenient)
+        .with_context(|| format!("in {}", path.display()))?;
+    warn(&u);
+    Ok(u)
 }
 
-/// The trajectory of a script with the clone's targets and coarticulation model.
-pub fn from_script(script: &PhonemeScript, clone: &SpeakerClone, lenient: bool) -> Result<Input> {
-    let speaker = SpeakerModel::of_clone(&clone.file, &clone.mesh)
-        .with_context(|| format!("speaker {}", clone.dir.display()))?;
-    let traj = speaker.trajectory(script, lenient)?;
-    for w in traj.warnings() {
+/// The trajectory of a script with the clone's targets and coarticulation model; prints its
+/// warnings.
+pub fn from_script(
+    script: &PhonemeScript,
+    clone: &SpeakerClone,
+    lenient: bool,
+) -> Result<Utterance> {
+    let u = Utterance::from_script(script, Speaker::Clone(clone), lenient)?;
+    warn(&u);
+    Ok(u)
+}
+
+fn warn(u: &Utterance) {
+    for w in &u.warnings {
         eprintln!("warning: {w}");
     }
-    Ok(Input {
-        phones: phones_of_labels(traj.labels()),
-        source: Box::new(traj),
-        audio: script.audio.clone(),
-    })
+}
+
+/// The channels `args` ask for (on by default) and the Face Units that draw blinks and gaze,
+/// with one line saying which are on. A speaker without the units plays without blinks and gaze
+/// (saying why), unless `--blink` or `--gaze` asked for them.
+pub fn channels_for(
+    clone: &SpeakerClone,
+    args: &ChannelArgs,
+) -> Result<(ChannelOptions, Option<FaceUnits>)> {
+    let mut options = args.options(true);
+    let units = match utterance::face_units_for(clone, &options) {
+        Ok(u) => u,
+        Err(e) if !(args.blink || args.gaze) => {
+            println!("no blinks or gaze: {e}");
+            options.blink = false;
+            options.gaze = false;
+            None
+        }
+        Err(e) => return Err(e.into()),
+    };
+    println!("channels: {}", options.describe());
+    Ok((options, units))
 }
 
 /// How to run the window, from the common flags.
@@ -70,13 +82,16 @@ pub struct RunOptions {
     pub looping: bool,
     /// Print frame times once a second, and their distribution at the end.
     pub stats: bool,
-    /// Sound already in memory (say); else `Input::audio` is loaded.
+    /// Sound already in memory (say); else the utterance's `audio` is loaded.
     pub pcm: Option<Pcm>,
     pub clone: SpeakerClone,
+    /// Blinks, gaze and head motion, and the Face Units that draw blinks and gaze.
+    pub channels: ChannelOptions,
+    pub units: Option<FaceUnits>,
 }
 
 /// Plays `input` in a window and prints what was measured.
-pub fn play_in_window(input: Input, opts: RunOptions) -> Result<()> {
+pub fn play_in_window(input: Utterance, opts: RunOptions) -> Result<()> {
     // Before opening the sound: without a display there is nothing to play it with.
     window::check_display()?;
     let pcm = match (opts.pcm, &input.audio) {
@@ -85,9 +100,11 @@ pub fn play_in_window(input: Input, opts: RunOptions) -> Result<()> {
         (None, None) => None,
     };
     let duration = input
-        .source
         .duration()
         .max(pcm.as_ref().map_or(0.0, |p| p.duration()));
+    let envelope = pcm
+        .as_ref()
+        .map(|p| Envelope::from_samples(&p.samples, p.channels, p.rate));
     let (mut clock, audio_out): (Box<dyn Clock>, _) = match &pcm {
         Some(p) => match audio::play(p, duration) {
             Ok((out, clock)) => (Box::new(clock), Some(out)),
@@ -111,14 +128,22 @@ pub fn play_in_window(input: Input, opts: RunOptions) -> Result<()> {
         clock.set_looping(true);
     }
     println!("{}", clock.describe());
-    let source = input.source;
+    let animation = input.animate(&opts.channels, envelope.as_ref());
+    let channels = animation.channels;
+    let input = animation.utterance;
+    let source = input.track;
     let show = Show {
         clock,
         params: Box::new(move |t| source.at(t)),
+        pose: Box::new(move |t| {
+            channels
+                .as_ref()
+                .map_or(talkinghead::channels::Pose::REST, |c| c.at(t))
+        }),
         phones: input.phones,
         audio: audio_out,
     };
-    let scene = HeadScene::factory(opts.clone);
+    let scene = HeadScene::factory(opts.clone, opts.units);
     let report = window::run(
         show,
         scene,

@@ -12,6 +12,8 @@ use talkinghead::experiment::stimulus::{render_stimulus, Conditions, Output, Sti
 use talkinghead::experiment::timing::parse_size;
 use talkinghead::experiment::{Audio, Fps, Mask, NoiseKind};
 
+use super::channels::ChannelArgs;
+
 /// Render a phoneme script or a trajectory CSV offscreen: frame k shows time k/fps exactly.
 ///
 /// An `.mp4` output is H.264 (yuv420p) with the script's sound (or --audio) muxed so that its
@@ -20,6 +22,9 @@ use talkinghead::experiment::{Audio, Fps, Mask, NoiseKind};
 /// The number of frames is ⌈duration·fps⌉.
 ///
 /// Example: talkinghead render assets/demo/bonjour.ron -o bonjour.mp4 --size 640x480 --fps 50
+///
+/// Blinks, gaze and head motion are off: --blink, --gaze and --head-motion turn them on, drawn
+/// from --seed N (the same seed gives the same frames); the six parameters stay the same.
 ///
 /// With --gltf OUT.glb instead of -o: the speaker's clone as a binary glTF that viewers play
 /// (three.js, Blender…), its morph weights animated at --fps: animation `speech` drives the six
@@ -83,6 +88,8 @@ pub struct Args {
     /// of failing.
     #[arg(long)]
     pub lenient: bool,
+    #[command(flatten)]
+    pub channels: ChannelArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -131,6 +138,7 @@ pub fn run(args: Args) -> Result<()> {
             .audio_snr_db
             .map(|db| (db, args.noise, args.noise_seed)),
         background,
+        channels: args.channels.options(false),
     };
     let out = Output::from_path(&output);
     let frames = args.fps.frame_count(loaded.track.duration());

@@ -20,7 +20,7 @@ pub fn run(args: &Args, out: &Path) -> Result<()> {
     let input = playback::load(&args.script, &clone, args.lenient)?;
     let gain = args.articulation_gain;
     let rows: Vec<(f64, Params)> = input
-        .source
+        .track
         .sample(fps)
         .into_iter()
         .map(|(t, a)| (t, a.map(|x| x * gain)))

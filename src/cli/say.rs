@@ -4,13 +4,15 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
+use talkinghead::channels::Envelope;
 use talkinghead::experiment::video::{write_png_frame, Mp4Writer};
 use talkinghead::experiment::Fps;
 use talkinghead::phonetics::ron_script;
 use talkinghead::player::espeak;
 use talkinghead::player::scene::BACKGROUND;
-use talkinghead::render::{FrameRenderer, View};
+use talkinghead::render::{FrameRenderer, GpuContext, View};
 
+use super::channels::ChannelArgs;
 use super::playback::{self, RunOptions};
 
 /// Say a sentence: espeak-ng synthesises it, the face articulates it.
@@ -18,6 +20,9 @@ use super::playback::{self, RunOptions};
 /// Without -o it plays in a window with its sound (see `talkinghead play --help` for the
 /// controls); with -o it renders a video (.mp4, .mkv, .mov, through ffmpeg) or, for any other
 /// path, a directory of PNG frames with speech.wav and script.ron (which `play` reads).
+///
+/// The face blinks, moves its eyes and its head a little (seeded: --seed N gives the same
+/// face every run); --no-blink, --no-gaze and --no-head-motion turn one off, --still all three.
 ///
 /// Example: talkinghead say "Bonjour, je suis content de vous voir."
 ///
@@ -51,10 +56,13 @@ pub struct Args {
     /// In the window: save the last presented frame to this PNG.
     #[arg(long)]
     pub screenshot: Option<PathBuf>,
+    #[command(flatten)]
+    pub channels: ChannelArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
     let clone = playback::load_speaker(args.speaker.as_deref())?;
+    let (channels, units) = playback::channels_for(&clone, &args.channels)?;
     let speech = espeak::synthesize(&args.text, &args.voice)?;
     let shown: Vec<&str> = speech.phones.iter().map(|p| p.phone.as_str()).collect();
     println!(
@@ -82,6 +90,8 @@ pub fn run(args: Args) -> Result<()> {
                 stats: false,
                 pcm: Some(speech.pcm),
                 clone,
+                channels,
+                units,
             },
         );
         return result;
@@ -107,15 +117,29 @@ pub fn run(args: Args) -> Result<()> {
     ron_script::write(&script, &script_path)?;
     speech.pcm.write_wav(&wav)?;
     let input = playback::from_script(&script, &clone, true)?;
-    let duration = input.source.duration().max(speech.pcm.duration());
+    let duration = input.duration().max(speech.pcm.duration());
     let n = fps.frame_count(duration);
-    let mut renderer = FrameRenderer::new(&clone, View::Front, args.size, BACKGROUND)?;
+    let envelope =
+        Envelope::from_samples(&speech.pcm.samples, speech.pcm.channels, speech.pcm.rate);
+    let animation = input.animate(&channels, Some(&envelope));
+    let mut renderer = FrameRenderer::with_units(
+        GpuContext::new_headless()?,
+        &clone,
+        units.as_ref(),
+        View::Front,
+        args.size,
+        BACKGROUND,
+    )?;
     renderer.set_texture_blend(clone.file.texture_blend);
+    let mut frame = |k: u64| {
+        let (params, pose) = animation.at(fps.time_of(k));
+        renderer.frame_posed(&params, &pose)
+    };
     let result = (|| -> Result<()> {
         if is_video {
             let mut writer = Mp4Writer::start(&out, args.size, fps, Some(&wav))?;
             for k in 0..n {
-                writer.write(&renderer.frame(&input.source.at(fps.time_of(k))))?;
+                writer.write(&frame(k))?;
             }
             writer.finish()?;
         } else {
@@ -123,11 +147,7 @@ pub fn run(args: Args) -> Result<()> {
             std::fs::create_dir_all(&frames)
                 .with_context(|| format!("cannot create {}", frames.display()))?;
             for k in 0..n {
-                write_png_frame(
-                    &frames,
-                    k,
-                    &renderer.frame(&input.source.at(fps.time_of(k))),
-                )?;
+                write_png_frame(&frames, k, &frame(k))?;
             }
         }
         Ok(())

@@ -1,7 +1,8 @@
-//! The real [`Backend`]: speakers from `model::resolve_speaker`, frames from the wgpu
-//! `render::FrameRenderer` (one GPU context per job), and motion from `phonetics`: a phoneme
-//! script (RON, TextGrid, .pho, .lab) becomes a trajectory with the speaker's targets and
-//! coarticulation model; a trajectory CSV is read as it is.
+//! The real [`Backend`]: speakers, scripts and trajectories through the library's one utterance
+//! path ([`crate::utterance`]: a phoneme script (RON, TextGrid, .pho, .lab) becomes a trajectory
+//! with the speaker's targets and coarticulation model; a trajectory CSV is read as it is), and
+//! frames from the wgpu `render::FrameRenderer` (one GPU context per job), with the speaker's
+//! Face Units for blinks and gaze when it has them.
 
 use std::path::Path;
 
@@ -10,12 +11,12 @@ use image::RgbaImage;
 
 use super::batch::{Backend, Loaded, Speaker};
 use super::{ExperimentError, FrameSource};
+use crate::channels::{ChannelOptions, Pose};
 use crate::model::clone::SpeakerClone;
-use crate::model::resolve_speaker;
 use crate::params::{Params, N_PARAMS};
-use crate::phonetics::{load_script, read_csv, LoadOptions, SpeakerModel};
 use crate::render::offscreen::srgb_to_linear;
-use crate::render::{FrameRenderer, View};
+use crate::render::{FaceUnits, FrameRenderer, GpuContext, View};
+use crate::utterance::{self, Utterance};
 
 /// Speakers, scripts and renderers of the program itself.
 #[derive(Clone, Debug, Default)]
@@ -27,13 +28,7 @@ pub struct GpuBackend {
 
 impl Backend for GpuBackend {
     fn speaker(&self, name: Option<&str>) -> Result<Speaker, String> {
-        let dir = resolve_speaker(name).map_err(|e| e.to_string())?;
-        if !dir.is_dir() {
-            return Err(format!(
-                "speaker directory {} does not exist",
-                dir.display()
-            ));
-        }
+        let dir = utterance::speaker_dir(name).map_err(|e| e.to_string())?;
         Ok(Speaker { dir })
     }
 
@@ -42,29 +37,14 @@ impl Backend for GpuBackend {
     }
 
     fn load(&self, script: &Path, speaker: &Speaker) -> Result<Loaded, String> {
-        let is_csv = script
-            .extension()
-            .and_then(|e| e.to_str())
-            .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
-        if is_csv {
-            let t = read_csv(script).map_err(|e| e.to_string())?;
-            return Ok(Loaded {
-                track: Box::new(t),
-                audio: None,
-            });
-        }
-        let s = load_script(script, &LoadOptions::default()).map_err(|e| e.to_string())?;
-        let model = SpeakerModel::load(&speaker.dir)
-            .map_err(|e| format!("speaker {}: {e}", speaker.dir.display()))?;
-        let traj = model
-            .trajectory(&s, self.lenient)
-            .map_err(|e| format!("{}: {e}", script.display()))?;
-        for w in traj.warnings() {
+        let u = Utterance::load(script, utterance::Speaker::Dir(&speaker.dir), self.lenient)
+            .map_err(|e| e.to_string())?;
+        for w in &u.warnings {
             log::warn!("{}: {w}", script.display());
         }
         Ok(Loaded {
-            track: Box::new(traj),
-            audio: s.audio.clone(),
+            track: u.track,
+            audio: u.audio,
         })
     }
 
@@ -91,23 +71,43 @@ pub struct GpuSource {
     pub renderer: FrameRenderer,
     pub clone: SpeakerClone,
     size: (u32, u32),
+    /// Why the clone has no Face Units for blinks and gaze, when it has none.
+    no_units: Option<String>,
 }
 
 impl GpuSource {
-    /// Opens a renderer for a loaded clone.
+    /// Opens a renderer for a loaded clone, with its Face Units for blinks and gaze when it has
+    /// them (the frames at rest are the same either way).
     pub fn new(
         clone: SpeakerClone,
         view: View,
         size: (u32, u32),
         background: [u8; 3],
     ) -> Result<GpuSource, ExperimentError> {
-        let renderer = FrameRenderer::new(&clone, view, size, srgb_to_linear(background))
-            .map_err(|e| ExperimentError::Render(e.to_string()))?;
+        let (units, no_units) = match utterance::face_units(&clone) {
+            Ok(u) => (Some(u), None),
+            Err(e) => (None, Some(e.to_string())),
+        };
+        let ctx = GpuContext::new_headless().map_err(|e| ExperimentError::Render(e.to_string()))?;
+        let renderer = FrameRenderer::with_units(
+            ctx,
+            &clone,
+            units.as_ref(),
+            view,
+            size,
+            srgb_to_linear(background),
+        )
+        .map_err(|e| ExperimentError::Render(e.to_string()))?;
         Ok(GpuSource {
             renderer,
             clone,
             size,
+            no_units,
         })
+    }
+
+    fn units(&self) -> Option<&FaceUnits> {
+        self.renderer.renderer.deform().units()
     }
 }
 
@@ -120,14 +120,36 @@ impl FrameSource for GpuSource {
         Ok(self.renderer.frame(params))
     }
 
+    fn check_channels(&self, options: &ChannelOptions) -> Result<(), ExperimentError> {
+        if !options.needs_units() {
+            return Ok(());
+        }
+        match self.units() {
+            None => Err(ExperimentError::Invalid(
+                self.no_units
+                    .clone()
+                    .unwrap_or_else(|| "the speaker has no Face Units for blinks and gaze".into()),
+            )),
+            Some(u) if options.gaze && !u.has_gaze() => Err(ExperimentError::Invalid(format!(
+                "speaker {}: its rig has no eyeLook units on an `eyes` part, so no gaze",
+                self.clone.dir.display()
+            ))),
+            Some(_) => Ok(()),
+        }
+    }
+
     /// Pipelined: frame k+1 is drawn while frame k is read back and handed on.
+    fn frame_posed(&mut self, params: &Params, pose: &Pose) -> Result<RgbaImage, ExperimentError> {
+        Ok(self.renderer.frame_posed(params, pose))
+    }
+
     fn frames(
         &mut self,
-        params: &mut dyn Iterator<Item = Params>,
+        frames: &mut dyn Iterator<Item = (Params, Pose)>,
         sink: &mut dyn FnMut(RgbaImage) -> Result<(), ExperimentError>,
     ) -> Result<(), ExperimentError> {
-        for p in params {
-            if let Some(img) = self.renderer.push(&p) {
+        for (p, pose) in frames {
+            if let Some(img) = self.renderer.push_posed(&p, &pose) {
                 if let Err(e) = sink(img) {
                     while self.renderer.pop().is_some() {}
                     return Err(e);

@@ -324,6 +324,10 @@ fn one(
         noise: cell("noise"),
         noise_seed: cell("noise_seed"),
         background: cell("background"),
+        blink: cell("blink"),
+        gaze: cell("gaze"),
+        head_motion: cell("head_motion"),
+        seed: cell("seed"),
         frames: 0,
         duration_s: 0.0,
         audio_rate: 0,
@@ -374,6 +378,7 @@ fn one(
         av_offset_ms: s.av_offset_ms,
         noise: s.audio_snr_db.map(|db| (db, s.noise, s.noise_seed)),
         background: s.background,
+        channels: s.channels,
     };
     let r = render_stimulus(
         source.as_mut(),

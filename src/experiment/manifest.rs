@@ -41,6 +41,16 @@ pub struct Entry {
     pub noise: String,
     pub noise_seed: String,
     pub background: String,
+    /// The non-articulatory channels: `on` or `off` each, and the seed they were drawn from
+    /// (empty in manifests written before they existed, which had them off).
+    #[serde(default)]
+    pub blink: String,
+    #[serde(default)]
+    pub gaze: String,
+    #[serde(default)]
+    pub head_motion: String,
+    #[serde(default)]
+    pub seed: String,
     pub frames: u64,
     pub duration_s: f64,
     /// Sample rate and channels of the audio stream (0 when there is none).
@@ -101,6 +111,10 @@ impl Entry {
             ("noise", self.noise.clone()),
             ("noise_seed", self.noise_seed.clone()),
             ("background", self.background.clone()),
+            ("blink", self.blink.clone()),
+            ("gaze", self.gaze.clone()),
+            ("head_motion", self.head_motion.clone()),
+            ("seed", self.seed.clone()),
             ("frames", self.frames.to_string()),
             ("duration_s", format!("{}", self.duration_s)),
             ("audio_rate", self.audio_rate.to_string()),
@@ -208,6 +222,10 @@ fn blank_header() -> Vec<&'static str> {
         noise: String::new(),
         noise_seed: String::new(),
         background: String::new(),
+        blink: String::new(),
+        gaze: String::new(),
+        head_motion: String::new(),
+        seed: String::new(),
         frames: 0,
         duration_s: 0.0,
         audio_rate: 0,

@@ -22,6 +22,7 @@ use std::path::PathBuf;
 
 use image::RgbaImage;
 
+use crate::channels::{ChannelOptions, Pose};
 use crate::params::Params;
 
 pub use audio::{Audio, NoiseKind};
@@ -39,16 +40,37 @@ pub trait FrameSource {
     fn feature_points(&mut self, _params: &Params) -> Option<Vec<(String, [f32; 2])>> {
         None
     }
-    /// The faces for `params`, in order, each handed to `sink` as soon as it is ready. A
-    /// renderer that can draw one frame while it reads back the previous ones overrides this;
-    /// the frames are the same as [`FrameSource::frame`] gives.
+    /// Whether the renderer can draw the channels `options` ask for (before any frame is made).
+    fn check_channels(&self, options: &ChannelOptions) -> Result<(), ExperimentError> {
+        if options.any() {
+            Err(ExperimentError::Invalid(
+                "this renderer draws no blinks, gaze or head motion".into(),
+            ))
+        } else {
+            Ok(())
+        }
+    }
+    /// The face at `params` with the non-articulatory channels' `pose` (blinks, gaze, head
+    /// motion). A renderer that cannot draw them takes only a pose at rest.
+    fn frame_posed(&mut self, params: &Params, pose: &Pose) -> Result<RgbaImage, ExperimentError> {
+        if pose.is_rest() {
+            self.frame(params)
+        } else {
+            Err(ExperimentError::Invalid(
+                "this renderer draws no blinks, gaze or head motion".into(),
+            ))
+        }
+    }
+    /// The faces for `frames` (parameters and pose), in order, each handed to `sink` as soon as
+    /// it is ready. A renderer that can draw one frame while it reads back the previous ones
+    /// overrides this; the frames are the same as [`FrameSource::frame_posed`] gives.
     fn frames(
         &mut self,
-        params: &mut dyn Iterator<Item = Params>,
+        frames: &mut dyn Iterator<Item = (Params, Pose)>,
         sink: &mut dyn FnMut(RgbaImage) -> Result<(), ExperimentError>,
     ) -> Result<(), ExperimentError> {
-        for p in params {
-            sink(self.frame(&p)?)?;
+        for (p, pose) in frames {
+            sink(self.frame_posed(&p, &pose)?)?;
         }
         Ok(())
     }
@@ -74,6 +96,9 @@ impl ParamSource for Gained<'_> {
     }
     fn duration(&self) -> f64 {
         self.inner.duration()
+    }
+    fn lip_closures(&self) -> Vec<(f64, f64)> {
+        self.inner.lip_closures()
     }
 }
 

@@ -10,10 +10,13 @@ use super::audio::NoiseKind;
 use super::conditions::{format_color, parse_color, Mask};
 use super::timing::{parse_size, Fps};
 use super::{csv, sha256_hex, ExperimentError};
+use crate::channels::{parse_switch, ChannelOptions};
 
 /// The columns a stimulus list may have, in the order manifests list them. `id` and `script` are
-/// required; `noise` (`white` or `speech`, default white) and `noise_seed` refine `audio_snr_db`.
-pub const COLUMNS: [&str; 16] = [
+/// required; `noise` (`white` or `speech`, default white) and `noise_seed` refine `audio_snr_db`;
+/// `blink`, `gaze` and `head_motion` (`on` or `off`, default off) switch the non-articulatory
+/// channels, drawn from `seed` (default: one derived from the id).
+pub const COLUMNS: [&str; 20] = [
     "id",
     "script",
     "audio",
@@ -30,6 +33,10 @@ pub const COLUMNS: [&str; 16] = [
     "noise",
     "noise_seed",
     "background",
+    "blink",
+    "gaze",
+    "head_motion",
+    "seed",
 ];
 
 /// What is shown and heard.
@@ -72,6 +79,10 @@ pub struct Defaults {
     pub size: (u32, u32),
     pub fps: Fps,
     pub background: [u8; 3],
+    /// The channels of rows whose cells do not say (all off unless the command line turns them
+    /// on); the seed is used only when given on the command line, else each id has its own.
+    pub channels: ChannelOptions,
+    pub seed: Option<u64>,
 }
 
 impl Default for Defaults {
@@ -82,6 +93,8 @@ impl Default for Defaults {
             size: (640, 480),
             fps: Fps::new(50),
             background: DEFAULT_BACKGROUND,
+            channels: ChannelOptions::OFF,
+            seed: None,
         }
     }
 }
@@ -115,6 +128,8 @@ pub struct Stimulus {
     pub noise: NoiseKind,
     pub noise_seed: u64,
     pub background: [u8; 3],
+    /// Blinks, gaze, head motion and their seed.
+    pub channels: ChannelOptions,
 }
 
 impl Stimulus {
@@ -141,8 +156,17 @@ impl Stimulus {
             ("noise", self.noise.name().into()),
             ("noise_seed", self.noise_seed.to_string()),
             ("background", format_color(self.background)),
+            ("blink", on_off(self.channels.blink)),
+            ("gaze", on_off(self.channels.gaze)),
+            ("head_motion", on_off(self.channels.head_motion)),
+            ("seed", self.channels.seed.to_string()),
         ]
     }
+}
+
+fn on_off(b: bool) -> String {
+    let s = if b { "on" } else { "off" };
+    s.to_string()
 }
 
 /// Shortest decimal that reads back the same.
@@ -368,6 +392,24 @@ pub fn parse_row(
         .map(parse_color)
         .transpose()?
         .unwrap_or(d.background);
+    let switch = |c: &str, default: bool| -> Result<bool, String> {
+        get(c)
+            .map(|v| parse_switch(v).map_err(|e| format!("{c}: {e}")))
+            .transpose()
+            .map(|v| v.unwrap_or(default))
+    };
+    let seed = match get("seed") {
+        Some(v) => v
+            .parse::<u64>()
+            .map_err(|_| format!("seed `{v}` is not a non-negative integer"))?,
+        None => d.seed.unwrap_or_else(|| seed_of(&id)),
+    };
+    let channels = ChannelOptions {
+        blink: switch("blink", d.channels.blink)?,
+        gaze: switch("gaze", d.channels.gaze)?,
+        head_motion: switch("head_motion", d.channels.head_motion)?,
+        seed,
+    };
     if modality == Modality::VideoOnly && audio_snr_db.is_some() {
         return Err("audio_snr_db is given for a video-only stimulus".into());
     }
@@ -390,6 +432,7 @@ pub fn parse_row(
         noise,
         noise_seed,
         background,
+        channels,
     })
 }
 

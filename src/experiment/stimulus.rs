@@ -9,6 +9,7 @@ use super::conditions::{apply_mask, blur, foreground_bbox, foreground_mean, Face
 use super::stimuli::Modality;
 use super::video::{write_png_frame, EncodeTimes, Mp4Writer};
 use super::{ExperimentError, Fps, FrameSource, Gained, ParamSource, Still};
+use crate::channels::{ChannelOptions, Channels, Envelope, Pose};
 use crate::render::StageTimes;
 
 /// The conditions under which a stimulus is made.
@@ -25,6 +26,9 @@ pub struct Conditions {
     pub noise: Option<(f64, NoiseKind, u64)>,
     /// The renderer's background, also the fill of masks.
     pub background: [u8; 3],
+    /// Blinks, gaze and head motion (all off by default). The six parameters are the same with
+    /// them on or off; an `audio-only` stimulus keeps its still face.
+    pub channels: ChannelOptions,
 }
 
 impl Default for Conditions {
@@ -37,6 +41,7 @@ impl Default for Conditions {
             av_offset_ms: 0.0,
             noise: None,
             background: super::stimuli::DEFAULT_BACKGROUND,
+            channels: ChannelOptions::OFF,
         }
     }
 }
@@ -121,6 +126,23 @@ pub fn render_stimulus(
         )));
     }
     let duration = fps.duration_of(frames);
+
+    // The channels follow the speech as it was made (before any offset or noise).
+    let drawn = cond.modality != Modality::AudioOnly;
+    if drawn {
+        source.check_channels(&cond.channels)?;
+    }
+    let channels = (cond.channels.any() && drawn).then(|| {
+        let envelope = sound
+            .as_ref()
+            .map(|a| Envelope::from_samples(&a.samples, a.channels, a.rate));
+        Channels::generate(
+            &cond.channels,
+            track.duration(),
+            &track.lip_closures(),
+            envelope.as_ref(),
+        )
+    });
 
     // The sound, fitted to the frames.
     let mut silent = false;
@@ -222,7 +244,11 @@ pub fn render_stimulus(
         use sha2::{Digest, Sha256};
         let mut hash = Sha256::new();
         let mut k = 0;
-        let mut params = (0..frames).map(|k| motion.at(fps.time_of(k)));
+        let mut params = (0..frames).map(|k| {
+            let t = fps.time_of(k);
+            let pose = channels.as_ref().map_or(Pose::REST, |c| c.at(t));
+            (motion.at(t), pose)
+        });
         // The renderer may keep a few frames in flight; the frames come back in order, and the
         // encoder takes them from a queue of its own, so drawing does not wait for ffmpeg.
         source.frames(&mut params, &mut |mut img| {

@@ -21,6 +21,11 @@ pub trait ParamSource {
     fn at(&self, t: f64) -> Params;
     /// The end of the source in seconds (it starts at 0).
     fn duration(&self) -> f64;
+    /// The cores of the bilabial closures ([p b m]: the lips shut), `(start, end)` in seconds,
+    /// when the source knows them (a trajectory built from a script); none otherwise.
+    fn lip_closures(&self) -> Vec<(f64, f64)> {
+        Vec::new()
+    }
     /// Rows k = 0 … ⌈duration·fps⌉ − 1 at t = k/fps (DESIGN.md, "Trajectory CSV").
     fn sample(&self, fps: f64) -> Vec<(f64, Params)> {
         (0..frame_count(self.duration(), fps))
@@ -39,6 +44,9 @@ impl<T: ParamSource + ?Sized> ParamSource for &T {
     fn duration(&self) -> f64 {
         (**self).duration()
     }
+    fn lip_closures(&self) -> Vec<(f64, f64)> {
+        (**self).lip_closures()
+    }
 }
 
 impl<T: ParamSource + ?Sized> ParamSource for Box<T> {
@@ -47,6 +55,9 @@ impl<T: ParamSource + ?Sized> ParamSource for Box<T> {
     }
     fn duration(&self) -> f64 {
         (**self).duration()
+    }
+    fn lip_closures(&self) -> Vec<(f64, f64)> {
+        (**self).lip_closures()
     }
 }
 
@@ -434,6 +445,14 @@ impl Trajectory {
         k.min(1.0)
     }
 
+    /// The cores of the bilabial closures, `(start, end)` in seconds, in time order.
+    pub fn bilabial_closures(&self) -> Vec<(f64, f64)> {
+        self.contact_spans[Contact::Lips as usize]
+            .iter()
+            .map(|e| (e.lo, e.hi))
+            .collect()
+    }
+
     /// The script's labelled intervals (as written, with the SAMPA key used).
     pub fn labels(&self) -> &[Label] {
         &self.labels
@@ -510,6 +529,9 @@ impl ParamSource for Trajectory {
         x
     }
 
+    fn lip_closures(&self) -> Vec<(f64, f64)> {
+        self.bilabial_closures()
+    }
     fn duration(&self) -> f64 {
         self.duration
     }

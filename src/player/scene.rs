@@ -3,7 +3,7 @@
 //! views.
 
 use crate::model::clone::SpeakerClone;
-use crate::render::{Camera, FrameParams, HeadRenderer};
+use crate::render::{Camera, FaceUnits, FrameParams, HeadRenderer};
 
 use super::window::{CameraControl, FrameState, Scene, SceneFactory};
 
@@ -22,9 +22,10 @@ impl HeadScene {
         device: &wgpu::Device,
         queue: &wgpu::Queue,
         clone: &SpeakerClone,
+        units: Option<&FaceUnits>,
         format: wgpu::TextureFormat,
     ) -> Self {
-        let mut renderer = HeadRenderer::new(device, queue, clone, format);
+        let mut renderer = HeadRenderer::with_units(device, queue, clone, units, format);
         renderer.set_texture_blend(clone.file.texture_blend);
         HeadScene {
             renderer,
@@ -33,10 +34,17 @@ impl HeadScene {
         }
     }
 
-    /// A factory for the window, which knows the surface format only once it is open.
-    pub fn factory(clone: SpeakerClone) -> SceneFactory {
+    /// A factory for the window, which knows the surface format only once it is open; `units`
+    /// are the Face Units the poses' blinks and gaze move.
+    pub fn factory(clone: SpeakerClone, units: Option<FaceUnits>) -> SceneFactory {
         Box::new(move |device, queue, format| {
-            Ok(Box::new(HeadScene::new(device, queue, &clone, format)) as Box<dyn Scene>)
+            Ok(Box::new(HeadScene::new(
+                device,
+                queue,
+                &clone,
+                units.as_ref(),
+                format,
+            )) as Box<dyn Scene>)
         })
     }
 }
@@ -66,6 +74,7 @@ impl Scene for HeadScene {
     ) {
         let fp = FrameParams {
             params: frame.params,
+            pose: frame.pose,
             camera: camera_for(&frame.camera, self.bounds),
             background: self.background,
         };

@@ -17,6 +17,7 @@ use winit::window::{Window, WindowId};
 use super::audio::AudioOutput;
 use super::clock::Clock;
 use super::track::{phone_at, TimedPhone};
+use crate::channels::Pose;
 use crate::params::Params;
 use crate::render::{AdapterChoice, GpuContext, View};
 
@@ -47,6 +48,8 @@ pub struct FrameState {
     /// Animation time, seconds.
     pub time: f64,
     pub params: Params,
+    /// Blinks, gaze and head motion.
+    pub pose: Pose,
     pub camera: CameraControl,
 }
 
@@ -73,6 +76,8 @@ pub struct Show {
     pub clock: Box<dyn Clock>,
     /// The articulatory parameters at a time.
     pub params: Box<dyn Fn(f64) -> Params>,
+    /// The non-articulatory channels at a time.
+    pub pose: Box<dyn Fn(f64) -> Pose>,
     pub phones: Vec<TimedPhone>,
     /// Kept alive while the window is open (dropping it stops the sound).
     pub audio: Option<AudioOutput>,
@@ -464,6 +469,7 @@ impl App {
         let frame = FrameState {
             time,
             params: (self.show.params)(time),
+            pose: (self.show.pose)(time),
             camera: self.camera,
         };
         let view = texture

@@ -2,6 +2,11 @@
 //! triangles: the data laid out for the GPU ([`DeformData`]), the compute pass ([`GpuDeform`],
 //! `shaders/deform.wgsl`) and a CPU reference of the same maths ([`deform_cpu`]).
 //!
+//! The same pass adds the channel Face Units (eyelids, eye rotation: [`FaceUnits`]) with the
+//! weights of a [`Pose`], after the six parameters, and turns the whole head by the pose's
+//! rotation about a pivot in the neck; with the pose at rest both steps are skipped, so the
+//! six-parameter frames are bit for bit what they are without units.
+//!
 //! Every part goes into one vertex array so that one dispatch deforms the whole head. Parts
 //! without targets get zero deltas and an empty adjacency: they keep their neutral position and
 //! normal (a box of teeth keeps its flat faces). For parts with targets, duplicates of one
@@ -12,6 +17,10 @@ use std::collections::HashMap;
 
 use wgpu::util::DeviceExt;
 
+use glam::{Mat4, Vec3};
+
+use super::units::FaceUnits;
+use crate::channels::{Pose, N_UNITS};
 use crate::model::{MeshSet, Part};
 use crate::params::{Param, Params, N_PARAMS};
 
@@ -47,14 +56,30 @@ pub struct DeformData {
     /// Triangle list over the combined vertices.
     pub indices: Vec<u32>,
     pub parts: Vec<PartRange>,
+    /// `units[u * n + v]`: the delta of vertex `v` for channel unit `u` (mm); empty without
+    /// units.
+    pub units: Vec<[f32; 4]>,
+    /// The channel units' gaze mapping, when there are units.
+    pub face_units: Option<FaceUnits>,
 }
 
 impl DeformData {
     /// Lays out `mesh` (validated: target names are parameter names, counts agree).
     pub fn from_mesh(mesh: &MeshSet) -> DeformData {
+        DeformData::with_units(mesh, None)
+    }
+
+    /// As [`DeformData::from_mesh`], with the channel units of `units` (whose parts are `mesh`'s).
+    pub fn with_units(mesh: &MeshSet, units: Option<&FaceUnits>) -> DeformData {
         let n: usize = mesh.parts.iter().map(Part::vertex_count).sum();
         let mut d = DeformData {
             targets: vec![[0.0; 4]; N_PARAMS * n],
+            units: if units.is_some() {
+                vec![[0.0; 4]; N_UNITS * n]
+            } else {
+                Vec::new()
+            },
+            face_units: units.cloned(),
             ..Default::default()
         };
         let mut adjacency_lists: Vec<Vec<u32>> = vec![Vec::new(); n];
@@ -81,8 +106,21 @@ impl DeformData {
                         [delta[0], delta[1], delta[2], 0.0];
                 }
             }
+            if let Some(units) = units {
+                for u in 0..N_UNITS {
+                    let Some(deltas) = units.deltas(&part.name, u) else {
+                        continue;
+                    };
+                    for (v, delta) in deltas.iter().enumerate().take(part.vertex_count()) {
+                        d.units[u * n + first_vertex as usize + v] =
+                            [delta[0], delta[1], delta[2], 0.0];
+                    }
+                }
+            }
             d.indices
                 .extend(part.indices.iter().map(|&i| i + first_vertex));
+            // A part moved by units alone (the eyeballs) keeps its neutral normals (turned with
+            // the head): so a pose at rest draws exactly what no units draw.
             if !part.targets.is_empty() {
                 add_welded_adjacency(part, first_vertex, first_index, &mut adjacency_lists);
             }
@@ -141,32 +179,89 @@ fn add_welded_adjacency(part: &Part, first_vertex: u32, first_index: u32, lists:
     }
 }
 
-/// The six weights as the shader's uniform expects them.
+/// The six weights, the channel units' weights and the head's rotation as the shader's uniform
+/// expects them.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 struct WeightsUniform {
     a: [f32; 8],
+    u: [f32; 12],
+    /// Column-major: the head's rotation about the pivot.
+    head: [[f32; 4]; 4],
     vertex_count: u32,
-    _pad: [u32; 3],
+    /// 1 when `head` is applied.
+    rotate: u32,
+    /// 0 without units, else [`N_UNITS`].
+    unit_count: u32,
+    _pad: u32,
 }
 
-fn weights_uniform(params: &Params, vertex_count: usize) -> WeightsUniform {
+/// The head's rotation for `head_deg` (pitch up, yaw left, roll left, degrees) about `pivot`.
+pub fn head_matrix(head_deg: [f32; 3], pivot: [f32; 3]) -> Mat4 {
+    let [pitch, yaw, roll] = head_deg.map(f32::to_radians);
+    let p = Vec3::from(pivot);
+    // x to the speaker's left, y up, z forward: turning left is +yaw about y; chin up turns the
+    // top of the head backwards (−x rotation); the top to the left is −z rotation.
+    Mat4::from_translation(p)
+        * Mat4::from_rotation_y(yaw)
+        * Mat4::from_rotation_x(-pitch)
+        * Mat4::from_rotation_z(-roll)
+        * Mat4::from_translation(-p)
+}
+
+fn weights_uniform(
+    params: &Params,
+    pose: &Pose,
+    data_units: Option<&FaceUnits>,
+    pivot: [f32; 3],
+    vertex_count: usize,
+) -> WeightsUniform {
     let mut a = [0.0f32; 8];
     for (dst, src) in a.iter_mut().zip(params) {
         *dst = *src as f32;
     }
+    let mut u = [0.0f32; 12];
+    if let Some(units) = data_units {
+        u[..N_UNITS].copy_from_slice(&units.weights(pose));
+    }
+    let rotate = pose.head_deg != [0.0; 3];
+    let head = if rotate {
+        head_matrix(pose.head_deg, pivot)
+    } else {
+        Mat4::IDENTITY
+    };
     WeightsUniform {
         a,
+        u,
+        head: head.to_cols_array_2d(),
         vertex_count: vertex_count as u32,
-        _pad: [0; 3],
+        rotate: rotate as u32,
+        unit_count: if data_units.is_some() {
+            N_UNITS as u32
+        } else {
+            0
+        },
+        _pad: 0,
     }
 }
 
 /// The CPU reference: deformed positions and normals, the same maths in the same order as
 /// `deform.wgsl` (f32).
 pub fn deform_cpu(data: &DeformData, params: &Params) -> Vec<GpuVertex> {
+    deform_cpu_posed(data, params, &Pose::REST, [0.0; 3])
+}
+
+/// As [`deform_cpu`], with the channels' `pose` (units and head rotation about `pivot`).
+pub fn deform_cpu_posed(
+    data: &DeformData,
+    params: &Params,
+    pose: &Pose,
+    pivot: [f32; 3],
+) -> Vec<GpuVertex> {
     let n = data.vertex_count();
-    let w = weights_uniform(params, n).a;
+    let uni = weights_uniform(params, pose, data.face_units.as_ref(), pivot, n);
+    let w = uni.a;
+    let head = Mat4::from_cols_array_2d(&uni.head);
     let mut out: Vec<GpuVertex> = (0..n)
         .map(|v| {
             let m = data.neutral[v].position;
@@ -176,6 +271,18 @@ pub fn deform_cpu(data: &DeformData, params: &Params) -> Vec<GpuVertex> {
                 for c in 0..3 {
                     p[c] += wk * t[c];
                 }
+            }
+            for j in 0..uni.unit_count as usize {
+                let wj = uni.u[j];
+                if wj != 0.0 {
+                    let t = data.units[j * n + v];
+                    for c in 0..3 {
+                        p[c] += wj * t[c];
+                    }
+                }
+            }
+            if uni.rotate != 0 {
+                p = head.transform_point3(Vec3::from(p)).into();
             }
             GpuVertex {
                 position: [p[0], p[1], p[2], 1.0],
@@ -199,6 +306,10 @@ pub fn deform_cpu(data: &DeformData, params: &Params) -> Vec<GpuVertex> {
         let len = (acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]).sqrt();
         out[v].normal = if first < last && len > 0.0 {
             [acc[0] / len, acc[1] / len, acc[2] / len, 0.0]
+        } else if uni.rotate != 0 {
+            let m = data.neutral[v].normal;
+            let r = head.transform_vector3(Vec3::new(m[0], m[1], m[2]));
+            [r.x, r.y, r.z, 0.0]
         } else {
             data.neutral[v].normal
         };
@@ -209,6 +320,9 @@ pub fn deform_cpu(data: &DeformData, params: &Params) -> Vec<GpuVertex> {
 /// The compute pass and its buffers; only the weights uniform changes from frame to frame.
 pub struct GpuDeform {
     vertex_count: usize,
+    units: Option<FaceUnits>,
+    /// The point the head turns about (mm).
+    pivot: [f32; 3],
     weights: wgpu::Buffer,
     /// The deformed vertices: written by the compute pass, read as the draw's vertex buffer.
     pub output: wgpu::Buffer,
@@ -218,7 +332,13 @@ pub struct GpuDeform {
 }
 
 impl GpuDeform {
+    /// The pass for `data`, the head turning about the origin.
     pub fn new(device: &wgpu::Device, data: &DeformData) -> GpuDeform {
+        GpuDeform::with_pivot(device, data, [0.0; 3])
+    }
+
+    /// The pass for `data`; the head turns about `pivot` (mm).
+    pub fn with_pivot(device: &wgpu::Device, data: &DeformData, pivot: [f32; 3]) -> GpuDeform {
         let n = data.vertex_count();
         let storage = |label: &str, contents: &[u8]| {
             // Empty bindings are not allowed: give an empty array one element.
@@ -240,6 +360,7 @@ impl GpuDeform {
         let offsets = storage("deform offsets", bytemuck::cast_slice(&data.offsets));
         let adjacency = storage("deform adjacency", bytemuck::cast_slice(&data.adjacency));
         let indices = storage("deform indices", bytemuck::cast_slice(&data.indices));
+        let units = storage("deform units", bytemuck::cast_slice(&data.units));
         let output = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("deformed vertices"),
             size: (n.max(1) * std::mem::size_of::<GpuVertex>()) as u64,
@@ -250,7 +371,13 @@ impl GpuDeform {
         });
         let weights = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("deform weights"),
-            contents: bytemuck::bytes_of(&weights_uniform(&[0.0; N_PARAMS], n)),
+            contents: bytemuck::bytes_of(&weights_uniform(
+                &[0.0; N_PARAMS],
+                &Pose::REST,
+                None,
+                pivot,
+                n,
+            )),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
         let entry = |binding: u32, ty: wgpu::BufferBindingType| wgpu::BindGroupLayoutEntry {
@@ -274,10 +401,11 @@ impl GpuDeform {
                 entry(4, read),
                 entry(5, read),
                 entry(6, wgpu::BufferBindingType::Storage { read_only: false }),
+                entry(7, read),
             ],
         });
         let buffers = [
-            &weights, &neutral, &targets, &offsets, &adjacency, &indices, &output,
+            &weights, &neutral, &targets, &offsets, &adjacency, &indices, &output, &units,
         ];
         let entries: Vec<wgpu::BindGroupEntry> = buffers
             .iter()
@@ -313,6 +441,8 @@ impl GpuDeform {
         };
         GpuDeform {
             vertex_count: n,
+            units: data.face_units.clone(),
+            pivot,
             weights,
             output,
             bind_group,
@@ -321,13 +451,34 @@ impl GpuDeform {
         }
     }
 
-    /// Uploads this frame's parameters (the only per-frame upload).
+    /// Uploads this frame's parameters (the only per-frame upload), the channels at rest.
     pub fn set_params(&self, queue: &wgpu::Queue, params: &Params) {
+        self.set_frame(queue, params, &Pose::REST);
+    }
+
+    /// Uploads this frame's parameters and the channels' pose.
+    pub fn set_frame(&self, queue: &wgpu::Queue, params: &Params, pose: &Pose) {
         queue.write_buffer(
             &self.weights,
             0,
-            bytemuck::bytes_of(&weights_uniform(params, self.vertex_count)),
+            bytemuck::bytes_of(&weights_uniform(
+                params,
+                pose,
+                self.units.as_ref(),
+                self.pivot,
+                self.vertex_count,
+            )),
         );
+    }
+
+    /// Whether the pass has the channel units (blinks and gaze can be drawn).
+    pub fn units(&self) -> Option<&FaceUnits> {
+        self.units.as_ref()
+    }
+
+    /// The point the head turns about (mm).
+    pub fn pivot(&self) -> [f32; 3] {
+        self.pivot
     }
 
     /// Records the two dispatches (positions, then normals from the new positions).
@@ -360,7 +511,18 @@ impl GpuDeform {
         queue: &wgpu::Queue,
         params: &Params,
     ) -> Vec<GpuVertex> {
-        self.set_params(queue, params);
+        self.run_and_read_posed(device, queue, params, &Pose::REST)
+    }
+
+    /// As [`GpuDeform::run_and_read`], with the channels' pose.
+    pub fn run_and_read_posed(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        params: &Params,
+        pose: &Pose,
+    ) -> Vec<GpuVertex> {
+        self.set_frame(queue, params, pose);
         let size = self.output.size();
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("deform readback"),

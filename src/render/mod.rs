@@ -1,5 +1,6 @@
 //! Drawing the head with wgpu: the GPU context, the per-frame deformation (compute), the face
-//! pass (shading, texture blend, mouth cavity), cameras, and offscreen capture.
+//! pass (shading, texture blend, mouth cavity), cameras, and offscreen capture. The deformation
+//! also draws the non-articulatory channels' Face Units and head rotation ([`units`]).
 //!
 //! [`HeadRenderer::render`] draws one frame into any texture view: a window's surface or an
 //! offscreen texture; only the frame loop around it differs.
@@ -11,12 +12,14 @@ pub mod deform;
 pub mod offscreen;
 pub mod scene;
 pub mod sheet;
+pub mod units;
 
 pub use camera::{Camera, View};
 pub use context::{AdapterChoice, ContextError, GpuContext};
-pub use deform::{deform_cpu, DeformData, GpuDeform, GpuVertex};
+pub use deform::{deform_cpu, deform_cpu_posed, DeformData, GpuDeform, GpuVertex};
 pub use offscreen::{render_image, FrameRenderer, Offscreen, RenderError, StageTimes};
-pub use scene::{FrameParams, HeadRenderer};
+pub use scene::{head_pivot, FrameParams, HeadRenderer};
+pub use units::FaceUnits;
 
 /// Maps a `MAP_READ` buffer after the queue's work, and copies its bytes out.
 pub(crate) fn read_buffer(device: &wgpu::Device, buffer: &wgpu::Buffer) -> Vec<u8> {

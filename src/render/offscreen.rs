@@ -7,6 +7,8 @@ use image::RgbaImage;
 use super::camera::{Camera, View};
 use super::context::{ContextError, GpuContext};
 use super::scene::{FrameParams, HeadRenderer};
+use super::units::FaceUnits;
+use crate::channels::Pose;
 use crate::model::SpeakerClone;
 use crate::params::Params;
 
@@ -319,11 +321,23 @@ impl FrameRenderer {
         ctx: GpuContext,
         clone: &SpeakerClone,
         view: View,
+        size: (u32, u32),
+        background: [f32; 4],
+    ) -> Result<FrameRenderer, RenderError> {
+        Self::with_units(ctx, clone, None, view, size, background)
+    }
+
+    /// As [`FrameRenderer::with_context`], with the channel Face Units that poses move.
+    pub fn with_units(
+        ctx: GpuContext,
+        clone: &SpeakerClone,
+        units: Option<&FaceUnits>,
+        view: View,
         (width, height): (u32, u32),
         background: [f32; 4],
     ) -> Result<FrameRenderer, RenderError> {
         let offscreen = Offscreen::new(&ctx, width, height)?;
-        let renderer = HeadRenderer::new(&ctx.device, &ctx.queue, clone, FORMAT);
+        let renderer = HeadRenderer::with_units(&ctx.device, &ctx.queue, clone, units, FORMAT);
         let bounds = clone.framing_bounds();
         let timestamps = ctx
             .device
@@ -366,11 +380,16 @@ impl FrameRenderer {
 
     /// Renders the clone for `params` and reads the frame back.
     pub fn frame(&mut self, params: &Params) -> RgbaImage {
+        self.frame_posed(params, &Pose::REST)
+    }
+
+    /// Renders the clone for `params` with the channels' `pose` and reads the frame back.
+    pub fn frame_posed(&mut self, params: &Params, pose: &Pose) -> RgbaImage {
         assert!(
             self.in_flight.is_empty(),
             "FrameRenderer::frame called with pipelined frames in flight: pop them first"
         );
-        self.submit(params);
+        self.submit(params, pose);
         self.pop().expect("the frame just submitted")
     }
 
@@ -378,10 +397,15 @@ impl FrameRenderer {
     /// is full, first waits for the oldest frame in flight and returns it; frames come out in
     /// the order they were pushed. [`FrameRenderer::pop`] takes the rest.
     pub fn push(&mut self, params: &Params) -> Option<RgbaImage> {
+        self.push_posed(params, &Pose::REST)
+    }
+
+    /// As [`FrameRenderer::push`], with the channels' `pose`.
+    pub fn push_posed(&mut self, params: &Params, pose: &Pose) -> Option<RgbaImage> {
         let out = (self.in_flight.len() >= self.offscreen.depth())
             .then(|| self.pop())
             .flatten();
-        self.submit(params);
+        self.submit(params, pose);
         out
     }
 
@@ -416,12 +440,13 @@ impl FrameRenderer {
     }
 
     /// Records, submits and starts reading back one frame into the next free buffer.
-    fn submit(&mut self, params: &Params) {
+    fn submit(&mut self, params: &Params, pose: &Pose) {
         let t0 = std::time::Instant::now();
         let slot = self.next_slot;
         self.next_slot = (slot + 1) % self.offscreen.depth();
         let frame = FrameParams {
             params: *params,
+            pose: *pose,
             camera: self.camera,
             background: self.background,
         };

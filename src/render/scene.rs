@@ -7,6 +7,8 @@ use wgpu::util::DeviceExt;
 
 use super::camera::Camera;
 use super::deform::{DeformData, GpuDeform, GpuVertex};
+use super::units::FaceUnits;
+use crate::channels::Pose;
 use crate::model::clone::{texture_weights, SpeakerClone, SKIN};
 use crate::model::Part;
 use crate::params::Params;
@@ -19,6 +21,9 @@ const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FrameParams {
     pub params: Params,
+    /// Blinks, gaze and head rotation ([`Pose::REST`]: none); drawn when the renderer has the
+    /// clone's Face Units (blinks, gaze) and always for the head.
+    pub pose: Pose,
     pub camera: Camera,
     /// Background colour, linear RGBA.
     pub background: [f32; 4],
@@ -118,8 +123,19 @@ impl HeadRenderer {
         clone: &SpeakerClone,
         format: wgpu::TextureFormat,
     ) -> HeadRenderer {
-        let data = DeformData::from_mesh(&clone.mesh);
-        let deform = GpuDeform::new(device, &data);
+        HeadRenderer::with_units(device, queue, clone, None, format)
+    }
+
+    /// As [`HeadRenderer::new`], with the channel Face Units the poses' blinks and gaze move.
+    pub fn with_units(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        clone: &SpeakerClone,
+        units: Option<&FaceUnits>,
+        format: wgpu::TextureFormat,
+    ) -> HeadRenderer {
+        let data = DeformData::with_units(&clone.mesh, units);
+        let deform = GpuDeform::with_pivot(device, &data, head_pivot(clone));
         let cavity = super::cavity::cavity_factors(&clone.mesh);
         let mut statics = Vec::with_capacity(data.vertex_count());
         for part in &clone.mesh.parts {
@@ -281,7 +297,7 @@ impl HeadRenderer {
             .attachments
             .as_ref()
             .expect("attachments were just made");
-        self.deform.set_params(queue, &frame.params);
+        self.deform.set_frame(queue, &frame.params, &frame.pose);
         queue.write_buffer(
             &self.scene,
             0,
@@ -354,6 +370,13 @@ impl HeadRenderer {
             tex_weights: [w[0] as f32, w[1] as f32, w[2] as f32, 0.0],
         }
     }
+}
+
+/// The point the head turns about: in the neck, at the bottom of the framed box, half-way
+/// between its front and back.
+pub fn head_pivot(clone: &SpeakerClone) -> [f32; 3] {
+    let (lo, hi) = clone.framing_bounds();
+    [0.5 * (lo[0] + hi[0]), lo[1], 0.5 * (lo[2] + hi[2])]
 }
 
 fn make_attachments(
