@@ -1,6 +1,7 @@
 //! talkinghead: a generic talking head after "Towards a generic talking head" (Bérar, Bailly et
 //! al., ICP Grenoble). Six articulatory parameters drive a speaker clone `P = M + A·a`.
 
+pub mod channels;
 pub mod experiment;
 pub mod fit;
 pub mod interop;
@@ -15,5 +16,6 @@ pub mod rig;
 pub mod rng;
 pub mod session;
 pub mod synth;
+pub mod utterance;
 
 pub use params::{Param, Params, N_PARAMS};

@@ -13,14 +13,16 @@ const LAYERS: &[(&str, u32)] = &[
     ("model", 1),
     ("phonetics", 2),
     ("mpeg4", 2),
+    ("channels", 2),
     ("session", 3),
     ("render", 3),
     ("interop", 4),
     ("player", 5),
-    ("experiment", 5),
-    ("fit", 6),
-    ("rig", 6),
-    ("synth", 6),
+    ("utterance", 6),
+    ("experiment", 7),
+    ("fit", 8),
+    ("rig", 8),
+    ("synth", 8),
 ];
 
 /// Same-layer uses the document allows: (user, used).
