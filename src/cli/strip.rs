@@ -6,10 +6,9 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use talkinghead::experiment::backend::GpuBackend;
 use talkinghead::experiment::batch::Backend;
-use talkinghead::experiment::conditions::parse_color;
 use talkinghead::experiment::stimuli::DEFAULT_BACKGROUND;
-use talkinghead::experiment::timing::parse_size;
 use talkinghead::phonetics::{load_script, LoadOptions, ParamSource, SpeakerModel};
+use talkinghead::render::{parse_color, parse_size};
 
 /// Render a phoneme script as a strip of frames: one frame at the middle of each phone (pauses
 /// left out), the phone and its time under it, in rows of --columns, written to one PNG.
