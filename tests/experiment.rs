@@ -1,7 +1,10 @@
 //! Experiment batches end to end with ffmpeg/ffprobe: frame rate, frame count, duration and audio
 //! stream of the videos; dubbed rows carry the other WAV; offsets move the sound by the asked
 //! amount; bad rows are reported and the others render; manifests hash what is on disk; any
-//! `--jobs` gives the same frames; shards merge. The face here is a fake (a rectangle whose mouth
+//! `--jobs` gives the same frames; shards merge; the offsets measured in the files are the asked
+//! ones; a run that crashed resumes from its journal; a renderer that dies fails its stimulus
+//! only; the PsychoPy and jsPsych exports carry every column, Latin-square lists balance, and the
+//! jsPsych page plays in headless Chromium. The face here is a fake (a rectangle whose mouth
 //! opens with jaw_open) so that these checks do not depend on the renderer.
 
 use std::path::{Path, PathBuf};
@@ -9,6 +12,7 @@ use std::process::Command;
 
 use image::{Rgba, RgbaImage};
 use talkinghead::experiment::batch::{run_batch, Backend, BatchOptions, Loaded, Speaker};
+use talkinghead::experiment::guard::Guarded;
 use talkinghead::experiment::manifest::Manifest;
 use talkinghead::experiment::merge::merge;
 use talkinghead::experiment::stimuli::{read_list, Defaults};
@@ -65,8 +69,23 @@ impl ParamSource for Wave {
     }
 }
 
+/// jaw_open from −1 to 3 over `duration` seconds: the mouth opens steadily, so each moment
+/// of the clip looks different.
+struct Ramp(f64);
+
+impl ParamSource for Ramp {
+    fn at(&self, t: f64) -> Params {
+        [-1.0 + 4.0 * t / self.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    }
+    fn duration(&self) -> f64 {
+        self.0
+    }
+}
+
 /// Scripts are text files: the first line a duration in seconds, the second (optional) a WAV
-/// relative to the script. Speakers: `fake` or an existing directory.
+/// relative to the script, the third (optional) `ramp` for [`Ramp`] motion instead of [`Wave`].
+/// Speakers: `fake` or an existing directory. A background of #000001 makes a face that dies
+/// (panics, as wgpu does on a lost device) on its third frame, once per test process.
 struct FakeBackend {
     speaker_dir: PathBuf,
 }
@@ -96,11 +115,14 @@ impl Backend for FakeBackend {
             .ok_or("the first line is not a duration")?;
         let audio = lines
             .next()
-            .map(|l| script.parent().unwrap().join(l.trim()));
-        Ok(Loaded {
-            track: Box::new(Wave(d)),
-            audio,
-        })
+            .map(str::trim)
+            .filter(|l| !l.is_empty())
+            .map(|l| script.parent().unwrap().join(l));
+        let track: Box<dyn ParamSource> = match lines.next().map(str::trim) {
+            Some("ramp") => Box::new(Ramp(d)),
+            _ => Box::new(Wave(d)),
+        };
+        Ok(Loaded { track, audio })
     }
     fn renderer(
         &self,
@@ -109,7 +131,35 @@ impl Backend for FakeBackend {
         size: (u32, u32),
         background: [u8; 3],
     ) -> Result<Box<dyn FrameSource>, String> {
+        if background == [0, 0, 1] {
+            return Ok(Box::new(Guarded::new(Dying {
+                face: FakeFace { size, background },
+                frames: 0,
+            })));
+        }
         Ok(Box::new(FakeFace { size, background }))
+    }
+}
+
+/// Set once a [`Dying`] face has died: the renderer made after it works.
+static DIED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// A face that panics on its third frame the first time, like a renderer whose GPU is lost.
+struct Dying {
+    face: FakeFace,
+    frames: usize,
+}
+
+impl FrameSource for Dying {
+    fn size(&self) -> (u32, u32) {
+        self.face.size
+    }
+    fn frame(&mut self, p: &Params) -> Result<RgbaImage, ExperimentError> {
+        self.frames += 1;
+        if self.frames == 3 && !DIED.swap(true, std::sync::atomic::Ordering::SeqCst) {
+            panic!("the GPU device was lost while waiting for a readback");
+        }
+        self.face.frame(p)
     }
 }
 
@@ -147,6 +197,30 @@ fn click(rate: u32, secs: f64, at: f64) -> Vec<f32> {
     v
 }
 
+/// Speech-like sound: seeded noise in syllable-long bursts (not periodic, so that there is
+/// one best alignment), `secs` long.
+fn babble(rate: u32, secs: f64, seed: u64) -> Vec<f32> {
+    let mut x = seed;
+    let n = (rate as f64 * secs) as usize;
+    (0..n)
+        .map(|i| {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let u = (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            let t = i as f64 / rate as f64;
+            // Bursts of 120 ms every 250 ms, from 0.1 s on, each a little louder.
+            let k = ((t - 0.1) / 0.25).floor();
+            let on = t >= 0.1 && (t - 0.1) - k * 0.25 < 0.12;
+            if on {
+                (0.3 + 0.05 * k) as f32 * u as f32
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
 /// The experiment folder: scripts, sounds, a speaker directory and the list.
 fn fixture(name: &str, list: &str) -> PathBuf {
     let d = tmp(name);
@@ -157,6 +231,10 @@ fn fixture(name: &str, list: &str) -> PathBuf {
     write_wav(&d.join("click.wav"), 16000, &click(16000, 0.4, 0.1));
     std::fs::write(d.join("ga.txt"), "0.4\nga.wav\n").unwrap();
     std::fs::write(d.join("click.txt"), "0.4\nclick.wav\n").unwrap();
+    write_wav(&d.join("babble.wav"), 16000, &babble(16000, 1.0, 5));
+    std::fs::write(d.join("babble.txt"), "1.0\nbabble.wav\n").unwrap();
+    std::fs::write(d.join("mute.txt"), "1.0\n").unwrap();
+    std::fs::write(d.join("ramp.txt"), "2.0\nbabble.wav\nramp\n").unwrap();
     std::fs::write(d.join("list.csv"), list).unwrap();
     d
 }
@@ -475,5 +553,494 @@ fn frame_k_shows_k_over_fps_and_directories_get_pngs_and_a_wav() {
     assert_eq!(a.frames(), 4004);
     assert!(a.samples.iter().all(|&s| s == 0.0));
     assert_eq!(r.files.len(), 16);
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// Whether `tool` runs; under `CI` a missing tool is a failure, elsewhere the test says it skips.
+fn have(tool: &str, test: &str) -> bool {
+    let found = Command::new("sh")
+        .args(["-c", &format!("command -v {tool}")])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !found {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "{tool} is not installed (scripts/setup installs it)"
+        );
+        eprintln!("skipped {test}: {tool} is not installed");
+    }
+    found
+}
+
+#[test]
+fn offsets_measured_in_the_files_are_the_asked_ones() {
+    let list = "id,script,size,fps,av_offset_ms,modality\n\
+        sync0,babble.txt,64x48,25,0,\n\
+        late200,babble.txt,64x48,25,200,\n\
+        early100,babble.txt,64x48,25,-100,\n\
+        ntsc,babble.txt,64x48,30000/1001,40,\n\
+        mute,mute.txt,64x48,25,,\n\
+        novideo,babble.txt,64x48,25,,video-only\n";
+    let d = fixture("sync", list);
+    let s = run(&d, "out", 2, None);
+    assert_eq!((s.rendered, s.failed.len()), (6, 0), "{:?}", s.failed);
+    let m = Manifest::read(&d.join("out")).unwrap().unwrap();
+    assert!(
+        m.ffmpeg_version
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_ascii_alphanumeric())
+            && m.ffmpeg_version.contains("libavcodec"),
+        "{}",
+        m.ffmpeg_version
+    );
+    let entry = |id: &str| m.entries.iter().find(|e| e.id == id).unwrap().clone();
+    for (id, asked) in [
+        ("sync0", 0.0),
+        ("late200", 200.0),
+        ("early100", -100.0),
+        ("ntsc", 40.0),
+    ] {
+        let e = entry(id);
+        let got = e.measured_av_offset_ms.unwrap();
+        eprintln!(
+            "{id}: asked {asked} ms, measured {got} ms, first frame PTS {} s",
+            e.first_frame_pts_s
+        );
+        assert!(
+            (got - asked).abs() <= 1.0,
+            "{id}: measured {got} ms, asked {asked}"
+        );
+        assert_eq!(e.first_frame_pts_s, 0.0, "{id}");
+        assert_eq!(e.audio_first_pts_s, Some(0.0), "{id}");
+        assert_eq!(e.ffmpeg_version, m.ffmpeg_version);
+    }
+    // No sound was given: silence, nothing to find. No audio stream: no audio PTS either.
+    assert_eq!(entry("mute").measured_av_offset_ms, None);
+    assert_eq!(entry("mute").audio_first_pts_s, Some(0.0));
+    assert_eq!(entry("novideo").audio_first_pts_s, None);
+    assert_eq!(entry("novideo").measured_av_offset_ms, None);
+    let csv = std::fs::read_to_string(d.join("out/manifest.csv")).unwrap();
+    assert!(csv
+        .lines()
+        .next()
+        .unwrap()
+        .ends_with("ffmpeg_version,first_frame_pts_s,audio_first_pts_s,measured_av_offset_ms"));
+
+    // The measure reads the file: the same streams remuxed with the audio 30 ms later in the
+    // container (its samples untouched) measure 30 ms later.
+    let late = d.join("out/late200.mp4");
+    let shifted = d.join("shifted.mp4");
+    let o = Command::new("ffmpeg")
+        .args(["-v", "error", "-y", "-i"])
+        .arg(&late)
+        .args(["-itsoffset", "0.03", "-i"])
+        .arg(&late)
+        .args(["-map", "0:v", "-map", "1:a", "-c", "copy"])
+        .arg(&shifted)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let reference = talkinghead::experiment::Audio::read_wav(&d.join("babble.wav")).unwrap();
+    let r = talkinghead::experiment::sync::measure(&shifted, Some(&reference)).unwrap();
+    let got = r.av_offset_ms.unwrap();
+    assert!((got - 230.0).abs() <= 1.0, "remuxed: {got} ms ({r:?})");
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn a_crashed_run_resumes_from_its_journal() {
+    use talkinghead::experiment::manifest::JOURNAL_NAME;
+    let list = "id,script,size,fps\n\
+        a,ga.txt,32x32,25\n\
+        b,click.txt,32x32,25\n\
+        c,ga.txt,32x32,10\n\
+        d,babble.txt,32x32,25\n";
+    let d = fixture("resume", list);
+    let out = d.join("out");
+    let whole = run(&d, "out", 1, None);
+    assert_eq!(whole.rendered, 4);
+    assert!(
+        !out.join(JOURNAL_NAME).exists(),
+        "a finished run folds its journal in"
+    );
+    let m = Manifest::read(&out).unwrap().unwrap();
+
+    // As a run killed while making `c` leaves it: no manifest (the first run of the directory),
+    // the journal with a and b, a line cut short, and c's and d's files from nowhere.
+    std::fs::remove_file(out.join("manifest.json")).unwrap();
+    std::fs::remove_file(out.join("manifest.csv")).unwrap();
+    let mut journal = String::new();
+    for e in &m.entries[..2] {
+        journal.push_str(&serde_json::to_string(e).unwrap());
+        journal.push('\n');
+    }
+    journal.push_str(&serde_json::to_string(&m.entries[2]).unwrap()[..40]);
+    std::fs::write(out.join(JOURNAL_NAME), journal).unwrap();
+    let resumed = run(&d, "out", 2, None);
+    assert_eq!(
+        (resumed.skipped, resumed.rendered, resumed.failed.len()),
+        (2, 2, 0),
+        "{resumed}"
+    );
+    let again = Manifest::read(&out).unwrap().unwrap();
+    assert_eq!(
+        again.entries, m.entries,
+        "the resumed directory is the same as a whole run"
+    );
+    assert!(!out.join(JOURNAL_NAME).exists());
+
+    // A journal whose entry no longer matches its file is not trusted: that stimulus is redone.
+    std::fs::remove_file(out.join("manifest.json")).unwrap();
+    std::fs::write(
+        out.join(JOURNAL_NAME),
+        format!("{}\n", serde_json::to_string(&m.entries[0]).unwrap()),
+    )
+    .unwrap();
+    std::fs::write(out.join("a.mp4"), b"cut short").unwrap();
+    let redo = run(&d, "out", 1, None);
+    assert_eq!((redo.skipped, redo.rendered), (0, 4), "{redo}");
+    assert_eq!(Manifest::read(&out).unwrap().unwrap().entries, m.entries);
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn a_renderer_that_dies_fails_its_stimulus_and_the_rest_go_on() {
+    let list = "id,script,size,fps,background\n\
+        first,ga.txt,32x32,25,\n\
+        dies,ga.txt,32x32,25,#000001\n\
+        after,ga.txt,32x32,25,#000001\n\
+        last,click.txt,32x32,25,\n";
+    let d = fixture("dies", list);
+    let s = run(&d, "out", 1, None);
+    assert_eq!(s.rendered, 3, "{s}");
+    assert_eq!(s.failed.len(), 1);
+    assert_eq!(s.failed[0].id, "dies");
+    let why = &s.failed[0].reason;
+    assert!(
+        why.contains("renderer failed") && why.contains("device was lost"),
+        "{why}"
+    );
+    let m = Manifest::read(&d.join("out")).unwrap().unwrap();
+    let ids: Vec<&str> = m.entries.iter().map(|e| e.id.as_str()).collect();
+    assert_eq!(ids, ["first", "after", "last"]);
+    assert_eq!(m.failed.len(), 1);
+    assert!(!d.join("out/dies.mp4").exists());
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn exports_carry_every_column_and_latin_square_lists_balance() {
+    use talkinghead::experiment::export::{conditions_table, write_exports, Export};
+    use talkinghead::experiment::latin::write_lists;
+    let list = "id,script,audio,item,condition,size,fps,audio_snr_db\n\
+        ga_av,ga.txt,,ga,congruent,32x32,25,\n\
+        ga_mcgurk,ga.txt,ba.wav,ga,mcgurk,32x32,25,\n\
+        ga_noise,ga.txt,,ga,noise,32x32,25,0\n\
+        cl_av,click.txt,,click,congruent,32x32,25,\n\
+        cl_mcgurk,click.txt,ga.wav,click,mcgurk,32x32,25,\n\
+        cl_noise,click.txt,,click,noise,32x32,25,0\n\
+        bb_av,babble.txt,,babble,congruent,32x32,25,\n\
+        bb_mcgurk,babble.txt,ga.wav,babble,mcgurk,32x32,25,\n\
+        bb_noise,babble.txt,,babble,noise,32x32,25,0\n";
+    let d = fixture("export", list);
+    let s = run(&d, "out", 2, None);
+    assert_eq!(s.rendered, 9, "{:?}", s.failed);
+    let out = d.join("out");
+    let l = read_list(&d.join("list.csv"), &Defaults::default()).unwrap();
+    let m = Manifest::read(&out).unwrap().unwrap();
+    let table = conditions_table(&l, &m).unwrap();
+    let (lists, files) = write_lists(&out, &table, 3).unwrap();
+    assert_eq!(files.len(), 3);
+    let w = write_exports(
+        &out,
+        &table,
+        &lists,
+        &[Export::PsychoPy, Export::JsPsych],
+        None,
+    )
+    .unwrap();
+    assert!(!w.jspsych_copied);
+
+    // PsychoPy's conditions file: one row per stimulus, `stimulus` first, every column of the list.
+    let text = std::fs::read_to_string(out.join("conditions.csv")).unwrap();
+    let rows = talkinghead::experiment::csv::parse(&text).unwrap();
+    assert_eq!(rows.len(), 10);
+    let header = &rows[0].cells;
+    assert_eq!(&header[..2], ["stimulus", "id"]);
+    for c in list.lines().next().unwrap().split(',') {
+        assert!(header.iter().any(|h| h == c), "column {c} in {header:?}");
+    }
+    for c in ["view", "modality", "av_offset_ms", "mask", "noise_seed"] {
+        assert!(
+            header.iter().any(|h| h == c),
+            "the default of {c} is stated"
+        );
+    }
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    for (r, e) in rows[1..].iter().zip(&m.entries) {
+        assert_eq!(r.cells[0], e.output);
+        assert!(out.join(&r.cells[0]).is_file());
+        assert_eq!(r.cells[col("id")], e.id);
+        assert_eq!(r.cells[col("size")], "32x32");
+    }
+    assert_eq!(rows[2].cells[col("audio")], "ba.wav");
+    assert_eq!(rows[3].cells[col("audio_snr_db")], "0");
+    assert_eq!(rows[1].cells[col("modality")], "av");
+
+    // The lists: each item once per list, each condition once per list (3 items, 3 conditions),
+    // and every (item, condition) once over the three lists.
+    let mut seen = std::collections::HashSet::new();
+    for (k, (name, t)) in lists.iter().enumerate() {
+        assert_eq!(name, &format!("list_{}", k + 1));
+        let on_disk = std::fs::read_to_string(out.join(format!("{name}.csv"))).unwrap();
+        assert_eq!(on_disk, t.to_csv());
+        assert_eq!(t.rows.len(), 3);
+        let items: std::collections::HashSet<&str> = (0..3).map(|r| t.cell(r, "item")).collect();
+        let conds: std::collections::HashSet<&str> =
+            (0..3).map(|r| t.cell(r, "condition")).collect();
+        assert_eq!((items.len(), conds.len()), (3, 3), "{name}");
+        for r in 0..3 {
+            assert!(seen.insert((
+                t.cell(r, "item").to_string(),
+                t.cell(r, "condition").to_string()
+            )));
+            assert_eq!(t.cell(r, "list"), (k + 1).to_string());
+            let id = t.cell(r, "id");
+            assert_eq!(t.cell(r, "stimulus"), format!("{id}.mp4"));
+        }
+    }
+    assert_eq!(seen.len(), 9);
+    // Without `condition` labels the rows' own conditions are used: the same split.
+    let unlabeled = talkinghead::experiment::export::Table {
+        columns: table
+            .columns
+            .iter()
+            .filter(|c| *c != "condition")
+            .cloned()
+            .collect(),
+        rows: table
+            .rows
+            .iter()
+            .map(|r| {
+                r.iter()
+                    .zip(&table.columns)
+                    .filter(|(_, c)| *c != "condition")
+                    .map(|(v, _)| v.clone())
+                    .collect()
+            })
+            .collect(),
+    };
+    std::fs::create_dir_all(d.join("unlabeled")).unwrap();
+    let (again, _) = write_lists(&d.join("unlabeled"), &unlabeled, 3).unwrap();
+    for (a, b) in again.iter().zip(&lists) {
+        let ids = |t: &talkinghead::experiment::export::Table| -> Vec<String> {
+            (0..t.rows.len())
+                .map(|r| t.cell(r, "id").to_string())
+                .collect()
+        };
+        assert_eq!(ids(&a.1), ids(&b.1));
+    }
+    assert!(write_lists(&out, &table, 2)
+        .unwrap_err()
+        .to_string()
+        .contains("needs 2 conditions"));
+
+    // jsPsych: the timeline has every row with its columns; the page names what it loads.
+    let tl: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("timeline.json")).unwrap()).unwrap();
+    let tl = tl.as_array().unwrap();
+    assert_eq!(tl.len(), 9);
+    assert_eq!(tl[1]["stimulus"], "ga_mcgurk.mp4");
+    assert_eq!(tl[1]["data"]["condition"], "mcgurk");
+    assert_eq!(tl[1]["data"]["audio"], "ba.wav");
+    assert!(out.join("timeline_list_2.json").is_file());
+    let page = std::fs::read_to_string(out.join("index.html")).unwrap();
+    assert!(page.contains("jspsych/plugin-video-keyboard-response.js"));
+    assert!(
+        page.contains("scripts/setup-jspsych"),
+        "it says how to get jsPsych"
+    );
+
+    // The PsychoPy script is Python that compiles (PsychoPy itself is not needed for that).
+    if have("python3", "the PsychoPy script check") {
+        let o = Command::new("python3")
+            .args(["-m", "py_compile"])
+            .arg(out.join("play_psychopy.py"))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+/// Serves the files under `root` on 127.0.0.1 (one thread per request) until the process ends;
+/// returns the port.
+fn serve_dir(root: PathBuf) -> u16 {
+    use std::io::{BufRead, BufReader, Write};
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    std::thread::spawn(move || {
+        for stream in listener.incoming() {
+            let Ok(mut stream) = stream else { continue };
+            let root = root.clone();
+            std::thread::spawn(move || {
+                let mut reader = BufReader::new(stream.try_clone().unwrap());
+                let mut line = String::new();
+                if reader.read_line(&mut line).is_err() {
+                    return;
+                }
+                let mut h = String::new();
+                while reader.read_line(&mut h).is_ok_and(|n| n > 2) {
+                    h.clear();
+                }
+                let path = line.split_whitespace().nth(1).unwrap_or("/");
+                let path = path
+                    .split('?')
+                    .next()
+                    .unwrap_or("/")
+                    .trim_start_matches('/');
+                let path = if path.is_empty() { "index.html" } else { path };
+                let file = (!path.contains("..")).then(|| root.join(path));
+                let kind = match file
+                    .as_ref()
+                    .and_then(|f| f.extension())
+                    .and_then(|e| e.to_str())
+                {
+                    Some("html") => "text/html",
+                    Some("js") => "text/javascript",
+                    Some("css") => "text/css",
+                    Some("json") => "application/json",
+                    Some("mp4") => "video/mp4",
+                    _ => "application/octet-stream",
+                };
+                let _ = match file.and_then(|f| std::fs::read(f).ok()) {
+                    Some(b) => stream
+                        .write_all(
+                            format!(
+                                "HTTP/1.1 200 OK\r\nContent-Type: {kind}\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+                                b.len()
+                            )
+                            .as_bytes(),
+                        )
+                        .and_then(|_| stream.write_all(&b)),
+                    None => stream.write_all(
+                        b"HTTP/1.1 404 Not Found\r\nContent-Length: 0\r\nConnection: close\r\n\r\n",
+                    ),
+                };
+            });
+        }
+    });
+    port
+}
+
+/// Rows of the open mouth (the fake's dark bar) in the middle column of an image.
+fn mouth_rows(img: &RgbaImage) -> u32 {
+    let x = img.width() / 2;
+    (0..img.height())
+        .filter(|&y| {
+            let p = img.get_pixel(x, y);
+            (p[0] as i32 - 60).abs() < 25 && p[1] < 45 && (p[2] as i32 - 20).abs() < 25
+        })
+        .count() as u32
+}
+
+#[test]
+fn the_jspsych_page_plays_the_first_video_and_saves_the_responses() {
+    use talkinghead::experiment::export::{conditions_table, find_jspsych, write_exports, Export};
+    let test = "the jsPsych page test";
+    if !(have("node", test) && have("chromium", test) && have("ffmpeg", test)) {
+        return;
+    }
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    for script in ["scripts/setup-web", "scripts/setup-jspsych"] {
+        let o = Command::new(root.join(script)).output().unwrap();
+        assert!(
+            o.status.success(),
+            "{script}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .map(|p| if p.is_absolute() { p } else { root.join(p) })
+        .unwrap_or_else(|| root.join("target"));
+    let jspsych = find_jspsych().expect("scripts/setup-jspsych staged jsPsych");
+
+    // Two stimuli told apart by their background; the first one's mouth opens as it plays.
+    let list = "id,script,size,fps,background,condition\n\
+        blue,ramp.txt,160x120,25,#2050d0,first\n\
+        orange,ramp.txt,160x120,25,#d06020,second\n";
+    let d = fixture("jspsych", list);
+    let s = run(&d, "out", 1, None);
+    assert_eq!(s.rendered, 2, "{:?}", s.failed);
+    let out = d.join("out");
+    let l = read_list(&d.join("list.csv"), &Defaults::default()).unwrap();
+    let m = Manifest::read(&out).unwrap().unwrap();
+    let table = conditions_table(&l, &m).unwrap();
+    let w = write_exports(&out, &table, &[], &[Export::JsPsych], Some(&jspsych)).unwrap();
+    assert!(w.jspsych_copied);
+    assert!(out.join("jspsych/LICENSES.txt").is_file());
+
+    let port = serve_dir(out.clone());
+    let shots = d.join("shots");
+    std::fs::create_dir_all(&shots).unwrap();
+    let chromium = Command::new("sh")
+        .args(["-c", "command -v chromium"])
+        .output()
+        .unwrap();
+    let o = Command::new("node")
+        .arg(root.join("tests/web/jspsych.mjs"))
+        .arg(target.join("web/node_modules"))
+        .arg(String::from_utf8_lossy(&chromium.stdout).trim())
+        .arg(format!("http://127.0.0.1:{port}/index.html?participant=t1"))
+        .arg(&shots)
+        .arg(d.join("profile"))
+        .arg("j,f")
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "jspsych.mjs: {}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&o.stdout).lines().last().unwrap()).unwrap();
+    eprintln!("{report}");
+
+    // The pixels: the first video (blue background), its mouth more open in the later shot.
+    let a = image::open(shots.join("shot_a.png")).unwrap().to_rgba8();
+    let b = image::open(shots.join("shot_b.png")).unwrap().to_rgba8();
+    assert_eq!(a.dimensions(), (160, 120));
+    let corner = a.get_pixel(4, 4);
+    let near = |p: &Rgba<u8>, c: [i32; 3]| (0..3).all(|k| (p[k] as i32 - c[k]).abs() <= 12);
+    assert!(
+        near(corner, [0x20, 0x50, 0xd0]),
+        "the first video is showing: {corner:?}"
+    );
+    let (ma, mb) = (mouth_rows(&a), mouth_rows(&b));
+    eprintln!("mouth rows: {ma} at the first shot, {mb} at the second");
+    assert!(mb >= ma + 4, "the video played: mouth {ma} then {mb} rows");
+
+    // The saved results: one row per trial, the key pressed, the list's columns.
+    let csv = shots.join("results_t1.csv");
+    let text = std::fs::read_to_string(&csv).unwrap_or_else(|e| panic!("{}: {e}", csv.display()));
+    let rows = talkinghead::experiment::csv::parse(&text).unwrap();
+    assert_eq!(rows.len(), 3, "{text}");
+    let col = |name: &str| {
+        rows[0]
+            .cells
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column {name} in {:?}", rows[0].cells))
+    };
+    assert_eq!(rows[1].cells[col("id")], "blue");
+    assert_eq!(rows[1].cells[col("response")], "j");
+    assert_eq!(rows[1].cells[col("condition")], "first");
+    assert_eq!(rows[2].cells[col("id")], "orange");
+    assert_eq!(rows[2].cells[col("response")], "f");
+    let rt: f64 = rows[1].cells[col("rt")].parse().unwrap();
+    assert!(rt > 0.0, "rt {rt}");
     let _ = std::fs::remove_dir_all(&d);
 }

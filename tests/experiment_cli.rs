@@ -222,3 +222,120 @@ fn experiment_reports_bad_rows_and_jobs_agree() {
     assert!(!d.join("jb").exists());
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn a_killed_experiment_resumes_without_redoing_what_it_finished() {
+    use talkinghead::experiment::manifest::{Entry, JOURNAL_NAME};
+    let d = workdir("kill");
+    let mut csv =
+        String::from("time,jaw_open,jaw_advance,lip_protrusion,lip_opening,lip_raise,larynx\n");
+    for k in 0..=60 {
+        let t = k as f64 / 25.0;
+        csv.push_str(&format!("{t},{},0,0,0,0,0\n", (t * 7.0).sin()));
+    }
+    std::fs::write(d.join("long.csv"), csv).unwrap();
+    let mut list = String::from("id,script,audio,speaker,size,fps,av_offset_ms\n");
+    for (k, off) in [0, 120, -80, 40].iter().enumerate() {
+        list.push_str(&format!("s{k},long.csv,tone.wav,clone,64x48,25,{off}\n"));
+    }
+    std::fs::write(d.join("list.csv"), list).unwrap();
+    let journal = d.join("out").join(JOURNAL_NAME);
+    let finished = |text: &str| -> Vec<Entry> {
+        text.lines()
+            .filter(|l| !l.is_empty())
+            .filter_map(|l| serde_json::from_str(l).ok())
+            .collect()
+    };
+
+    let mut child = Command::new(env!("CARGO_BIN_EXE_talkinghead"))
+        .current_dir(&d)
+        .args(["experiment", "list.csv", "-o", "out"])
+        .env("TALKINGHEAD_ADAPTER", "cpu")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    loop {
+        let text = std::fs::read_to_string(&journal).unwrap_or_default();
+        if !finished(&text).is_empty() {
+            break;
+        }
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("the run ended ({status}) before a stimulus was in its journal");
+        }
+        assert!(
+            start.elapsed().as_secs() < 600,
+            "no stimulus finished in 600 s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run finished before it could be killed: make the stimuli longer"
+    );
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let out = d.join("out");
+    assert!(!out.join("manifest.json").exists(), "killed before the end");
+    let done = finished(&std::fs::read_to_string(&journal).unwrap());
+    assert!(
+        !done.is_empty() && done.len() < 4,
+        "{} finished",
+        done.len()
+    );
+    for e in &done {
+        let f = out.join(&e.output);
+        assert_eq!(
+            talkinghead::experiment::sha256_file(&f).unwrap(),
+            e.file_sha256,
+            "{} is whole",
+            e.id
+        );
+    }
+
+    let again = talkinghead(&d, &["experiment", "list.csv", "-o", "out"]);
+    ok(&again);
+    let said = String::from_utf8_lossy(&again.stdout);
+    let n = done.len();
+    assert!(
+        said.contains(&format!("{} rendered", 4 - n))
+            && said.contains(&format!("{n} already up to date")),
+        "{said}"
+    );
+    assert!(!journal.exists());
+    let m = Manifest::read(&out).unwrap().unwrap();
+    assert_eq!(m.entries.len(), 4);
+    for e in &done {
+        let now = m.entries.iter().find(|x| x.id == e.id).unwrap();
+        assert_eq!(now, e, "{} was kept as it was", e.id);
+    }
+    // The same as a run that was never killed.
+    ok(&talkinghead(&d, &["experiment", "list.csv", "-o", "clean"]));
+    let clean = Manifest::read(&d.join("clean")).unwrap().unwrap();
+    for (a, b) in m.entries.iter().zip(&clean.entries) {
+        assert_eq!(a.file_sha256, b.file_sha256, "{}", a.id);
+        assert_eq!(a.measured_av_offset_ms, b.measured_av_offset_ms, "{}", a.id);
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn a_lost_gpu_device_is_an_error_of_the_stimulus_not_a_panic() {
+    use talkinghead::experiment::backend::GpuSource;
+    use talkinghead::experiment::guard::Guarded;
+    use talkinghead::experiment::{ExperimentError, FrameSource};
+    let d = workdir("lost");
+    let clone = talkinghead::model::clone::SpeakerClone::load(&d.join("clone")).unwrap();
+    // The software adapter, as the CLI tests ask for it.
+    std::env::set_var("TALKINGHEAD_ADAPTER", "cpu");
+    let source = GpuSource::new(clone, talkinghead::render::View::Front, (32, 32), [0, 0, 0]);
+    let mut g = Guarded::new(source.unwrap());
+    let neutral = talkinghead::params::NEUTRAL;
+    assert!(g.frame(&neutral).is_ok());
+    g.inner().renderer.ctx.device.destroy();
+    let e = g.frame(&neutral).unwrap_err();
+    assert!(matches!(e, ExperimentError::Render(_)), "{e}");
+    eprintln!("after device.destroy(): {e}");
+    let _ = std::fs::remove_dir_all(&d);
+}

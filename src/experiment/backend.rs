@@ -1,7 +1,8 @@
 //! The real [`Backend`]: speakers from `model::resolve_speaker`, frames from the wgpu
 //! `render::FrameRenderer` (one GPU context per job), and motion from `phonetics`: a phoneme
 //! script (RON, TextGrid, .pho, .lab) becomes a trajectory with the speaker's targets and
-//! coarticulation model; a trajectory CSV is read as it is.
+//! coarticulation model; a trajectory CSV is read as it is. The renderer is guarded: a panic in
+//! wgpu (a lost device) becomes an error of the stimulus.
 
 use std::path::Path;
 
@@ -77,8 +78,10 @@ impl Backend for GpuBackend {
     ) -> Result<Box<dyn FrameSource>, String> {
         let view = parse_view(view)?;
         let clone = SpeakerClone::load(&speaker.dir).map_err(|e| e.to_string())?;
-        let source = GpuSource::new(clone, view, size, background).map_err(|e| e.to_string())?;
-        Ok(Box::new(source))
+        // A GPU that fails (a lost device) gives an error for this stimulus, never a panic.
+        let source = super::guard::guarded(|| GpuSource::new(clone, view, size, background))
+            .map_err(|e| e.to_string())?;
+        Ok(Box::new(super::guard::Guarded::new(source)))
     }
 }
 

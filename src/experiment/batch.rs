@@ -1,7 +1,11 @@
 //! Running a stimulus list: each row is resolved (speaker, script, sound), skipped when the
 //! directory already holds it from the same inputs, otherwise rendered; `--jobs` threads share the
 //! rows, each with its own renderer; `--shard K/N` takes rows whose 0-based index is K−1 mod N. A
-//! bad row is reported and the others go on; the manifest is written at the end, in row order.
+//! bad row is reported and the others go on. Each stimulus made is measured (its A/V offset from
+//! the decoded file: it fails when that is more than [`SYNC_TOLERANCE_MS`] from the asked one)
+//! and appended to the manifest's journal at once, so that a killed run loses nothing finished;
+//! the manifest is written at the end, in row order. A renderer that fails (a lost GPU device)
+//! is dropped and the next stimulus makes a new one.
 
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
@@ -9,11 +13,15 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use super::audio::Audio;
-use super::manifest::{dir_sha256, Entry, Failure, Manifest};
-use super::stimuli::{Modality, RowError, Stimulus, StimulusList};
+use super::manifest::{dir_sha256, Entry, Failure, Journal, Manifest};
+use super::stimuli::{fmt_num, Modality, RowError, Stimulus, StimulusList};
 use super::stimulus::{render_stimulus, Conditions, Output};
-use super::video::{decoded_hashes, X264_CRF, X264_PARAMS, X264_PRESET};
+use super::sync::measure;
+use super::video::{decoded_hashes, ffmpeg_version, X264_CRF, X264_PARAMS, X264_PRESET};
 use super::{sha256_file, ExperimentError, FrameSource, ParamSource, TOOL_VERSION};
+
+/// How far (ms) the offset measured in a file may be from the one asked before the stimulus fails.
+pub const SYNC_TOLERANCE_MS: f64 = 1.0;
 
 /// A script loaded for a speaker.
 pub struct Loaded {
@@ -126,10 +134,15 @@ pub fn run_batch(
     let start = std::time::Instant::now();
     let out = &opts.out_dir;
     std::fs::create_dir_all(out).map_err(|e| ExperimentError::io(out, e))?;
-    let previous = Manifest::read(out)?;
-    let previous: BTreeMap<String, Entry> = previous
+    let ffmpeg = ffmpeg_version()?;
+    // What earlier runs finished: the manifest, then the journal of a run that did not end.
+    let mut previous: BTreeMap<String, Entry> = Manifest::read(out)?
         .map(|m| m.entries.into_iter().map(|e| (e.id.clone(), e)).collect())
         .unwrap_or_default();
+    for e in Journal::read(out)? {
+        previous.insert(e.id.clone(), e);
+    }
+    let journal = Mutex::new(Journal::open(out)?);
     let base = list.path.parent().unwrap_or(Path::new(".")).to_path_buf();
 
     // Assigned rows; a second row with an id already seen fails (it would overwrite the first).
@@ -180,7 +193,18 @@ pub fn run_batch(
                         Err(e) => Outcome::Failed(e.clone()),
                         Ok(s) => {
                             bar.set_message(s.id.clone());
-                            match one(s, &base, out, backend, &previous, &mut cache) {
+                            let done = one(s, &base, out, backend, &previous, &ffmpeg, &mut cache);
+                            let done = match done {
+                                Ok(Outcome::Rendered(e, n)) => match journal.lock() {
+                                    Ok(mut j) => j
+                                        .append(&e)
+                                        .map(|_| Outcome::Rendered(e, n))
+                                        .map_err(|err| format!("made, but not recorded: {err}")),
+                                    Err(_) => Err("the journal is poisoned".into()),
+                                },
+                                other => other,
+                            };
+                            match done {
                                 Ok(o) => o,
                                 Err(reason) => Outcome::Failed(RowError {
                                     index: s.index,
@@ -236,6 +260,7 @@ pub fn run_batch(
     }
     let manifest = Manifest {
         tool_version: TOOL_VERSION.into(),
+        ffmpeg_version: ffmpeg.clone(),
         stimuli: list
             .path
             .file_name()
@@ -252,6 +277,8 @@ pub fn run_batch(
         failed,
     };
     manifest.write(out)?;
+    drop(journal);
+    Journal::remove(out)?;
     summary.seconds = start.elapsed().as_secs_f64();
     Ok(summary)
 }
@@ -271,6 +298,7 @@ fn one(
     out: &Path,
     backend: &dyn Backend,
     previous: &BTreeMap<String, Entry>,
+    ffmpeg: &str,
     cache: &mut Option<(RendererKey, Box<dyn FrameSource>)>,
 ) -> Result<Outcome, String> {
     let speaker = backend.speaker(s.speaker.as_deref())?;
@@ -334,6 +362,10 @@ fn one(
         frames_sha256: String::new(),
         decoded_frames_sha256: String::new(),
         decoded_audio_sha256: String::new(),
+        ffmpeg_version: ffmpeg.into(),
+        first_frame_pts_s: 0.0,
+        audio_first_pts_s: None,
+        measured_av_offset_ms: None,
     };
     let out_path = out.join(&output);
     if let Some(old) = previous.get(&s.id) {
@@ -375,7 +407,8 @@ fn one(
         noise: s.audio_snr_db.map(|db| (db, s.noise, s.noise_seed)),
         background: s.background,
     };
-    let r = render_stimulus(
+    let reference = sound.clone();
+    let r = match render_stimulus(
         source.as_mut(),
         loaded.track.as_ref(),
         sound,
@@ -383,8 +416,16 @@ fn one(
         &conditions,
         &Output::Mp4(out_path.clone()),
         &mut |_| {},
-    )
-    .map_err(|e| e.to_string())?;
+    ) {
+        Ok(r) => r,
+        Err(e) => {
+            if matches!(e, ExperimentError::Render(_)) {
+                // A renderer that failed (a lost device) is not trusted with the next stimulus.
+                *cache = None;
+            }
+            return Err(e.to_string());
+        }
+    };
     if r.silent {
         log::warn!(
             "row {} ({}): no sound in the script or the list; the audio stream is silence",
@@ -392,6 +433,22 @@ fn one(
             s.id
         );
     }
+    // Measured in the file: the sound that went in (the shifted track is silence without one).
+    let sync =
+        measure(&out_path, reference.as_ref().filter(|_| !r.silent)).map_err(|e| e.to_string())?;
+    if let Some(m) = sync.av_offset_ms {
+        if (m - s.av_offset_ms).abs() > SYNC_TOLERANCE_MS {
+            let _ = std::fs::remove_file(&out_path);
+            return Err(format!(
+                "the A/V offset measured in the encoded file is {m:.3} ms, {} ms was asked \
+                 (more than {SYNC_TOLERANCE_MS} ms apart); the file is removed",
+                fmt_num(s.av_offset_ms)
+            ));
+        }
+    }
+    entry.first_frame_pts_s = sync.video_first_pts;
+    entry.audio_first_pts_s = sync.audio_first_pts;
+    entry.measured_av_offset_ms = sync.av_offset_ms.map(|m| (m * 1000.0).round() / 1000.0);
     let (dv, da) = decoded_hashes(&out_path).map_err(|e| e.to_string())?;
     entry.frames = r.frames;
     entry.duration_s = r.duration;

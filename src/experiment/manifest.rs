@@ -3,6 +3,8 @@
 //! output file, its frames and its decoded frames and samples — enough to reproduce the stimuli
 //! and to check them. The JSON is the reference (it also lists the rows that failed and which rows
 //! of which list this directory was given); the CSV has one line per stimulus for spreadsheets.
+//! While a run goes, each finished stimulus is appended to a journal beside them, so that a run
+//! that is killed loses nothing it finished.
 
 use std::path::Path;
 
@@ -54,6 +56,18 @@ pub struct Entry {
     /// What ffmpeg decodes: the video as raw yuv420p, the audio as f32le ("" when absent).
     pub decoded_frames_sha256: String,
     pub decoded_audio_sha256: String,
+    /// `ffmpeg -version` of the encoder that made the file (it decides the bytes).
+    #[serde(default)]
+    pub ffmpeg_version: String,
+    /// Measured in the file: the first video frame's presentation time (s), the first audio
+    /// sample's (s; none without an audio stream), and where the sound that went in starts
+    /// against the first frame (ms, positive: later; none when there is no sound to find).
+    #[serde(default)]
+    pub first_frame_pts_s: f64,
+    #[serde(default)]
+    pub audio_first_pts_s: Option<f64>,
+    #[serde(default)]
+    pub measured_av_offset_ms: Option<f64>,
 }
 
 impl Entry {
@@ -71,6 +85,9 @@ impl Entry {
             frames_sha256: String::new(),
             decoded_frames_sha256: String::new(),
             decoded_audio_sha256: String::new(),
+            first_frame_pts_s: 0.0,
+            audio_first_pts_s: None,
+            measured_av_offset_ms: None,
             ..self.clone()
         }
     }
@@ -111,6 +128,10 @@ impl Entry {
             ("frames_sha256", self.frames_sha256.clone()),
             ("decoded_frames_sha256", self.decoded_frames_sha256.clone()),
             ("decoded_audio_sha256", self.decoded_audio_sha256.clone()),
+            ("ffmpeg_version", self.ffmpeg_version.clone()),
+            ("first_frame_pts_s", format!("{}", self.first_frame_pts_s)),
+            ("audio_first_pts_s", opt(self.audio_first_pts_s)),
+            ("measured_av_offset_ms", opt(self.measured_av_offset_ms)),
         ]
     }
 }
@@ -128,6 +149,9 @@ pub struct Failure {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
     pub tool_version: String,
+    /// `ffmpeg -version` of the run that wrote this manifest.
+    #[serde(default)]
+    pub ffmpeg_version: String,
     /// The list's file name and hash: shards of one experiment share them.
     pub stimuli: String,
     pub stimuli_sha256: String,
@@ -143,6 +167,88 @@ pub struct Manifest {
 
 pub const JSON_NAME: &str = "manifest.json";
 pub const CSV_NAME: &str = "manifest.csv";
+/// One JSON line per stimulus finished, appended as each is made: what a run that was killed
+/// (or lost its GPU) had done, so that the next run skips it. Folded into `manifest.json` and
+/// removed when a run ends.
+pub const JOURNAL_NAME: &str = "manifest.journal.jsonl";
+
+/// The journal of a run in progress.
+pub struct Journal {
+    path: std::path::PathBuf,
+    file: std::fs::File,
+}
+
+impl Journal {
+    /// Opens `dir`'s journal for appending (what earlier, killed runs wrote stays).
+    pub fn open(dir: &Path) -> Result<Journal, ExperimentError> {
+        let path = dir.join(JOURNAL_NAME);
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .map_err(|e| ExperimentError::io(&path, e))?;
+        Ok(Journal { path, file })
+    }
+
+    /// Appends one finished stimulus, on disk (synced) before it returns.
+    pub fn append(&mut self, entry: &Entry) -> Result<(), ExperimentError> {
+        use std::io::Write;
+        let line = serde_json::to_string(entry).map_err(|e| ExperimentError::Manifest {
+            path: self.path.clone(),
+            reason: e.to_string(),
+        })?;
+        self.file
+            .write_all(format!("{line}\n").as_bytes())
+            .and_then(|_| self.file.sync_data())
+            .map_err(|e| ExperimentError::io(&self.path, e))
+    }
+
+    /// The entries in `dir`'s journal, oldest first; none when there is no journal. A last line
+    /// cut short by a kill is left out (with a warning); a bad line elsewhere is an error.
+    pub fn read(dir: &Path) -> Result<Vec<Entry>, ExperimentError> {
+        let path = dir.join(JOURNAL_NAME);
+        let text = match std::fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+            Err(e) => return Err(ExperimentError::io(&path, e)),
+        };
+        let lines: Vec<&str> = text.lines().collect();
+        let mut out = Vec::new();
+        for (i, l) in lines.iter().enumerate() {
+            if l.trim().is_empty() {
+                continue;
+            }
+            match serde_json::from_str::<Entry>(l) {
+                Ok(e) => out.push(e),
+                Err(_) if i + 1 == lines.len() && !text.ends_with('\n') => {
+                    log::warn!(
+                        "{}, line {}: cut short (the run was killed while writing it); ignored",
+                        path.display(),
+                        i + 1
+                    );
+                }
+                Err(e) => {
+                    return Err(ExperimentError::Manifest {
+                        path,
+                        reason: format!("line {}: {e}", i + 1),
+                    })
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Removes `dir`'s journal (once `manifest.json` holds what it said).
+    pub fn remove(dir: &Path) -> Result<(), ExperimentError> {
+        let path = dir.join(JOURNAL_NAME);
+        match std::fs::remove_file(&path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                Err(ExperimentError::io(&path, e))
+            }
+            _ => Ok(()),
+        }
+    }
+}
 
 impl Manifest {
     /// Reads `dir/manifest.json`; `Ok(None)` when there is none.
@@ -183,6 +289,10 @@ impl Manifest {
     }
 }
 
+fn opt(v: Option<f64>) -> String {
+    v.map(|v| format!("{v}")).unwrap_or_default()
+}
+
 fn blank_header() -> Vec<&'static str> {
     let e = Entry {
         row: 0,
@@ -218,6 +328,10 @@ fn blank_header() -> Vec<&'static str> {
         frames_sha256: String::new(),
         decoded_frames_sha256: String::new(),
         decoded_audio_sha256: String::new(),
+        ffmpeg_version: String::new(),
+        first_frame_pts_s: 0.0,
+        audio_first_pts_s: None,
+        measured_av_offset_ms: None,
     };
     e.cells().into_iter().map(|(k, _)| k).collect()
 }

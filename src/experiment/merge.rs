@@ -120,6 +120,7 @@ pub fn merge(out: &Path, shards: &[PathBuf]) -> Result<MergeReport, ExperimentEr
     }
     let merged = Manifest {
         tool_version: TOOL_VERSION.into(),
+        ffmpeg_version: first.ffmpeg_version.clone(),
         stimuli: first.stimuli.clone(),
         stimuli_sha256: first.stimuli_sha256.clone(),
         total_rows: first.total_rows,

@@ -1,6 +1,8 @@
 //! Offscreen rendering for perception experiments: a phoneme script or trajectory becomes a video
 //! with sound (or numbered PNGs and a WAV), under controlled conditions (dubbing, audio–visual
-//! offset, articulation gain, masks, blur, noise), reproducibly, for one stimulus or a whole list.
+//! offset, articulation gain, masks, blur, noise), reproducibly, for one stimulus or a whole list;
+//! each file's A/V offset measured from what it decodes to; the list split by Latin square; and
+//! the finished list exported as a PsychoPy or jsPsych experiment.
 //!
 //! The pieces that draw and that move the face are reached through two small traits, so the batch
 //! logic here is tested with fakes and the GPU renderer and the phonetics plug in from outside:
@@ -11,10 +13,14 @@ pub mod backend;
 pub mod batch;
 pub mod conditions;
 pub mod csv;
+pub mod export;
+pub mod guard;
+pub mod latin;
 pub mod manifest;
 pub mod merge;
 pub mod stimuli;
 pub mod stimulus;
+pub mod sync;
 pub mod timing;
 pub mod video;
 

@@ -13,7 +13,9 @@ use super::{csv, sha256_hex, ExperimentError};
 
 /// The columns a stimulus list may have, in the order manifests list them. `id` and `script` are
 /// required; `noise` (`white` or `speech`, default white) and `noise_seed` refine `audio_snr_db`.
-pub const COLUMNS: [&str; 16] = [
+/// `item` and `condition` are labels that change nothing in the render: they say which rows are
+/// one item in several conditions, for `--latin-square`, and go into the exports.
+pub const COLUMNS: [&str; 18] = [
     "id",
     "script",
     "audio",
@@ -30,6 +32,8 @@ pub const COLUMNS: [&str; 16] = [
     "noise",
     "noise_seed",
     "background",
+    "item",
+    "condition",
 ];
 
 /// What is shown and heard.

@@ -484,3 +484,53 @@ pub fn decode_audio(path: &Path) -> Result<Vec<f32>, ExperimentError> {
         .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
         .collect())
 }
+
+/// `ffmpeg -version`'s version, with those of the libraries that make the bytes (libavcodec,
+/// libavformat), e.g. `5.1.9-0+deb12u1 (libavcodec 59.37.100, libavformat 59.27.100)`. Asked
+/// once per process.
+pub fn ffmpeg_version() -> Result<String, ExperimentError> {
+    static VERSION: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    if let Some(v) = VERSION.get() {
+        return Ok(v.clone());
+    }
+    let out = Command::new("ffmpeg")
+        .arg("-version")
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|source| ExperimentError::Spawn {
+            program: "ffmpeg".into(),
+            source,
+        })?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let version = text
+        .lines()
+        .next()
+        .and_then(|l| l.strip_prefix("ffmpeg version "))
+        .and_then(|l| l.split_whitespace().next())
+        .filter(|_| out.status.success())
+        .ok_or_else(|| ExperimentError::Tool {
+            program: "ffmpeg".into(),
+            path: "-version".into(),
+            stderr: format!(
+                "no version in its output: {}",
+                text.lines().next().unwrap_or_default()
+            ),
+        })?;
+    // Lines like `libavcodec     59. 37.100 / 59. 37.100`: the version it runs with.
+    let lib = |name: &str| {
+        text.lines()
+            .find_map(|l| l.trim().strip_prefix(name))
+            .and_then(|rest| rest.split('/').next_back())
+            .map(|v| v.split_whitespace().collect::<String>())
+    };
+    let libs: Vec<String> = ["libavcodec", "libavformat"]
+        .iter()
+        .filter_map(|n| lib(n).map(|v| format!("{n} {v}")))
+        .collect();
+    let full = if libs.is_empty() {
+        version.to_string()
+    } else {
+        format!("{version} ({})", libs.join(", "))
+    };
+    Ok(VERSION.get_or_init(|| full).clone())
+}

@@ -1,0 +1,242 @@
+//! Audio–visual synchrony measured in an encoded stimulus, not taken from what was asked: ffprobe
+//! gives the presentation time of the first decoded video frame and of the first decoded audio
+//! frame (after the encoder's priming samples, which the mp4 edit list skips), and the decoded
+//! sound is cross-correlated with the sound that went in (before its shift) to find where that
+//! sound starts in the file. The offset is then
+//!
+//! ```text
+//! offset = (first audio PTS + lag / rate) − first video PTS
+//! ```
+//!
+//! positive when the sound comes later than the face, as `av_offset_ms`. The lag is searched over
+//! every shift the clip allows, coarse to fine (10 ms, then 1 ms energy envelopes, then single
+//! samples within ±3 ms of the envelopes' best), so a wrong request cannot steer it.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+use super::audio::Audio;
+use super::ExperimentError;
+
+/// What was measured in one file.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SyncReport {
+    /// Presentation time of the first video frame, seconds.
+    pub video_first_pts: f64,
+    /// Presentation time of the first audio sample, seconds (`None`: no audio stream).
+    pub audio_first_pts: Option<f64>,
+    /// Where the given sound starts against the first frame, milliseconds (`None`: no audio
+    /// stream, or nothing of the sound is left in the clip to find).
+    pub av_offset_ms: Option<f64>,
+}
+
+/// The presentation time (seconds) of the first frame the decoder gives for `stream` (`v:0`,
+/// `a:0`); `None` when the file has no such stream.
+pub fn first_frame_pts(path: &Path, stream: &str) -> Result<Option<f64>, ExperimentError> {
+    let out = Command::new("ffprobe")
+        .args(["-v", "error", "-select_streams", stream, "-show_frames"])
+        .args(["-read_intervals", "%+#1", "-show_entries"])
+        .args(["frame=best_effort_timestamp_time", "-of", "csv=p=0"])
+        .arg(path)
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|source| ExperimentError::Spawn {
+            program: "ffprobe".into(),
+            source,
+        })?;
+    if !out.status.success() {
+        return Err(ExperimentError::Tool {
+            program: "ffprobe".into(),
+            path: path.to_path_buf(),
+            stderr: String::from_utf8_lossy(&out.stderr).trim().to_string(),
+        });
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let Some(first) = text.lines().map(str::trim).find(|l| !l.is_empty()) else {
+        return Ok(None);
+    };
+    // The value, then any side data the frame carries (`0.000000,H.26[45] User Data …`).
+    let v = first.split(',').next().unwrap_or_default().trim();
+    v.parse::<f64>()
+        .map(Some)
+        .map_err(|_| ExperimentError::Tool {
+            program: "ffprobe".into(),
+            path: path.to_path_buf(),
+            stderr: format!("the first frame's timestamp `{v}` is not a number"),
+        })
+}
+
+/// The first audio stream decoded to mono f32 at `rate` Hz (ffmpeg mixes and resamples).
+fn decode_mono(path: &Path, rate: u32) -> Result<Vec<f32>, ExperimentError> {
+    let out = Command::new("ffmpeg")
+        .args(["-hide_banner", "-loglevel", "error", "-nostdin", "-i"])
+        .arg(path)
+        .args(["-map", "0:a:0", "-ac", "1", "-ar", &rate.to_string()])
+        .args(["-f", "f32le", "-c:a", "pcm_f32le", "pipe:1"])
+        .output()
+        .map_err(|source| ExperimentError::Spawn {
+            program: "ffmpeg".into(),
+            source,
+        })?;
+    if !out.status.success() {
+        return Err(ExperimentError::Tool {
+            program: "ffmpeg".into(),
+            path: path.to_path_buf(),
+            stderr: String::from_utf8_lossy(&out.stderr).trim().to_string(),
+        });
+    }
+    Ok(out
+        .stdout
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect())
+}
+
+/// Measures `path`: the first frames' PTS, and where `reference` (the sound as given, before
+/// any shift or noise; `None` when there was none) starts in the decoded audio.
+pub fn measure(path: &Path, reference: Option<&Audio>) -> Result<SyncReport, ExperimentError> {
+    let video_first_pts = first_frame_pts(path, "v:0")?.ok_or_else(|| ExperimentError::Tool {
+        program: "ffprobe".into(),
+        path: path.to_path_buf(),
+        stderr: "the file has no video frame".into(),
+    })?;
+    let audio_first_pts = first_frame_pts(path, "a:0")?;
+    let av_offset_ms = match (audio_first_pts, reference) {
+        (Some(a0), Some(r)) if r.rate > 0 => {
+            let decoded = decode_mono(path, r.rate)?;
+            let x: Vec<f32> = r.mono().iter().map(|&v| v as f32).collect();
+            best_lag(&decoded, &x)
+                .map(|lag| ((a0 + lag as f64 / r.rate as f64) - video_first_pts) * 1000.0)
+        }
+        _ => None,
+    };
+    Ok(SyncReport {
+        video_first_pts,
+        audio_first_pts,
+        av_offset_ms,
+    })
+}
+
+/// The lag `L` (samples) that best explains `y[t] ≈ x[t − L]`: the maximum of the
+/// cross-correlation Σ y[t]·x[t − L] over every lag at which the two overlap. `None` when
+/// either signal is silent.
+pub fn best_lag(y: &[f32], x: &[f32]) -> Option<i64> {
+    let energy = |s: &[f32]| s.iter().map(|&v| (v as f64) * (v as f64)).sum::<f64>();
+    if y.is_empty() || x.is_empty() || energy(y) <= 1e-12 || energy(x) <= 1e-12 {
+        return None;
+    }
+    // Lags from −(len x − 1) to len y − 1 overlap.
+    let (lo, hi) = (-(x.len() as i64 - 1), y.len() as i64 - 1);
+    // Coarse: energy envelopes in bins, searched over the whole range, then narrowed.
+    let mut window = (lo, hi);
+    for bin in [160usize, 16] {
+        if x.len() < 4 * bin || y.len() < 4 * bin {
+            continue;
+        }
+        let ey = envelope(y, bin);
+        let ex = envelope(x, bin);
+        let (blo, bhi) = (
+            window.0.div_euclid(bin as i64),
+            window.1.div_euclid(bin as i64) + 1,
+        );
+        let best = argmax((blo..=bhi).map(|l| (l, correlate(&ey, &ex, l))))?;
+        window = (
+            ((best - 3) * bin as i64).max(lo),
+            ((best + 3) * bin as i64).min(hi),
+        );
+    }
+    argmax((window.0..=window.1).map(|l| (l, correlate(y, x, l))))
+}
+
+/// Σ y[t]·x[t − lag] over the overlap.
+fn correlate(y: &[f32], x: &[f32], lag: i64) -> f64 {
+    let start = lag.max(0) as usize;
+    let end = (x.len() as i64 + lag).min(y.len() as i64);
+    if end <= start as i64 {
+        return 0.0;
+    }
+    y[start..end as usize]
+        .iter()
+        .zip(&x[(start as i64 - lag) as usize..])
+        .map(|(&a, &b)| a as f64 * b as f64)
+        .sum()
+}
+
+/// Energy per bin of `bin` samples, less its 10th percentile (a noise floor, so that steady
+/// noise does not pull the coarse search toward the widest overlap).
+fn envelope(s: &[f32], bin: usize) -> Vec<f32> {
+    let mut e: Vec<f32> = s
+        .chunks(bin)
+        .map(|c| c.iter().map(|v| v * v).sum::<f32>())
+        .collect();
+    let mut sorted = e.clone();
+    sorted.sort_by(f32::total_cmp);
+    let floor = sorted[sorted.len() / 10];
+    for v in &mut e {
+        *v = (*v - floor).max(0.0);
+    }
+    e
+}
+
+/// The key of the largest value; the first on ties.
+fn argmax(it: impl Iterator<Item = (i64, f64)>) -> Option<i64> {
+    let mut best: Option<(i64, f64)> = None;
+    for (k, v) in it {
+        if best.is_none_or(|(_, b)| v > b) {
+            best = Some((k, v));
+        }
+    }
+    best.filter(|(_, v)| *v > 0.0).map(|(k, _)| k)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::audio::SplitMix64;
+
+    fn burst(n: usize, seed: u64) -> Vec<f32> {
+        let mut r = SplitMix64(seed);
+        (0..n)
+            .map(|i| {
+                let env = if (n / 4..n / 2).contains(&i) || (3 * n / 5..4 * n / 5).contains(&i) {
+                    0.5
+                } else {
+                    0.0
+                };
+                env * r.gaussian() as f32
+            })
+            .collect()
+    }
+
+    #[test]
+    fn lags_are_found_whichever_way_the_sound_moved() {
+        let x = burst(16000, 7);
+        for lag in [0i64, 1, 3200, -1600, -37, 5000] {
+            let y: Vec<f32> = (0..x.len() as i64)
+                .map(|t| {
+                    let s = t - lag;
+                    if (0..x.len() as i64).contains(&s) {
+                        x[s as usize]
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            assert_eq!(best_lag(&y, &x), Some(lag), "lag {lag}");
+        }
+        assert_eq!(best_lag(&vec![0.0; 100], &x), None);
+    }
+
+    #[test]
+    fn noise_does_not_move_the_peak() {
+        let x = burst(16000, 3);
+        let mut r = SplitMix64(99);
+        let y: Vec<f32> = (0..x.len())
+            .map(|t| {
+                let s = if t >= 800 { x[t - 800] } else { 0.0 };
+                s + 0.3 * r.gaussian() as f32
+            })
+            .collect();
+        assert_eq!(best_lag(&y, &x), Some(800));
+    }
+}
