@@ -35,7 +35,8 @@ pub struct SyncReport {
 pub fn first_frame_pts(path: &Path, stream: &str) -> Result<Option<f64>, ExperimentError> {
     let out = Command::new("ffprobe")
         .args(["-v", "error", "-select_streams", stream, "-show_frames"])
-        .args(["-read_intervals", "%+#1", "-show_entries"])
+        // A few packets: the first audio one holds only the encoder's priming, which is skipped.
+        .args(["-read_intervals", "%+#8", "-show_entries"])
         .args(["frame=best_effort_timestamp_time", "-of", "csv=p=0"])
         .arg(path)
         .stdin(Stdio::null())

@@ -3,12 +3,14 @@
 // screenshots the first trial's video twice while it plays (early, then later), answers each
 // trial with the next key given, and waits for the results CSV the page saves. Prints one JSON
 // line: the video's box on the page, the playback times of the two shots, the files saved.
-// Usage: node jspsych.mjs MODULES CHROMIUM URL OUT_DIR PROFILE_DIR KEY[,KEY...]
+// Usage: node jspsych.mjs MODULES CHROMIUM URL OUT_DIR PROFILE_DIR KEY[,KEY...] [T_A,T_B]
+// (T_A, T_B: the playback times in seconds of the two shots, default 0.2,1.0)
 import { createRequire } from 'node:module';
 import { existsSync, readdirSync } from 'node:fs';
 import { join } from 'node:path';
 
-const [modules, chromium, url, out, profile, keyList] = process.argv.slice(2);
+const [modules, chromium, url, out, profile, keyList, shotTimes] = process.argv.slice(2);
+const [ta, tb] = (shotTimes || '0.2,1.0').split(',').map(Number);
 const keys = keyList.split(',');
 const require = createRequire(join(modules, 'noop.js'));
 const puppeteer = require('puppeteer-core');
@@ -43,7 +45,7 @@ try {
     return { x: r.x, y: r.y, width: r.width, height: r.height };
   });
   const times = [];
-  for (const [at, name] of [[0.2, 'shot_a.png'], [1.0, 'shot_b.png']]) {
+  for (const [at, name] of [[ta, 'shot_a.png'], [tb, 'shot_b.png']]) {
     await playing(at);
     times.push(await page.evaluate(() => document.querySelector('video').currentTime));
     await page.screenshot({ path: join(out, name), clip: box });
