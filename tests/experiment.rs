@@ -874,64 +874,34 @@ fn exports_carry_every_column_and_latin_square_lists_balance() {
     let _ = std::fs::remove_dir_all(&d);
 }
 
-/// Serves the files under `root` on 127.0.0.1 (one thread per request) until the process ends;
-/// returns the port.
-fn serve_dir(root: PathBuf) -> u16 {
-    use std::io::{BufRead, BufReader, Write};
-    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    let port = listener.local_addr().unwrap().port();
-    std::thread::spawn(move || {
-        for stream in listener.incoming() {
-            let Ok(mut stream) = stream else { continue };
-            let root = root.clone();
-            std::thread::spawn(move || {
-                let mut reader = BufReader::new(stream.try_clone().unwrap());
-                let mut line = String::new();
-                if reader.read_line(&mut line).is_err() {
-                    return;
-                }
-                let mut h = String::new();
-                while reader.read_line(&mut h).is_ok_and(|n| n > 2) {
-                    h.clear();
-                }
-                let path = line.split_whitespace().nth(1).unwrap_or("/");
-                let path = path
-                    .split('?')
-                    .next()
-                    .unwrap_or("/")
-                    .trim_start_matches('/');
-                let path = if path.is_empty() { "index.html" } else { path };
-                let file = (!path.contains("..")).then(|| root.join(path));
-                let kind = match file
-                    .as_ref()
-                    .and_then(|f| f.extension())
-                    .and_then(|e| e.to_str())
-                {
-                    Some("html") => "text/html",
-                    Some("js") => "text/javascript",
-                    Some("css") => "text/css",
-                    Some("json") => "application/json",
-                    Some("mp4") => "video/mp4",
-                    _ => "application/octet-stream",
-                };
-                let _ = match file.and_then(|f| std::fs::read(f).ok()) {
-                    Some(b) => stream
-                        .write_all(
-                            format!(
-                                "HTTP/1.1 200 OK\r\nContent-Type: {kind}\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
-                                b.len()
-                            )
-                            .as_bytes(),
-                        )
-                        .and_then(|_| stream.write_all(&b)),
-                    None => stream.write_all(
-                        b"HTTP/1.1 404 Not Found\r\nContent-Length: 0\r\nConnection: close\r\n\r\n",
-                    ),
-                };
-            });
+/// `python3 -m http.server` serving `root` on 127.0.0.1 (the server the page's notes name),
+/// once it answers; the child and its port.
+fn serve_dir(root: &Path) -> (std::process::Child, u16) {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let child = Command::new("python3")
+        .args([
+            "-m",
+            "http.server",
+            &port.to_string(),
+            "--bind",
+            "127.0.0.1",
+        ])
+        .current_dir(root)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    for _ in 0..200 {
+        if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
+            return (child, port);
         }
-    });
-    port
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    panic!("the web server did not start on port {port}");
 }
 
 /// Rows of the open mouth (the fake's dark bar) in the middle column of an image.
@@ -949,7 +919,7 @@ fn mouth_rows(img: &RgbaImage) -> u32 {
 fn the_jspsych_page_plays_the_first_video_and_saves_the_responses() {
     use talkinghead::experiment::export::{conditions_table, find_jspsych, write_exports, Export};
     let test = "the jsPsych page test";
-    if !(have("node", test) && have("chromium", test) && have("ffmpeg", test)) {
+    if !(have("node", test) && have("chromium", test) && have("python3", test)) {
         return;
     }
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
@@ -982,7 +952,7 @@ fn the_jspsych_page_plays_the_first_video_and_saves_the_responses() {
     assert!(w.jspsych_copied);
     assert!(out.join("jspsych/LICENSES.txt").is_file());
 
-    let port = serve_dir(out.clone());
+    let (mut server, port) = serve_dir(&out);
     let shots = d.join("shots");
     std::fs::create_dir_all(&shots).unwrap();
     let chromium = Command::new("sh")
@@ -999,6 +969,8 @@ fn the_jspsych_page_plays_the_first_video_and_saves_the_responses() {
         .arg("j,f")
         .output()
         .unwrap();
+    let _ = server.kill();
+    let _ = server.wait();
     assert!(
         o.status.success(),
         "jspsych.mjs: {}{}",
@@ -1012,7 +984,8 @@ fn the_jspsych_page_plays_the_first_video_and_saves_the_responses() {
     // The pixels: the first video (blue background), its mouth more open in the later shot.
     let a = image::open(shots.join("shot_a.png")).unwrap().to_rgba8();
     let b = image::open(shots.join("shot_b.png")).unwrap().to_rgba8();
-    assert_eq!(a.dimensions(), (160, 120));
+    // The shot is the video's box on the page (a fraction of a pixel either way).
+    assert!((a.width() as i32 - 160).abs() <= 1 && (a.height() as i32 - 120).abs() <= 1);
     let corner = a.get_pixel(4, 4);
     let near = |p: &Rgba<u8>, c: [i32; 3]| (0..3).all(|k| (p[k] as i32 - c[k]).abs() <= 12);
     assert!(

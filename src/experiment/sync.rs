@@ -10,7 +10,8 @@
 //!
 //! positive when the sound comes later than the face, as `av_offset_ms`. The lag is searched over
 //! every shift the clip allows, coarse to fine (10 ms, then 1 ms energy envelopes, then single
-//! samples within ±3 ms of the envelopes' best), so a wrong request cannot steer it.
+//! samples within ±3 ms of each of the envelopes' best few, the samples' correlation choosing),
+//! so a wrong request cannot steer it.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -128,25 +129,48 @@ pub fn best_lag(y: &[f32], x: &[f32]) -> Option<i64> {
     }
     // Lags from −(len x − 1) to len y − 1 overlap.
     let (lo, hi) = (-(x.len() as i64 - 1), y.len() as i64 - 1);
-    // Coarse: energy envelopes in bins, searched over the whole range, then narrowed.
-    let mut window = (lo, hi);
-    for bin in [160usize, 16] {
-        if x.len() < 4 * bin || y.len() < 4 * bin {
-            continue;
+    // Coarse: energy envelopes in 10 ms-ish bins over the whole range. Envelopes cannot tell
+    // one burst of sound from another, so the best few envelope lags are each refined (1 ms
+    // bins, then single samples) and the samples' correlation chooses between them.
+    let refine = |window: (i64, i64)| -> Option<(i64, f64)> {
+        let mut window = window;
+        let bin = 16usize;
+        if x.len() >= 4 * bin && y.len() >= 4 * bin {
+            let (ey, ex) = (envelope(y, bin), envelope(x, bin));
+            let (blo, bhi) = (
+                window.0.div_euclid(bin as i64),
+                window.1.div_euclid(bin as i64) + 1,
+            );
+            if let Some(best) = argmax((blo..=bhi).map(|l| (l, correlate(&ey, &ex, l)))) {
+                window = (
+                    ((best - 3) * bin as i64).max(lo),
+                    ((best + 3) * bin as i64).min(hi),
+                );
+            }
         }
-        let ey = envelope(y, bin);
-        let ex = envelope(x, bin);
-        let (blo, bhi) = (
-            window.0.div_euclid(bin as i64),
-            window.1.div_euclid(bin as i64) + 1,
-        );
-        let best = argmax((blo..=bhi).map(|l| (l, correlate(&ey, &ex, l))))?;
-        window = (
-            ((best - 3) * bin as i64).max(lo),
-            ((best + 3) * bin as i64).min(hi),
-        );
+        let lag = argmax((window.0..=window.1).map(|l| (l, correlate(y, x, l))))?;
+        Some((lag, correlate(y, x, lag)))
+    };
+    let bin = 160usize;
+    if x.len() < 4 * bin || y.len() < 4 * bin {
+        return refine((lo, hi)).map(|(l, _)| l);
     }
-    argmax((window.0..=window.1).map(|l| (l, correlate(y, x, l))))
+    let (ey, ex) = (envelope(y, bin), envelope(x, bin));
+    let (blo, bhi) = (lo.div_euclid(bin as i64), hi.div_euclid(bin as i64) + 1);
+    let mut coarse: Vec<(i64, f64)> = (blo..=bhi).map(|l| (l, correlate(&ey, &ex, l))).collect();
+    coarse.sort_by(|a, b| b.1.total_cmp(&a.1));
+    coarse
+        .iter()
+        .take(8)
+        .filter(|(_, v)| *v > 0.0)
+        .filter_map(|&(best, _)| {
+            refine((
+                ((best - 3) * bin as i64).max(lo),
+                ((best + 3) * bin as i64).min(hi),
+            ))
+        })
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(l, _)| l)
 }
 
 /// Σ y[t]·x[t − lag] over the overlap.
