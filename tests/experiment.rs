@@ -967,6 +967,9 @@ fn the_jspsych_page_plays_the_first_video_and_saves_the_responses() {
         .arg(&shots)
         .arg(d.join("profile"))
         .arg("j,f")
+        // Chromium's media clock stalls on the ALSA null device that scripts/env.sh pins for
+        // the player's tests; without it Chromium finds its own (a silent one without a card).
+        .env_remove("ALSA_CONFIG_PATH")
         .output()
         .unwrap();
     let _ = server.kill();
