@@ -2,7 +2,8 @@
 //! path ([`crate::utterance`]: a phoneme script (RON, TextGrid, .pho, .lab) becomes a trajectory
 //! with the speaker's targets and coarticulation model; a trajectory CSV is read as it is), and
 //! frames from the wgpu `render::FrameRenderer` (one GPU context per job), with the speaker's
-//! Face Units for blinks and gaze when it has them.
+//! Face Units for blinks and gaze when it has them. The renderer is guarded: a panic in wgpu (a
+//! lost device) becomes an error of the stimulus.
 
 use std::path::Path;
 
@@ -57,8 +58,10 @@ impl Backend for GpuBackend {
     ) -> Result<Box<dyn FrameSource>, String> {
         let view = parse_view(view)?;
         let clone = SpeakerClone::load(&speaker.dir).map_err(|e| e.to_string())?;
-        let source = GpuSource::new(clone, view, size, background).map_err(|e| e.to_string())?;
-        Ok(Box::new(source))
+        // A GPU that fails (a lost device) gives an error for this stimulus, never a panic.
+        let source = super::guard::guarded(|| GpuSource::new(clone, view, size, background))
+            .map_err(|e| e.to_string())?;
+        Ok(Box::new(super::guard::Guarded::new(source)))
     }
 }
 

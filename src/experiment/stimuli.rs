@@ -16,8 +16,10 @@ use crate::render::{format_color, parse_color, parse_size};
 /// The columns a stimulus list may have, in the order manifests list them. `id` and `script` are
 /// required; `noise` (`white` or `speech`, default white) and `noise_seed` refine `audio_snr_db`;
 /// `blink`, `gaze` and `head_motion` (`on` or `off`, default off) switch the non-articulatory
-/// channels, drawn from `seed` (default: one derived from the id).
-pub const COLUMNS: [&str; 20] = [
+/// channels, drawn from `seed` (default: one derived from the id). `item` and `condition` are
+/// labels that change nothing in the render: they say which rows are one item in several
+/// conditions, for `--latin-square`, and go into the exports.
+pub const COLUMNS: [&str; 22] = [
     "id",
     "script",
     "audio",
@@ -38,6 +40,8 @@ pub const COLUMNS: [&str; 20] = [
     "gaze",
     "head_motion",
     "seed",
+    "item",
+    "condition",
 ];
 
 /// What is shown and heard.
