@@ -94,7 +94,9 @@ fn finish(cell: &str, quoted: bool) -> String {
     }
 }
 
-/// One CSV line (with `\n`), quoting cells that need it.
+/// One CSV line (with `\n`), quoting cells that need it: those holding a separator, a quote or
+/// a line break, with whitespace at either end (the reader trims unquoted cells), a first cell
+/// that would read as a comment or a byte-order mark, and a lone empty cell (a blank line).
 pub fn format_row<S: AsRef<str>>(cells: &[S]) -> String {
     let mut s = String::new();
     for (i, c) in cells.iter().enumerate() {
@@ -102,7 +104,9 @@ pub fn format_row<S: AsRef<str>>(cells: &[S]) -> String {
             s.push(',');
         }
         let c = c.as_ref();
-        if c.contains([',', '"', '\n', '\r']) || c.starts_with(' ') || c.ends_with(' ') {
+        let first =
+            i == 0 && (c.starts_with(['#', '\u{feff}']) || (cells.len() == 1 && c.is_empty()));
+        if c.contains([',', '"', '\n', '\r']) || c.trim() != c || first {
             s.push('"');
             s.push_str(&c.replace('"', "\"\""));
             s.push('"');
@@ -143,5 +147,25 @@ mod tests {
         let cells = ["plain", "with,comma", "with \"quote\"", ""];
         let r = parse(&format_row(&cells)).unwrap();
         assert_eq!(r[0].cells, cells);
+    }
+
+    /// Records that used to write back as a comment, a blank line, a byte-order mark or trimmed
+    /// text (the stimulus fuzz target writes every record it reads back).
+    #[test]
+    fn writes_back_records_that_read_as_something_else() {
+        let rows: [&[&str]; 5] = [
+            &["#not a comment", "x"],
+            &[""],
+            &["\ttab", "end\t"],
+            &["\u{feff}mark"],
+            &["a", "#fine"],
+        ];
+        for cells in rows {
+            let text = format_row(cells);
+            let r = parse(&text).unwrap();
+            assert_eq!(r.len(), 1, "{text:?}");
+            assert_eq!(r[0].cells, cells, "{text:?}");
+        }
+        assert_eq!(format_row(&["a", "#fine"]), "a,#fine\n");
     }
 }

@@ -113,6 +113,12 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<MarkerData, TrcError> {
     let rate: f64 = field("DataRate")?
         .parse()
         .map_err(|_| bad(3, "DataRate is not a number".into()))?;
+    if !(rate.is_finite() && rate > 0.0) {
+        return Err(bad(
+            3,
+            format!("DataRate {rate} is not a frame rate (a positive number of frames per second)"),
+        ));
+    }
     let n: usize = field("NumMarkers")?
         .parse()
         .map_err(|_| bad(3, "NumMarkers is not a count".into()))?;
@@ -204,5 +210,27 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("m.trc, line 7") && e.contains("abc"), "{e}");
+    }
+
+    /// Found by fuzzing: a negative (or zero, NaN, infinite) DataRate was taken as the rate.
+    #[test]
+    fn a_rate_that_is_not_positive_is_an_error() {
+        let d = MarkerData {
+            labels: vec!["A".into()],
+            rate: 50.0,
+            units: "mm".into(),
+            frames: vec![vec![[1.0, 2.0, 3.0]]],
+        };
+        let text = trc_string(&d, "m.trc");
+        for bad in ["-99", "0", "NaN", "inf"] {
+            let broken = text.replacen("50\t50", &format!("{bad}\t50"), 1);
+            let e = parse_trc(&broken, Path::new("m.trc"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("m.trc, line 3") && e.contains("DataRate"),
+                "{bad}: {e}"
+            );
+        }
     }
 }
