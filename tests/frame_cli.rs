@@ -2,6 +2,8 @@
 //! moves the lower face and not the forehead, protrusion changes the frame, the profile is another
 //! view, and bad input gets one sentence and exit code 1.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -60,11 +62,7 @@ fn frames_are_deterministic_and_respond_to_the_parameters() {
 
 #[test]
 fn default_speaker_frames_respond_to_the_parameters() {
-    if !talkinghead::model::default_speaker_dir()
-        .join("speaker.ron")
-        .is_file()
-    {
-        println!("skipped: no default speaker");
+    if !common::require_default_speaker() {
         return;
     }
     let dir = workdir("default");

@@ -34,8 +34,10 @@ fn the_dark_mouth_grows_with_jaw_open() {
     write_test_clone(&dir).unwrap();
     check(&SpeakerClone::load(&dir).unwrap(), "test clone");
     let _ = std::fs::remove_dir_all(&dir);
-    let default = default_speaker_dir();
-    if default.join("speaker.ron").is_file() {
-        check(&SpeakerClone::load(&default).unwrap(), "default speaker");
+    if common::require_default_speaker() {
+        check(
+            &SpeakerClone::load(&default_speaker_dir()).unwrap(),
+            "default speaker",
+        );
     }
 }

@@ -2,6 +2,8 @@
 //! of the same time, with FLIP), the message without a display, and `say -o` giving a video whose
 //! sound lasts as long as the speech.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -18,13 +20,6 @@ fn temp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("th-play-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
     d
-}
-
-fn have(program: &str) -> bool {
-    Command::new("sh")
-        .args(["-c", &format!("command -v {program} >/dev/null")])
-        .status()
-        .is_ok_and(|s| s.success())
 }
 
 /// A triangle wave of period 2 s in 0..1, whose corners fall on CSV rows: linear interpolation
@@ -91,8 +86,7 @@ fn offscreen_of(clone_dir: &Path, params: [f64; 6], size: (u32, u32)) -> image::
 
 #[test]
 fn window_screenshot_matches_the_offscreen_frame_of_its_time() {
-    if !have("xvfb-run") {
-        eprintln!("skipped: xvfb-run is not installed (scripts/setup installs it)");
+    if !common::require_tool("xvfb-run") {
         return;
     }
     let dir = temp_dir("window");
@@ -145,8 +139,7 @@ fn window_screenshot_matches_the_offscreen_frame_of_its_time() {
 
 #[test]
 fn without_audio_the_clock_is_monotonic_and_says_so() {
-    if !have("xvfb-run") {
-        eprintln!("skipped: xvfb-run is not installed (scripts/setup installs it)");
+    if !common::require_tool("xvfb-run") {
         return;
     }
     let dir = temp_dir("mono");
@@ -210,8 +203,7 @@ fn a_bad_trajectory_is_one_clear_error() {
 #[cfg(feature = "espeak")]
 #[test]
 fn say_to_mp4_has_sound_as_long_as_the_speech() {
-    if !have("ffmpeg") || !have("ffprobe") {
-        eprintln!("skipped: ffmpeg/ffprobe are not installed (scripts/setup installs them)");
+    if !common::require_tool("ffmpeg") || !common::require_tool("ffprobe") {
         return;
     }
     let dir = temp_dir("say");

@@ -315,10 +315,12 @@ mod tests {
     /// clock) and checks that callbacks come and frames are counted.
     #[test]
     fn null_device_smoke() {
+        // Under CI a missing device configuration fails; outside CI the test says it skipped.
+        // (Unit tests cannot reach the integration tests' shared helper, tests/common.)
         if std::env::var_os("ALSA_CONFIG_PATH").is_none() {
-            eprintln!(
-                "skipped: ALSA_CONFIG_PATH is not set (source scripts/env.sh for the null device)"
-            );
+            let what = "ALSA_CONFIG_PATH is not set (source scripts/env.sh for the null device)";
+            assert!(std::env::var_os("CI").is_none(), "{what} (CI is set)");
+            println!("skipped: {what}");
             return;
         }
         let pcm = Pcm {

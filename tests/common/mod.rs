@@ -1,4 +1,51 @@
 //! What several test files share.
+//!
+//! A test that needs a tool or an asset asks [`require`] (or [`require_tool`]) first: when it is
+//! missing and `CI` is set the test fails, since a green run must have run it; outside CI it
+//! prints one line saying it skipped, and the caller returns.
+
+// Each test binary compiles this module and uses only part of it.
+#![allow(dead_code)]
+
+/// Whether the tests run under CI (the `CI` environment variable is set).
+pub fn in_ci() -> bool {
+    std::env::var_os("CI").is_some()
+}
+
+/// `true` when `available`; otherwise fails the test under CI, or prints `skipped: {what}` and
+/// returns `false`. `what` says what is missing and how to get it.
+pub fn require(available: bool, what: &str) -> bool {
+    if available {
+        return true;
+    }
+    assert!(
+        !in_ci(),
+        "{what} (CI is set, so this test fails instead of skipping)"
+    );
+    println!("skipped: {what}");
+    false
+}
+
+/// Whether `program` is on `PATH`, through [`require`].
+pub fn require_tool(program: &str) -> bool {
+    let found = std::process::Command::new("sh")
+        .args(["-c", &format!("command -v {program} >/dev/null")])
+        .status()
+        .is_ok_and(|s| s.success());
+    require(
+        found,
+        &format!("{program} is not installed (scripts/setup installs it)"),
+    )
+}
+
+/// Whether the bundled default speaker is there, through [`require`].
+pub fn require_default_speaker() -> bool {
+    let dir = talkinghead::model::default_speaker_dir();
+    require(
+        dir.join("speaker.ron").is_file(),
+        &format!("there is no default speaker at {}", dir.display()),
+    )
+}
 
 /// Pixels of the face (not the background) darker than a third of the face's median
 /// luminance: the open mouth.
