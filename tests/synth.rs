@@ -327,3 +327,41 @@ fn true_configurations_make_their_contacts() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// A generic head (`synth --generic`) without teeth is an error naming head.glb and the part,
+/// not a panic: the markers go on both rows of teeth and the lips close on them.
+#[test]
+fn a_generic_head_without_teeth_is_an_error() {
+    use talkinghead::model::generic::GenericHead;
+    use talkinghead::model::glb::write_glb;
+    let dir = tmp("no-teeth");
+    let generic = dir.join("generic");
+    std::fs::create_dir_all(generic.join("masks")).unwrap();
+    let stock = repo().join("assets/generic");
+    let mut head = GenericHead::load(&stock).unwrap();
+    head.mesh.parts.retain(|p| !p.name.ends_with("_teeth"));
+    head.file
+        .source_vertices
+        .retain(|name, _| !name.ends_with("_teeth"));
+    write_glb(&head.mesh, &generic.join("head.glb")).unwrap();
+    std::fs::write(generic.join("head.ron"), head.file.to_ron().unwrap()).unwrap();
+    for f in ["anatomy.glb", "masks/lips.png"] {
+        std::fs::copy(stock.join(f), generic.join(f)).unwrap();
+    }
+    GenericHead::load(&generic).expect("the toothless head itself loads");
+    let spec_path = repo().join("assets/synth/f1.ron");
+    let spec = SynthSpec::load(&spec_path).unwrap();
+    let err = generate(
+        &spec,
+        &spec_path,
+        &generic,
+        &dir.join("out"),
+        &mut |_, _, _| {},
+    )
+    .map(|_| ())
+    .expect_err("a head without teeth makes no session")
+    .to_string();
+    println!("{err}");
+    assert!(err.contains("head.glb") && err.contains("teeth"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -9,9 +9,10 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::model::clone::CloneTextures;
-use crate::model::generic::GenericHead;
+use crate::model::generic::{GenericError, GenericHead};
 use crate::model::glb::write_glb;
 use crate::model::mesh::{MeshSet, MorphTarget};
+use crate::model::mouth::MouthRig;
 use crate::model::read_glb;
 use crate::model::speaker::{ranges_of, targets_of, PhonemeTarget, Provenance, SpeakerFile};
 use crate::params::{Param, Params, NAMES, N_PARAMS};
@@ -214,6 +215,16 @@ pub fn generate(
 ) -> Result<Summary, SynthError> {
     let start = Instant::now();
     let generic = GenericHead::load(generic_dir)?;
+    // The markers go on the skin and on both rows of teeth, and the lips close on the teeth: a
+    // generic head without them, or without the mouth's feature points, cannot make a session.
+    if let Err(e) = MouthRig::find_in(&generic.mesh, &generic.file.feature_points) {
+        return Err(SynthError::Generic(GenericError::Inconsistent {
+            path: generic_dir.join("head.glb"),
+            what: format!(
+                "the generic head has {e}; synth places markers on the skin and both rows of teeth"
+            ),
+        }));
+    }
     let anatomy = read_glb(&generic_dir.join("anatomy.glb"))?;
     let mask_path = generic_dir.join("masks/lips.png");
     let mask = image::open(&mask_path)
