@@ -1,15 +1,27 @@
 //! Golden images: frames of the default speaker (`tests/golden/*.png`) and of the synthetic test
 //! clone (`tests/golden/test-clone/*.png`), 256×256, compared with FLIP.
 //!
-//! Every comparison prints FLIP's mean and percentiles. A failure writes `<name>-actual.png` and
-//! `<name>-difference.png` into `target/golden-out/`. A missing reference fails when `CI` is set
-//! (and is written otherwise); `UPDATE_GOLDENS=1` rewrites the references. The negative control
-//! renders jaw_open 0.2 above a golden and must fail at that golden's own thresholds.
+//! Each case's pass criteria (FLIP mean, and the FLIP value 99.5 % of the pixels stay under) and
+//! the FLIP last measured against its golden sit in `tests/golden/flip.json`, so that a reviewer
+//! sees how close each case runs. Every comparison prints FLIP's mean and percentiles. A failure
+//! writes `<name>-actual.png` and `<name>-difference.png` into `target/golden-out/`.
+//!
+//! Negative controls: each of the six parameters' cases (`<name>-plus` at +1.5, `<name>-minus`
+//! at −1.5) rendered with that parameter 0.2 higher must fail its own golden; the table records
+//! that FLIP too.
+//!
+//! `UPDATE_GOLDENS=1` rewrites the measured figures of the table (thresholds stay as committed);
+//! `UPDATE_GOLDENS=images` rewrites the golden PNGs as well. A missing golden or table row fails
+//! when `CI` is set (and is written otherwise).
 
+mod common;
+
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 
 use image::RgbaImage;
+use serde::{Deserialize, Serialize};
 use talkinghead::model::test_clone::write_test_clone;
 use talkinghead::model::{default_speaker_dir, SpeakerClone};
 use talkinghead::params::{Params, NAMES};
@@ -26,13 +38,124 @@ struct Threshold {
     at_most: f32,
 }
 
-/// Tight enough that a 0.2 change of jaw_open fails (the negative control checks this), loose
-/// enough to absorb rasteriser rounding on another driver.
+/// The criteria a new case starts with: tight enough that a 0.2 change of a parameter fails
+/// (the negative controls check this case by case), loose enough to absorb rasteriser rounding
+/// on another driver.
 const STRICT: Threshold = Threshold {
     mean: 0.002,
     percentile: 0.995,
     at_most: 0.12,
 };
+
+/// One case's row of `tests/golden/flip.json`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+struct Row {
+    /// Pass criteria: FLIP mean, and FLIP at the 99.5th percentile.
+    threshold_mean: f64,
+    threshold_p995: f64,
+    /// FLIP of the render against its golden, as last measured.
+    measured_mean: f64,
+    measured_p995: f64,
+    /// For a parameter's case, FLIP of the render with that parameter 0.2 higher.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    perturbed_mean: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    perturbed_p995: Option<f64>,
+}
+
+impl Row {
+    fn threshold(&self) -> Threshold {
+        Threshold {
+            mean: self.threshold_mean as f32,
+            percentile: 0.995,
+            at_most: self.threshold_p995 as f32,
+        }
+    }
+}
+
+fn table_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/flip.json")
+}
+
+/// Serialises the table's readers and writers: tests run on several threads.
+fn table_lock() -> &'static Mutex<()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    &LOCK
+}
+
+fn read_table() -> BTreeMap<String, Row> {
+    match std::fs::read_to_string(table_path()) {
+        Ok(text) => serde_json::from_str(&text)
+            .unwrap_or_else(|e| panic!("{}: {e}", table_path().display())),
+        Err(_) => BTreeMap::new(),
+    }
+}
+
+/// A figure as the table keeps it: six decimals.
+fn figure(x: f32) -> f64 {
+    (x as f64 * 1e6).round() / 1e6
+}
+
+/// The table's key of a case.
+fn key(who: Who, name: &str) -> String {
+    match who {
+        Who::Default => format!("default/{name}"),
+        Who::TestClone => format!("test-clone/{name}"),
+    }
+}
+
+/// The criteria a case without a row starts with.
+fn new_row() -> Row {
+    Row {
+        threshold_mean: STRICT.mean as f64,
+        threshold_p995: STRICT.at_most as f64,
+        ..Row::default()
+    }
+}
+
+/// The row of a case. A missing row fails under CI; otherwise it starts as [`new_row`].
+fn row_of(who: Who, name: &str) -> Row {
+    let _guard = table_lock().lock().unwrap_or_else(|e| e.into_inner());
+    let k = key(who, name);
+    if let Some(r) = read_table().get(&k) {
+        return r.clone();
+    }
+    assert!(
+        update().is_some() || !common::in_ci(),
+        "{} has no row `{k}` (CI is set: run UPDATE_GOLDENS=1 cargo test --test golden)",
+        table_path().display()
+    );
+    new_row()
+}
+
+/// Writes a case's row with `edit` applied, read and written under the lock so that tests on
+/// other threads keep what they wrote.
+fn write_row(who: Who, name: &str, edit: impl FnOnce(&mut Row)) {
+    let _guard = table_lock().lock().unwrap_or_else(|e| e.into_inner());
+    let mut table = read_table();
+    let row = table.entry(key(who, name)).or_insert_with(new_row);
+    edit(row);
+    let mut text = serde_json::to_string_pretty(&table).unwrap();
+    text.push('\n');
+    std::fs::write(table_path(), text).unwrap();
+}
+
+/// What `UPDATE_GOLDENS` asks for.
+#[derive(Clone, Copy, PartialEq)]
+enum Update {
+    /// `1`: the measured figures of the table.
+    Figures,
+    /// `images`: the golden PNGs and the figures.
+    Images,
+}
+
+fn update() -> Option<Update> {
+    match std::env::var("UPDATE_GOLDENS").as_deref() {
+        Ok("1") => Some(Update::Figures),
+        Ok("images") => Some(Update::Images),
+        _ => None,
+    }
+}
 
 struct Stats {
     mean: f32,
@@ -153,10 +276,18 @@ fn out_dir() -> PathBuf {
     target.join("golden-out")
 }
 
-/// Compares a render with its golden; returns whether it passed (and prints the figures).
-fn compare(who: Who, name: &str, actual: &RgbaImage, t: &Threshold, write_on_fail: bool) -> bool {
+/// Compares a render with its golden at `t`; the figures, and whether it passed (printed).
+fn compare(
+    who: Who,
+    name: &str,
+    actual: &RgbaImage,
+    t: &Threshold,
+    write_on_fail: bool,
+) -> (Stats, bool) {
     let path = golden_path(who, name);
-    let reference = image::open(&path).unwrap().into_rgba8();
+    let reference = image::open(&path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .into_rgba8();
     assert_eq!(
         reference.dimensions(),
         actual.dimensions(),
@@ -188,43 +319,34 @@ fn compare(who: Who, name: &str, actual: &RgbaImage, t: &Threshold, write_on_fai
             out.display()
         );
     }
-    ok
+    (s, ok)
 }
 
-/// Renders a case and checks it against (or writes) its golden.
-fn golden(
-    who: Who,
-    name: &str,
-    params: Params,
-    view: View,
-    blend: Option<[[f64; 7]; 3]>,
-    t: Threshold,
-) {
-    let Some(actual) = render(who, &params, view, blend) else {
-        println!(
-            "{name}: skipped, there is no default speaker at {}",
-            default_speaker_dir().display()
-        );
-        return;
-    };
+/// Renders a case and checks it against its golden at the case's own criteria (or writes the
+/// golden, and records the figures, as `UPDATE_GOLDENS` asks).
+fn golden(who: Who, name: &str, params: Params, view: View, blend: Option<[[f64; 7]; 3]>) {
+    let actual = render(who, &params, view, blend).expect("the speaker was required");
     let path = golden_path(who, name);
-    let update = std::env::var_os("UPDATE_GOLDENS").is_some_and(|v| v == "1");
-    if update || !path.exists() {
+    let mode = update();
+    if mode == Some(Update::Images) || !path.exists() {
         assert!(
-            update || std::env::var_os("CI").is_none(),
-            "{} is missing (CI is set, so it is not created: run UPDATE_GOLDENS=1 cargo test --test golden)",
+            mode.is_some() || !common::in_ci(),
+            "{} is missing (CI is set, so it is not created: run UPDATE_GOLDENS=images cargo test --test golden)",
             path.display()
         );
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         actual.save(&path).unwrap();
         println!("{name}: wrote {}", path.display());
-        return;
     }
-    assert!(
-        compare(who, name, &actual, &t, true),
-        "{name} differs from {}",
-        path.display()
-    );
+    let t = row_of(who, name).threshold();
+    let (s, ok) = compare(who, name, &actual, &t, true);
+    if mode.is_some() {
+        write_row(who, name, |r| {
+            r.measured_mean = figure(s.mean);
+            r.measured_p995 = figure(s.p995);
+        });
+    }
+    assert!(ok, "{name} differs from {}", path.display());
 }
 
 fn one(k: usize, v: f64) -> Params {
@@ -242,34 +364,30 @@ fn view_for(k: usize) -> View {
     }
 }
 
+/// The two cases of each parameter: its name with the tag, and its value.
+const EXTREMES: [(f64, &str); 2] = [(1.5, "plus"), (-1.5, "minus")];
+
+/// Whether the cases of `who` can run (the default speaker may be absent outside CI).
+fn available(who: Who) -> bool {
+    who == Who::TestClone || common::require_default_speaker()
+}
+
 fn all_cases(who: Who) {
-    golden(who, "neutral-front", [0.0; 6], View::Front, None, STRICT);
-    golden(
-        who,
-        "neutral-profile",
-        [0.0; 6],
-        View::Profile,
-        None,
-        STRICT,
-    );
+    if !available(who) {
+        return;
+    }
+    golden(who, "neutral-front", [0.0; 6], View::Front, None);
+    golden(who, "neutral-profile", [0.0; 6], View::Profile, None);
     golden(
         who,
         "neutral-three-quarter",
         [0.0; 6],
         View::ThreeQuarter,
         None,
-        STRICT,
     );
     for (k, name) in NAMES.iter().enumerate() {
-        for (sign, tag) in [(1.5, "plus"), (-1.5, "minus")] {
-            golden(
-                who,
-                &format!("{name}-{tag}"),
-                one(k, sign),
-                view_for(k),
-                None,
-                STRICT,
-            );
+        for (v, tag) in EXTREMES {
+            golden(who, &format!("{name}-{tag}"), one(k, v), view_for(k), None);
         }
     }
     // The neutral shape with the [u], then the [a], then the [i] texture fully on.
@@ -282,7 +400,6 @@ fn all_cases(who: Who) {
             [0.0; 6],
             View::Front,
             Some(blend),
-            STRICT,
         );
     }
 }
@@ -297,46 +414,58 @@ fn test_clone_goldens() {
     all_cases(Who::TestClone);
 }
 
-/// jaw_open 0.2 above a golden must fail at that golden's threshold, or the thresholds are too
-/// loose to protect the mouth, a small part of the frame.
-fn negative_control(who: Who) {
-    for (name, params) in [
-        ("neutral-front", one(0, 0.2)),
-        ("jaw_open-plus", one(0, 1.7)),
-    ] {
-        if !golden_path(who, name).exists() {
-            println!("negative control: no golden {name} yet");
-            continue;
+/// Each parameter's cases with that parameter 0.2 higher must fail at the case's own criteria,
+/// or the criteria are too loose to protect what the parameter moves.
+fn negative_controls(who: Who, k: usize) {
+    if !available(who) {
+        return;
+    }
+    let name = NAMES[k];
+    for (v, tag) in EXTREMES {
+        let case = format!("{name}-{tag}");
+        let actual = render(who, &one(k, v + 0.2), view_for(k), None).unwrap();
+        let t = row_of(who, &case).threshold();
+        let (s, ok) = compare(who, &case, &actual, &t, false);
+        if update().is_some() {
+            write_row(who, &case, |r| {
+                r.perturbed_mean = Some(figure(s.mean));
+                r.perturbed_p995 = Some(figure(s.p995));
+            });
         }
-        let Some(actual) = render(who, &params, View::Front, None) else {
-            return;
-        };
-        let ok = compare(who, name, &actual, &STRICT, false);
         assert!(
             !ok,
-            "jaw_open 0.2 above {name} passes its threshold: the threshold is too loose"
+            "{name} {:+.1} passes the golden {case}: its criteria are too loose",
+            v + 0.2
         );
-        println!("negative control for {name}: fails as it must");
+        println!(
+            "negative control: {name} at {:+.1} fails {case}, as it must",
+            v + 0.2
+        );
     }
 }
 
 #[test]
-fn negative_control_default_speaker() {
-    negative_control(Who::Default);
+fn negative_controls_default_speaker() {
+    for k in 0..NAMES.len() {
+        negative_controls(Who::Default, k);
+    }
 }
 
 #[test]
-fn negative_control_test_clone() {
-    negative_control(Who::TestClone);
+fn negative_controls_test_clone() {
+    for k in 0..NAMES.len() {
+        negative_controls(Who::TestClone, k);
+    }
 }
 
 #[test]
 fn renders_are_deterministic() {
     for who in [Who::TestClone, Who::Default] {
-        let p = [0.7, 0.3, -0.4, 0.5, 0.2, 0.1];
-        let Some(a) = render(who, &p, View::ThreeQuarter, None) else {
+        if !available(who) {
             continue;
-        };
+        }
+        let p = [0.7, 0.3, -0.4, 0.5, 0.2, 0.1];
+        let a = render(who, &p, View::ThreeQuarter, None).unwrap();
         let b = render(who, &p, View::ThreeQuarter, None).unwrap();
         assert!(a.as_raw() == b.as_raw(), "two renders of one frame differ");
     }
