@@ -107,8 +107,8 @@ fn key(who: Who, name: &str) -> String {
 /// The criteria a case without a row starts with.
 fn new_row() -> Row {
     Row {
-        threshold_mean: STRICT.mean as f64,
-        threshold_p995: STRICT.at_most as f64,
+        threshold_mean: figure(STRICT.mean),
+        threshold_p995: figure(STRICT.at_most),
         ..Row::default()
     }
 }
