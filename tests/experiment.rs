@@ -882,7 +882,7 @@ fn serve_dir(root: &Path) -> (std::process::Child, u16) {
         .local_addr()
         .unwrap()
         .port();
-    let child = Command::new("python3")
+    let mut child = Command::new("python3")
         .args([
             "-m",
             "http.server",
@@ -901,6 +901,8 @@ fn serve_dir(root: &Path) -> (std::process::Child, u16) {
         }
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
+    let _ = child.kill();
+    let _ = child.wait();
     panic!("the web server did not start on port {port}");
 }
 

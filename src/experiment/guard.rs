@@ -13,6 +13,7 @@ use std::sync::Once;
 use image::RgbaImage;
 
 use super::{ExperimentError, FrameSource};
+use crate::channels::Pose;
 use crate::params::Params;
 
 thread_local! {
@@ -120,12 +121,16 @@ impl<S: FrameSource> FrameSource for Guarded<S> {
         self.run(|s| Ok(s.feature_points(params))).ok().flatten()
     }
 
+    fn frame_posed(&mut self, params: &Params, pose: &Pose) -> Result<RgbaImage, ExperimentError> {
+        self.run(|s| s.frame_posed(params, pose))
+    }
+
     fn frames(
         &mut self,
-        params: &mut dyn Iterator<Item = Params>,
+        frames: &mut dyn Iterator<Item = (Params, Pose)>,
         sink: &mut dyn FnMut(RgbaImage) -> Result<(), ExperimentError>,
     ) -> Result<(), ExperimentError> {
-        self.run(|s| s.frames(params, sink))
+        self.run(|s| s.frames(frames, sink))
     }
 
     fn stage_times(&self) -> Option<crate::render::StageTimes> {
@@ -164,10 +169,13 @@ mod tests {
         let p = crate::params::NEUTRAL;
         assert!(g.frame(&p).is_ok());
         let mut n = 0;
-        let r = g.frames(&mut std::iter::repeat_n(p, 5), &mut |_| {
-            n += 1;
-            Ok(())
-        });
+        let r = g.frames(
+            &mut std::iter::repeat_n((p, Pose::default()), 5),
+            &mut |_| {
+                n += 1;
+                Ok(())
+            },
+        );
         assert_eq!(n, 1);
         let e = r.unwrap_err().to_string();
         assert!(e.contains("device was lost"), "{e}");

@@ -122,13 +122,12 @@ pub fn labels(table: &Table) -> (Vec<String>, Vec<String>) {
     (items, conds)
 }
 
+/// The counterbalanced lists: each list's name and table, and the files written.
+pub type Lists = (Vec<(String, Table)>, Vec<PathBuf>);
+
 /// Splits `table` into `k` lists and writes them as `list_1.csv` … into `dir`, with `item`,
 /// `condition` and `list` columns; returns each list's name and table.
-pub fn write_lists(
-    dir: &Path,
-    table: &Table,
-    k: usize,
-) -> Result<(Vec<(String, Table)>, Vec<PathBuf>), ExperimentError> {
+pub fn write_lists(dir: &Path, table: &Table, k: usize) -> Result<Lists, ExperimentError> {
     let (items, conds) = labels(table);
     let lists = assign(&items, &conds, k).map_err(ExperimentError::Invalid)?;
     let mut columns = table.columns.clone();

@@ -217,10 +217,10 @@ fn argmax(it: impl Iterator<Item = (i64, f64)>) -> Option<i64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::experiment::audio::SplitMix64;
+    use crate::rng::Rng;
 
     fn burst(n: usize, seed: u64) -> Vec<f32> {
-        let mut r = SplitMix64(seed);
+        let mut r = Rng::from_state(seed);
         (0..n)
             .map(|i| {
                 let env = if (n / 4..n / 2).contains(&i) || (3 * n / 5..4 * n / 5).contains(&i) {
@@ -228,7 +228,7 @@ mod tests {
                 } else {
                     0.0
                 };
-                env * r.gaussian() as f32
+                env * r.gauss_nonzero() as f32
             })
             .collect()
     }
@@ -255,11 +255,11 @@ mod tests {
     #[test]
     fn noise_does_not_move_the_peak() {
         let x = burst(16000, 3);
-        let mut r = SplitMix64(99);
+        let mut r = Rng::from_state(99);
         let y: Vec<f32> = (0..x.len())
             .map(|t| {
                 let s = if t >= 800 { x[t - 800] } else { 0.0 };
-                s + 0.3 * r.gaussian() as f32
+                s + 0.3 * r.gauss_nonzero() as f32
             })
             .collect();
         assert_eq!(best_lag(&y, &x), Some(800));
