@@ -98,6 +98,18 @@ pub fn check_c3d(data: &[u8]) {
 
 #[path = "../../src/params.rs"]
 pub mod params;
+#[path = "../../src/rng.rs"]
+pub mod rng;
+#[path = "../../src/channels.rs"]
+pub mod channels;
+
+/// `crate::render` as far as the stimulus list needs it: sizes and colours.
+#[path = "../../src/render"]
+pub mod render {
+    #[path = "text.rs"]
+    mod text;
+    pub use text::{format_color, parse_color, parse_size};
+}
 #[path = "../../src/session/session.rs"]
 pub mod session;
 #[path = "../../src/session/trc.rs"]

@@ -13,7 +13,7 @@ use std::sync::Once;
 use image::RgbaImage;
 
 use super::{ExperimentError, FrameSource};
-use crate::channels::Pose;
+use crate::channels::{ChannelOptions, Pose};
 use crate::params::Params;
 
 thread_local! {
@@ -119,6 +119,10 @@ impl<S: FrameSource> FrameSource for Guarded<S> {
 
     fn feature_points(&mut self, params: &Params) -> Option<Vec<(String, [f32; 2])>> {
         self.run(|s| Ok(s.feature_points(params))).ok().flatten()
+    }
+
+    fn check_channels(&self, options: &ChannelOptions) -> Result<(), ExperimentError> {
+        self.inner.check_channels(options)
     }
 
     fn frame_posed(&mut self, params: &Params, pose: &Pose) -> Result<RgbaImage, ExperimentError> {

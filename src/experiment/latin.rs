@@ -95,6 +95,7 @@ pub fn labels(table: &Table) -> (Vec<String>, Vec<String>) {
         "item",
         "condition",
         "noise_seed",
+        "seed",
     ];
     for r in 0..table.rows.len() {
         items.push(if has("item") && !table.cell(r, "item").is_empty() {
