@@ -96,9 +96,8 @@ fn fits_the_stock_session_within_the_issue_bounds() {
     ] {
         assert!(p.r2[name] >= 0.95, "{name}: R² {}", p.r2[name]);
     }
-    // Lip opening misses the 0.95 target (0.914 here): the generator's lips saturate in contact
-    // (lip_opening below 0 becomes −s·tanh(−a/s)), which no linear map of the marker-driven
-    // parameters undoes; against the saturated truth the same map reaches 0.97–0.98 on f2 and m1.
+    // Lip opening keeps the looser acceptance bound it had when the generator's lips saturated
+    // in contact (0.914 then; 0.981 measured since the contacts are made as geometry).
     assert!(
         p.r2["lip_opening"] >= 0.90,
         "lip_opening: R² {}",
@@ -108,6 +107,50 @@ fn fits_the_stock_session_within_the_issue_bounds() {
         assert!(
             p.correlation[name] >= 0.97,
             "{name}: correlation {}",
+            p.correlation[name]
+        );
+    }
+    // Regression bounds, about 1.3 times what this session measures (errors; for R² and
+    // correlations, 1.3 times the shortfall from 1), so that a change that loses accuracy fails
+    // here long before the acceptance bounds above. Measured on 2026-12-15 (lavapipe, x86-64):
+    // variance explained 0.9668; neutral skin mean 0.350 mm; paired feature points mean 0.360 mm;
+    // articulated skin mean 0.348 mm; R² jaw_open 0.9986, jaw_advance 0.9845, lip_protrusion
+    // 0.9985, lip_opening 0.9807, lip_raise 0.9904, larynx 0.9651; correlation jaw_open 0.9860,
+    // lip_protrusion 0.9907.
+    assert!(1.0 - r.variance_explained[5] <= 1.3 * (1.0 - 0.9668));
+    assert!(
+        t.neutral_skin.mean_mm <= 1.3 * 0.350,
+        "{:?}",
+        t.neutral_skin
+    );
+    assert!(
+        t.neutral_feature_points.mean_mm <= 1.3 * 0.360,
+        "{:?}",
+        t.neutral_feature_points
+    );
+    assert!(
+        t.articulated_skin.mean_mm <= 1.3 * 0.348,
+        "{:?}",
+        t.articulated_skin
+    );
+    for (name, measured) in [
+        ("jaw_open", 0.9986),
+        ("jaw_advance", 0.9845),
+        ("lip_protrusion", 0.9985),
+        ("lip_opening", 0.9807),
+        ("lip_raise", 0.9904),
+        ("larynx", 0.9651),
+    ] {
+        assert!(
+            1.0 - p.r2[name] <= 1.3 * (1.0 - measured),
+            "{name}: R² {} (measured {measured})",
+            p.r2[name]
+        );
+    }
+    for (name, measured) in [("jaw_open", 0.9860), ("lip_protrusion", 0.9907)] {
+        assert!(
+            1.0 - p.correlation[name] <= 1.3 * (1.0 - measured),
+            "{name}: correlation {} (measured {measured})",
             p.correlation[name]
         );
     }
