@@ -2,6 +2,7 @@
 //! al., ICP Grenoble). Six articulatory parameters drive a speaker clone `P = M + A·a`.
 
 pub mod channels;
+pub mod csv;
 pub mod experiment;
 pub mod fit;
 pub mod interop;

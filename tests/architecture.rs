@@ -10,6 +10,7 @@ const LAYERS: &[(&str, u32)] = &[
     ("params", 0),
     ("linalg", 0),
     ("rng", 0),
+    ("csv", 0),
     ("model", 1),
     ("phonetics", 2),
     ("mpeg4", 2),

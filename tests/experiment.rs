@@ -764,7 +764,7 @@ fn exports_carry_every_column_and_latin_square_lists_balance() {
 
     // PsychoPy's conditions file: one row per stimulus, `stimulus` first, every column of the list.
     let text = std::fs::read_to_string(out.join("conditions.csv")).unwrap();
-    let rows = talkinghead::experiment::csv::parse(&text).unwrap();
+    let rows = talkinghead::csv::parse(&text).unwrap();
     assert_eq!(rows.len(), 10);
     let header = &rows[0].cells;
     assert_eq!(&header[..2], ["stimulus", "id"]);
@@ -1004,7 +1004,7 @@ fn the_jspsych_page_plays_the_first_video_and_saves_the_responses() {
     // The saved results: one row per trial, the key pressed, the list's columns.
     let csv = shots.join("results_t1.csv");
     let text = std::fs::read_to_string(&csv).unwrap_or_else(|e| panic!("{}: {e}", csv.display()));
-    let rows = talkinghead::experiment::csv::parse(&text).unwrap();
+    let rows = talkinghead::csv::parse(&text).unwrap();
     assert_eq!(rows.len(), 3, "{text}");
     let col = |name: &str| {
         rows[0]

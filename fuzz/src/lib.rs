@@ -100,6 +100,8 @@ pub fn check_c3d(data: &[u8]) {
 pub mod params;
 #[path = "../../src/rng.rs"]
 pub mod rng;
+#[path = "../../src/csv.rs"]
+pub mod csv;
 #[path = "../../src/channels.rs"]
 pub mod channels;
 
@@ -174,8 +176,7 @@ pub mod experiment {
     pub mod audio;
     #[path = "conditions.rs"]
     pub mod conditions;
-    #[path = "csv.rs"]
-    pub mod csv;
+    pub use crate::csv;
     #[path = "stimuli.rs"]
     pub mod stimuli;
     #[path = "timing.rs"]

@@ -12,7 +12,8 @@ pub mod audio;
 pub mod backend;
 pub mod batch;
 pub mod conditions;
-pub mod csv;
+/// The CSV of lists and manifests is the crate's one CSV.
+pub use crate::csv;
 pub mod export;
 pub mod guard;
 pub mod latin;

@@ -53,6 +53,12 @@ pub enum CsvError {
     },
     #[error("{}: no rows after the header", path.display())]
     Empty { path: PathBuf },
+    #[error("{}:{line}: {reason}", path.display())]
+    Syntax {
+        path: PathBuf,
+        line: usize,
+        reason: String,
+    },
 }
 
 /// Writes rows (time, params) as the trajectory CSV.
@@ -86,38 +92,51 @@ pub struct CsvTrajectory {
 }
 
 /// Reads a trajectory CSV from text (`path` only names it in messages).
-pub fn read_csv_from<R: BufRead>(path: &Path, input: R) -> Result<CsvTrajectory, CsvError> {
-    let mut times = Vec::new();
-    let mut values = Vec::new();
+pub fn read_csv_from<R: BufRead>(path: &Path, mut input: R) -> Result<CsvTrajectory, CsvError> {
     let io = |source| CsvError::Io {
         path: path.to_path_buf(),
         source,
     };
-    let mut lines = input.lines();
-    let head = lines.next().transpose().map_err(io)?.unwrap_or_default();
-    let head_clean: String = head
-        .trim_start_matches('\u{feff}')
-        .split(',')
-        .map(str::trim)
-        .collect::<Vec<_>>()
-        .join(",");
-    if head_clean != header() {
+    let mut text = String::new();
+    input.read_to_string(&mut text).map_err(io)?;
+    let records = crate::csv::parse(&text).map_err(|(line, reason)| CsvError::Syntax {
+        path: path.to_path_buf(),
+        line,
+        reason,
+    })?;
+    let mut records = records.into_iter();
+    let head = records.next();
+    let head_clean = head.as_ref().map_or(String::new(), |r| {
+        r.cells
+            .iter()
+            .map(|c| c.trim())
+            .collect::<Vec<_>>()
+            .join(",")
+    });
+    if head.as_ref().is_none_or(|r| r.line != 1) || head_clean != header() {
         return Err(CsvError::Header {
             path: path.to_path_buf(),
-            found: head.chars().take(120).collect(),
+            found: text
+                .lines()
+                .next()
+                .unwrap_or("")
+                .chars()
+                .take(120)
+                .collect(),
             expected: header(),
         });
     }
     let columns: [&'static str; N_PARAMS + 1] = [
         "time", NAMES[0], NAMES[1], NAMES[2], NAMES[3], NAMES[4], NAMES[5],
     ];
-    for (i, line) in lines.enumerate() {
-        let line_no = i + 2;
-        let line = line.map_err(io)?;
-        if line.trim().is_empty() {
+    let mut times = Vec::new();
+    let mut values = Vec::new();
+    for record in records {
+        let line_no = record.line;
+        let fields: Vec<&str> = record.cells.iter().map(|c| c.trim()).collect();
+        if fields.len() == 1 && fields[0].is_empty() {
             continue;
         }
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         if fields.len() != N_PARAMS + 1 {
             return Err(CsvError::Columns {
                 path: path.to_path_buf(),

@@ -1,5 +1,6 @@
-//! A small RFC 4180 CSV reader and writer (quoted cells, doubled quotes, CRLF), enough for
-//! stimulus lists and manifests. Blank lines and lines starting with `#` are skipped.
+//! The crate's one CSV reader and writer: RFC 4180 (quoted cells, doubled quotes, CRLF), enough
+//! for trajectories, stimulus lists, manifests and exports. Blank lines and lines starting with
+//! `#` are skipped; a byte-order mark is dropped.
 
 /// One record with the 1-based line it starts on.
 #[derive(Clone, Debug, PartialEq)]
