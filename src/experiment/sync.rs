@@ -120,7 +120,7 @@ pub fn measure(path: &Path, reference: Option<&Audio>) -> Result<SyncReport, Exp
 }
 
 /// The lag `L` (samples) that best explains `y[t] ≈ x[t − L]`: the maximum of the
-/// cross-correlation Σ y[t]·x[t − L] over every lag at which the two overlap. `None` when
+/// cross-correlation Σ y\[t\]·x[t − L] over every lag at which the two overlap. `None` when
 /// either signal is silent.
 pub fn best_lag(y: &[f32], x: &[f32]) -> Option<i64> {
     let energy = |s: &[f32]| s.iter().map(|&v| (v as f64) * (v as f64)).sum::<f64>();
