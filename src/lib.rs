@@ -16,6 +16,7 @@ pub mod render;
 pub mod rig;
 pub mod rng;
 pub mod session;
+pub mod sound;
 pub mod synth;
 pub mod utterance;
 

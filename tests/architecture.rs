@@ -11,6 +11,7 @@ const LAYERS: &[(&str, u32)] = &[
     ("linalg", 0),
     ("rng", 0),
     ("csv", 0),
+    ("sound", 0),
     ("model", 1),
     ("phonetics", 2),
     ("mpeg4", 2),

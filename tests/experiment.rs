@@ -507,10 +507,10 @@ impl ParamSource for Clock {
 #[test]
 fn frame_k_shows_k_over_fps_and_directories_get_pngs_and_a_wav() {
     use talkinghead::experiment::stimulus::{render_stimulus, Conditions, Output};
-    use talkinghead::experiment::{Audio, Fps};
+    use talkinghead::experiment::{Fps, Sound};
     let d = tmp("dir");
     let mut rec = Recorder { seen: vec![] };
-    let sound = Audio::read_wav(&{
+    let sound = Sound::read_wav(&{
         let p = d.join("s.wav");
         write_wav(&p, 8000, &click(8000, 1.0, 0.5));
         p
@@ -549,7 +549,7 @@ fn frame_k_shows_k_over_fps_and_directories_get_pngs_and_a_wav() {
     );
     // The WAV spans exactly the 15 frames (15·1001/30000 s at 8 kHz = 4004 samples) and the
     // click moved from 0.5 s to 0.75 s, past the end: it is cut.
-    let a = Audio::read_wav(&d.join("frames/audio.wav")).unwrap();
+    let a = Sound::read_wav(&d.join("frames/audio.wav")).unwrap();
     assert_eq!(a.frames(), 4004);
     assert!(a.samples.iter().all(|&s| s == 0.0));
     assert_eq!(r.files.len(), 16);
@@ -641,7 +641,7 @@ fn offsets_measured_in_the_files_are_the_asked_ones() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let reference = talkinghead::experiment::Audio::read_wav(&d.join("babble.wav")).unwrap();
+    let reference = talkinghead::experiment::Sound::read_wav(&d.join("babble.wav")).unwrap();
     let r = talkinghead::experiment::sync::measure(&shifted, Some(&reference)).unwrap();
     let got = r.av_offset_ms.unwrap();
     assert!((got - 230.0).abs() <= 1.0, "remuxed: {got} ms ({r:?})");

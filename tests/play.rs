@@ -10,9 +10,9 @@ use std::process::Command;
 use talkinghead::model::test_clone::write_test_clone;
 use talkinghead::model::SpeakerClone;
 use talkinghead::params::NAMES;
-use talkinghead::player::audio::Pcm;
 use talkinghead::player::scene::BACKGROUND;
 use talkinghead::render::{AdapterChoice, FrameRenderer, GpuContext, View};
+use talkinghead::sound::Sound;
 
 const BIN: &str = env!("CARGO_BIN_EXE_talkinghead");
 
@@ -50,10 +50,12 @@ fn write_ramp(dir: &Path, seconds: f64) -> (PathBuf, PathBuf) {
     }
     std::fs::write(&csv, s).unwrap();
     let wav = dir.join("ramp.wav");
-    Pcm {
+    Sound {
         rate: 22050,
         channels: 1,
         samples: vec![0.0; (22050.0 * seconds) as usize],
+        bits: 16,
+        float: false,
     }
     .write_wav(&wav)
     .unwrap();

@@ -102,6 +102,8 @@ pub mod params;
 pub mod rng;
 #[path = "../../src/csv.rs"]
 pub mod csv;
+#[path = "../../src/sound.rs"]
+pub mod sound;
 #[path = "../../src/channels.rs"]
 pub mod channels;
 

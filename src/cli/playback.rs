@@ -10,11 +10,12 @@ use anyhow::{Context, Result};
 use talkinghead::channels::{ChannelOptions, Envelope};
 use talkinghead::model::SpeakerClone;
 use talkinghead::phonetics::PhonemeScript;
-use talkinghead::player::audio::{self, Pcm};
+use talkinghead::player::audio;
 use talkinghead::player::clock::{Clock, MonotonicClock, SystemWall};
 use talkinghead::player::scene::HeadScene;
 use talkinghead::player::window::{self, Show, WindowOptions};
 use talkinghead::render::FaceUnits;
+use talkinghead::sound::Sound;
 use talkinghead::utterance::{self, Speaker, Utterance};
 
 use super::channels::ChannelArgs;
@@ -83,7 +84,7 @@ pub struct RunOptions {
     /// Print frame times once a second, and their distribution at the end.
     pub stats: bool,
     /// Sound already in memory (say); else the utterance's `audio` is loaded.
-    pub pcm: Option<Pcm>,
+    pub pcm: Option<Sound>,
     pub clone: SpeakerClone,
     /// Blinks, gaze and head motion, and the Face Units that draw blinks and gaze.
     pub channels: ChannelOptions,

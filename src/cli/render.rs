@@ -8,7 +8,7 @@ use talkinghead::experiment::backend::GpuBackend;
 use talkinghead::experiment::batch::Backend;
 use talkinghead::experiment::stimuli::{Modality, DEFAULT_BACKGROUND};
 use talkinghead::experiment::stimulus::{render_stimulus, Conditions, Output, StimulusTimes};
-use talkinghead::experiment::{Audio, Fps, Mask, NoiseKind};
+use talkinghead::experiment::{Fps, Mask, NoiseKind, Sound};
 use talkinghead::render::{parse_color, parse_size};
 
 use super::channels::ChannelArgs;
@@ -115,7 +115,7 @@ pub fn run(args: Args) -> Result<()> {
     let sound_path = args.audio.clone().or(loaded.audio.clone());
     let sound = match (&sound_path, args.modality) {
         (_, Modality::VideoOnly) | (None, _) => None,
-        (Some(p), _) => Some(Audio::read_wav(p)?),
+        (Some(p), _) => Some(Sound::read_wav(p)?),
     };
     if sound.is_none() && args.modality == Modality::Av {
         log::warn!(

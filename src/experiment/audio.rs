@@ -1,24 +1,9 @@
-//! The sound of a stimulus: WAV in and out (hound), and the audio conditions — replacing the
+//! The sound of a stimulus (a [`Sound`]) under the audio conditions — replacing the
 //! script's sound (dubbing), shifting it against the face (`av_offset_ms`, positive: the sound
 //! comes later), fitting it to the clip's length, and adding white or speech-shaped noise at a
 //! signal-to-noise ratio with a fixed seed.
 
-use std::path::Path;
-
-use super::ExperimentError;
-
-/// Interleaved samples in [-1, 1] with the format they came in, so that an untouched 16-bit WAV
-/// goes out bit for bit.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Audio {
-    pub rate: u32,
-    pub channels: u16,
-    /// Interleaved, `channels` values per sample frame.
-    pub samples: Vec<f32>,
-    /// Bits per sample and integer/float, as read (new audio: 16-bit integer).
-    pub bits: u16,
-    pub float: bool,
-}
+use crate::sound::Sound;
 
 /// The noise added under `audio_snr_db`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -46,94 +31,7 @@ impl NoiseKind {
     }
 }
 
-impl Audio {
-    /// Silence of `frames` sample frames.
-    pub fn silence(rate: u32, channels: u16, frames: usize) -> Audio {
-        Audio {
-            rate,
-            channels,
-            samples: vec![0.0; frames * channels as usize],
-            bits: 16,
-            float: false,
-        }
-    }
-
-    /// Number of sample frames (samples per channel).
-    pub fn frames(&self) -> usize {
-        self.samples.len() / self.channels.max(1) as usize
-    }
-
-    pub fn duration(&self) -> f64 {
-        self.frames() as f64 / self.rate as f64
-    }
-
-    /// Reads a PCM (8–32-bit integer) or 32-bit float WAV.
-    pub fn read_wav(path: &Path) -> Result<Audio, ExperimentError> {
-        let wav_err = |source| ExperimentError::Wav {
-            path: path.to_path_buf(),
-            source,
-        };
-        let mut r = hound::WavReader::open(path).map_err(wav_err)?;
-        let spec = r.spec();
-        if spec.channels == 0 || spec.sample_rate == 0 {
-            return Err(ExperimentError::BadWav {
-                path: path.to_path_buf(),
-                reason: "the header says 0 channels or 0 Hz".into(),
-            });
-        }
-        let samples: Vec<f32> = match spec.sample_format {
-            hound::SampleFormat::Float => r
-                .samples::<f32>()
-                .collect::<Result<_, _>>()
-                .map_err(wav_err)?,
-            hound::SampleFormat::Int => {
-                let scale = 1.0 / (1u64 << (spec.bits_per_sample - 1)) as f64;
-                r.samples::<i32>()
-                    .map(|s| s.map(|v| (v as f64 * scale) as f32))
-                    .collect::<Result<_, _>>()
-                    .map_err(wav_err)?
-            }
-        };
-        Ok(Audio {
-            rate: spec.sample_rate,
-            channels: spec.channels,
-            samples,
-            bits: spec.bits_per_sample,
-            float: spec.sample_format == hound::SampleFormat::Float,
-        })
-    }
-
-    /// Writes in the format the audio was read in (integers clipped to their range).
-    pub fn write_wav(&self, path: &Path) -> Result<(), ExperimentError> {
-        let wav_err = |source| ExperimentError::Wav {
-            path: path.to_path_buf(),
-            source,
-        };
-        let spec = hound::WavSpec {
-            channels: self.channels,
-            sample_rate: self.rate,
-            bits_per_sample: if self.float { 32 } else { self.bits },
-            sample_format: if self.float {
-                hound::SampleFormat::Float
-            } else {
-                hound::SampleFormat::Int
-            },
-        };
-        let mut w = hound::WavWriter::create(path, spec).map_err(wav_err)?;
-        if self.float {
-            for &s in &self.samples {
-                w.write_sample(s).map_err(wav_err)?;
-            }
-        } else {
-            let full = (1u64 << (self.bits - 1)) as f64;
-            for &s in &self.samples {
-                let v = (s as f64 * full).round().clamp(-full, full - 1.0) as i32;
-                w.write_sample(v).map_err(wav_err)?;
-            }
-        }
-        w.finalize().map_err(wav_err)
-    }
-
+impl Sound {
     /// Moves the sound by `offset_ms` against the picture (positive: later, silence in front;
     /// negative: the first samples are dropped), then pads with silence or trims so that it lasts
     /// exactly `frames` sample frames.
@@ -171,7 +69,7 @@ impl Audio {
         kind: NoiseKind,
         snr_db: f64,
         signal_power: f64,
-        shape: &Audio,
+        shape: &Sound,
         seed: u64,
     ) -> Result<(), String> {
         if signal_power <= 0.0 {
@@ -266,9 +164,9 @@ fn lpc(x: &[f64], order: usize) -> Vec<f64> {
 mod tests {
     use super::*;
 
-    fn tone(rate: u32, secs: f64, hz: f64) -> Audio {
+    fn tone(rate: u32, secs: f64, hz: f64) -> Sound {
         let n = (rate as f64 * secs) as usize;
-        Audio {
+        Sound {
             rate,
             channels: 1,
             samples: (0..n)
@@ -283,7 +181,7 @@ mod tests {
 
     #[test]
     fn offset_moves_an_impulse_and_keeps_the_length() {
-        let mut a = Audio::silence(1000, 2, 100);
+        let mut a = Sound::silence(1000, 2, 100);
         a.samples[20] = 1.0; // frame 10, left
         let mut later = a.clone();
         later.shift_and_fit(30.0, 100);
@@ -321,7 +219,7 @@ mod tests {
             c.add_noise(kind, 6.0, p, &clean, 8).unwrap();
             assert_ne!(a, c);
         }
-        let s = Audio::silence(16000, 1, 10);
+        let s = Sound::silence(16000, 1, 10);
         assert!(s
             .clone()
             .add_noise(NoiseKind::White, 0.0, s.power(), &s, 1)
@@ -333,7 +231,7 @@ mod tests {
         // A low tone shapes the noise towards low frequencies: the noise's lag-1 correlation is
         // high, where white noise's is near 0.
         let clean = tone(16000, 1.0, 200.0);
-        let mut a = Audio::silence(16000, 1, 16000);
+        let mut a = Sound::silence(16000, 1, 16000);
         a.add_noise(NoiseKind::Speech, 0.0, clean.power(), &clean, 3)
             .unwrap();
         let x = a.mono();
@@ -358,7 +256,7 @@ mod tests {
             w.write_sample(v).unwrap();
         }
         w.finalize().unwrap();
-        let a = Audio::read_wav(&p).unwrap();
+        let a = Sound::read_wav(&p).unwrap();
         let q = dir.join("b.wav");
         a.write_wav(&q).unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), std::fs::read(&q).unwrap());

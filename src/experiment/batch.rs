@@ -12,13 +12,13 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-use super::audio::Audio;
 use super::manifest::{dir_sha256, Entry, Failure, Journal, Manifest};
 use super::stimuli::{fmt_num, Modality, RowError, Stimulus, StimulusList};
 use super::stimulus::{render_stimulus, Conditions, Output};
 use super::sync::measure;
 use super::video::{decoded_hashes, ffmpeg_version, X264_CRF, X264_PARAMS, X264_PRESET};
 use super::{sha256_file, ExperimentError, FrameSource, ParamSource, TOOL_VERSION};
+use crate::sound::Sound;
 
 /// How far (ms) the offset measured in a file may be from the one asked before the stimulus fails.
 pub const SYNC_TOLERANCE_MS: f64 = 1.0;
@@ -385,7 +385,7 @@ fn one(
     }
 
     let sound = match &audio_path {
-        Some(p) => Some(Audio::read_wav(p).map_err(|e| e.to_string())?),
+        Some(p) => Some(Sound::read_wav(p).map_err(|e| e.to_string())?),
         None => None,
     };
     let key = RendererKey {

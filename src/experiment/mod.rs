@@ -32,7 +32,8 @@ use image::RgbaImage;
 use crate::channels::{ChannelOptions, Pose};
 use crate::params::Params;
 
-pub use audio::{Audio, NoiseKind};
+pub use crate::sound::Sound;
+pub use audio::NoiseKind;
 pub use conditions::{FaceLayout, Mask, Rect};
 pub use timing::Fps;
 
@@ -132,14 +133,8 @@ pub enum ExperimentError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{path}: cannot read the WAV file: {source}")]
-    Wav {
-        path: PathBuf,
-        #[source]
-        source: hound::Error,
-    },
-    #[error("{path}: {reason}")]
-    BadWav { path: PathBuf, reason: String },
+    #[error(transparent)]
+    Sound(#[from] crate::sound::SoundError),
     #[error("{path}: cannot write the PNG: {source}")]
     Png {
         path: PathBuf,

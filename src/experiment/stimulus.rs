@@ -4,13 +4,14 @@
 
 use std::path::{Path, PathBuf};
 
-use super::audio::{Audio, NoiseKind};
+use super::audio::NoiseKind;
 use super::conditions::{apply_mask, blur, foreground_bbox, foreground_mean, FaceLayout, Mask};
 use super::stimuli::Modality;
 use super::video::{write_png_frame, EncodeTimes, Mp4Writer};
 use super::{ExperimentError, Fps, FrameSource, Gained, ParamSource, Still};
 use crate::channels::{ChannelOptions, Channels, Envelope, Pose};
 use crate::render::StageTimes;
+use crate::sound::Sound;
 
 /// The conditions under which a stimulus is made.
 #[derive(Clone, Debug, PartialEq)]
@@ -112,7 +113,7 @@ pub const SILENCE_RATE: u32 = 48_000;
 pub fn render_stimulus(
     source: &mut dyn FrameSource,
     track: &dyn ParamSource,
-    sound: Option<Audio>,
+    sound: Option<Sound>,
     fps: Fps,
     cond: &Conditions,
     out: &Output,
@@ -158,7 +159,7 @@ pub fn render_stimulus(
                 }
                 None => {
                     silent = true;
-                    Audio::silence(SILENCE_RATE, 1, 0)
+                    Sound::silence(SILENCE_RATE, 1, 0)
                 }
             };
             let reference = a.clone();
@@ -240,7 +241,7 @@ pub fn render_stimulus(
     let started = std::time::Instant::now();
     let render_before = source.stage_times();
     let mut times = StimulusTimes::default();
-    let result = (|| {
+    let result: Result<String, ExperimentError> = (|| {
         use sha2::{Digest, Sha256};
         let mut hash = Sha256::new();
         let mut k = 0;

@@ -1,4 +1,4 @@
-//! Audio–visual synchrony measured in an encoded stimulus, not taken from what was asked: ffprobe
+//! Sound–visual synchrony measured in an encoded stimulus, not taken from what was asked: ffprobe
 //! gives the presentation time of the first decoded video frame and of the first decoded audio
 //! frame (after the encoder's priming samples, which the mp4 edit list skips), and the decoded
 //! sound is cross-correlated with the sound that went in (before its shift) to find where that
@@ -16,8 +16,8 @@
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-use super::audio::Audio;
 use super::ExperimentError;
+use crate::sound::Sound;
 
 /// What was measured in one file.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -96,7 +96,7 @@ fn decode_mono(path: &Path, rate: u32) -> Result<Vec<f32>, ExperimentError> {
 
 /// Measures `path`: the first frames' PTS, and where `reference` (the sound as given, before
 /// any shift or noise; `None` when there was none) starts in the decoded audio.
-pub fn measure(path: &Path, reference: Option<&Audio>) -> Result<SyncReport, ExperimentError> {
+pub fn measure(path: &Path, reference: Option<&Sound>) -> Result<SyncReport, ExperimentError> {
     let video_first_pts = first_frame_pts(path, "v:0")?.ok_or_else(|| ExperimentError::Tool {
         program: "ffprobe".into(),
         path: path.to_path_buf(),

@@ -1,6 +1,9 @@
 //! The whole fit, step by step: session → aligned markers → guided PCA → neutral match
 //! (for each `rw`, the last one kept) → configuration meshes → regression → appearance → clone
 //! directory and report.
+//!
+//! *Length.* About 820 lines: the fit's steps in the order they run, each a function of its own;
+//! the stages they call live in the sibling modules.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -4,25 +4,20 @@
 //! cpal 0.18 tells the sample format only at run time, so the stream is built for whichever format
 //! the device's default configuration has; the samples stay `f32` until the callback converts them.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
 use cpal::traits::{DeviceTrait, HostTrait, StreamTrait};
 use cpal::{FromSample, SizedSample};
 
 use super::clock::{AudioClock, Feeder, StreamShared, SystemWall, WallClock};
+use crate::sound::Sound;
 
 /// What can go wrong loading or playing sound.
 #[derive(Debug, thiserror::Error)]
 pub enum AudioError {
-    #[error("cannot read the WAV file {path}: {source}")]
-    Wav { path: PathBuf, source: hound::Error },
-    #[error("{path}: unsupported WAV encoding ({bits}-bit {format}); expected 8/16/24/32-bit integer or 32-bit float PCM")]
-    Encoding {
-        path: PathBuf,
-        bits: u16,
-        format: &'static str,
-    },
+    #[error(transparent)]
+    Sound(#[from] crate::sound::SoundError),
     #[error("there is no sound output device")]
     NoDevice,
     #[error("the sound device has no usable output configuration: {0}")]
@@ -36,97 +31,15 @@ pub enum AudioError {
     },
 }
 
-/// Sound in memory: interleaved `f32` frames in −1..1.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Pcm {
-    pub rate: u32,
-    pub channels: u16,
-    pub samples: Vec<f32>,
-}
-
-impl Pcm {
-    pub fn frames(&self) -> usize {
-        self.samples.len() / self.channels.max(1) as usize
-    }
-
-    /// Length in seconds.
-    pub fn duration(&self) -> f64 {
-        self.frames() as f64 / self.rate.max(1) as f64
-    }
-
-    /// Mono 16-bit samples (as espeak-ng gives them) at `rate`.
-    pub fn from_i16_mono(rate: u32, samples: &[i16]) -> Self {
-        Pcm {
-            rate,
-            channels: 1,
-            samples: samples.iter().map(|&s| s as f32 / 32768.0).collect(),
-        }
-    }
-
-    /// Writes a 16-bit PCM WAV file.
-    pub fn write_wav(&self, path: &Path) -> Result<(), AudioError> {
-        let spec = hound::WavSpec {
-            channels: self.channels,
-            sample_rate: self.rate,
-            bits_per_sample: 16,
-            sample_format: hound::SampleFormat::Int,
-        };
-        let err = |source| AudioError::Wav {
-            path: path.to_path_buf(),
-            source,
-        };
-        let mut w = hound::WavWriter::create(path, spec).map_err(err)?;
-        for &s in &self.samples {
-            let v = (s.clamp(-1.0, 1.0) * 32767.0).round() as i16;
-            w.write_sample(v).map_err(err)?;
-        }
-        w.finalize().map_err(err)
-    }
-}
-
-/// Reads a WAV file (integer PCM of 8 to 32 bits, or 32-bit float).
-pub fn load_wav(path: &Path) -> Result<Pcm, AudioError> {
-    let err = |source| AudioError::Wav {
-        path: path.to_path_buf(),
-        source,
-    };
-    let reader = hound::WavReader::open(path).map_err(err)?;
-    let spec = reader.spec();
-    let samples: Vec<f32> = match (spec.sample_format, spec.bits_per_sample) {
-        (hound::SampleFormat::Float, 32) => reader
-            .into_samples::<f32>()
-            .collect::<Result<_, _>>()
-            .map_err(err)?,
-        (hound::SampleFormat::Int, bits @ 8..=32) => {
-            let scale = 1.0 / (1u64 << (bits - 1)) as f32;
-            reader
-                .into_samples::<i32>()
-                .map(|s| s.map(|v| v as f32 * scale))
-                .collect::<Result<_, _>>()
-                .map_err(err)?
-        }
-        (format, bits) => {
-            return Err(AudioError::Encoding {
-                path: path.to_path_buf(),
-                bits,
-                format: match format {
-                    hound::SampleFormat::Float => "float",
-                    hound::SampleFormat::Int => "integer",
-                },
-            })
-        }
-    };
-    Ok(Pcm {
-        rate: spec.sample_rate,
-        channels: spec.channels,
-        samples,
-    })
+/// Reads a WAV file (integer PCM of 8 to 32 bits, or 32-bit float) for playing.
+pub fn load_wav(path: &Path) -> Result<Sound, AudioError> {
+    Ok(Sound::read_wav(path)?)
 }
 
 /// Converts to `rate` and `channels`: linear interpolation in time (enough for speech, whose
 /// energy is far below the Nyquist frequency of any device rate), and channels mapped as mono →
 /// every channel, many → mono by averaging, otherwise channel `c` from source channel `c mod n`.
-pub fn convert(pcm: &Pcm, rate: u32, channels: u16) -> Vec<f32> {
+pub fn convert(pcm: &Sound, rate: u32, channels: u16) -> Vec<f32> {
     let src_ch = pcm.channels.max(1) as usize;
     let dst_ch = channels.max(1) as usize;
     let n_in = pcm.frames();
@@ -169,7 +82,7 @@ pub struct AudioOutput {
 
 /// Opens the default output device and plays `pcm`, followed by silence up to `duration` seconds
 /// (the animation may outlast the sound). Returns the stream and the clock it drives.
-pub fn play(pcm: &Pcm, duration: f64) -> Result<(AudioOutput, AudioClock), AudioError> {
+pub fn play(pcm: &Sound, duration: f64) -> Result<(AudioOutput, AudioClock), AudioError> {
     let host = cpal::default_host();
     let device = host.default_output_device().ok_or(AudioError::NoDevice)?;
     let supported = device
@@ -261,10 +174,12 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("th-audio-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("a.wav");
-        let pcm = Pcm {
+        let pcm = Sound {
             rate: 22050,
             channels: 2,
             samples: (0..200).map(|k| ((k as f32) * 0.01).sin() * 0.5).collect(),
+            bits: 16,
+            float: false,
         };
         pcm.write_wav(&path).unwrap();
         let back = load_wav(&path).unwrap();
@@ -285,12 +200,14 @@ mod tests {
     fn convert_keeps_duration_and_pitch() {
         // 440 Hz at 22050 Hz mono → 48000 Hz stereo: same length, same zero-crossing rate.
         let rate_in = 22050;
-        let pcm = Pcm {
+        let pcm = Sound {
             rate: rate_in,
             channels: 1,
             samples: (0..rate_in)
                 .map(|k| (2.0 * std::f32::consts::PI * 440.0 * k as f32 / rate_in as f32).sin())
                 .collect(),
+            bits: 16,
+            float: false,
         };
         let out = convert(&pcm, 48000, 2);
         assert_eq!(out.len(), 48000 * 2);
@@ -303,10 +220,12 @@ mod tests {
             .count();
         assert!((crossings as i64 - 440).abs() <= 1, "{crossings} crossings");
         // Stereo → mono averages.
-        let st = Pcm {
+        let st = Sound {
             rate: 100,
             channels: 2,
             samples: vec![1.0, 0.0, 1.0, 0.0],
+            bits: 16,
+            float: false,
         };
         assert_eq!(convert(&st, 100, 1), vec![0.5, 0.5]);
     }
@@ -323,10 +242,12 @@ mod tests {
             println!("skipped: {what}");
             return;
         }
-        let pcm = Pcm {
+        let pcm = Sound {
             rate: 22050,
             channels: 1,
             samples: vec![0.0; 22050],
+            bits: 16,
+            float: false,
         };
         let (out, clock) = play(&pcm, 1.0).expect("the null device opens");
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);

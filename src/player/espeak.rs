@@ -11,8 +11,8 @@ use std::sync::Mutex;
 
 use std::path::PathBuf;
 
-use super::audio::Pcm;
 use crate::phonetics::{alphabet, Alphabet, Phone as TimedPhone, PhonemeScript};
+use crate::sound::Sound;
 
 mod ffi {
     use super::*;
@@ -94,7 +94,7 @@ pub enum EspeakError {
 /// whole sound from 0 to its end.
 #[derive(Clone, Debug)]
 pub struct Speech {
-    pub pcm: Pcm,
+    pub pcm: Sound,
     pub phones: Vec<TimedPhone>,
     /// IPA symbols that had no entry in the table and were mapped by class.
     pub warnings: Vec<String>,
@@ -214,7 +214,7 @@ pub fn synthesize(text: &str, voice: &str) -> Result<Speech, EspeakError> {
     if collected.samples.is_empty() {
         return Err(EspeakError::Empty);
     }
-    let pcm = Pcm::from_i16_mono(rate, &collected.samples);
+    let pcm = Sound::from_i16_mono(rate, &collected.samples);
     let lang = voice.split(['-', '_']).next().unwrap_or(voice);
     let (phones, warnings) = timed_phones(&collected.phonemes, pcm.duration(), lang);
     Ok(Speech {
