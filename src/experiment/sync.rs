@@ -70,28 +70,7 @@ pub fn first_frame_pts(path: &Path, stream: &str) -> Result<Option<f64>, Experim
 
 /// The first audio stream decoded to mono f32 at `rate` Hz (ffmpeg mixes and resamples).
 fn decode_mono(path: &Path, rate: u32) -> Result<Vec<f32>, ExperimentError> {
-    let out = Command::new("ffmpeg")
-        .args(["-hide_banner", "-loglevel", "error", "-nostdin", "-i"])
-        .arg(path)
-        .args(["-map", "0:a:0", "-ac", "1", "-ar", &rate.to_string()])
-        .args(["-f", "f32le", "-c:a", "pcm_f32le", "pipe:1"])
-        .output()
-        .map_err(|source| ExperimentError::Spawn {
-            program: "ffmpeg".into(),
-            source,
-        })?;
-    if !out.status.success() {
-        return Err(ExperimentError::Tool {
-            program: "ffmpeg".into(),
-            path: path.to_path_buf(),
-            stderr: String::from_utf8_lossy(&out.stderr).trim().to_string(),
-        });
-    }
-    Ok(out
-        .stdout
-        .chunks_exact(4)
-        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-        .collect())
+    super::video::decode_f32(path, &["-ac", "1", "-ar", &rate.to_string()])
 }
 
 /// Measures `path`: the first frames' PTS, and where `reference` (the sound as given, before

@@ -454,18 +454,18 @@ pub fn has_audio(path: &Path) -> Result<bool, ExperimentError> {
 
 /// Decodes the first audio stream to interleaved f32 samples at its own rate (for checks).
 pub fn decode_audio(path: &Path) -> Result<Vec<f32>, ExperimentError> {
+    decode_f32(path, &[])
+}
+
+/// The first audio stream decoded by ffmpeg to f32 samples, `options` (e.g. `-ac 1 -ar 8000`)
+/// given before the output format.
+pub fn decode_f32(path: &Path, options: &[&str]) -> Result<Vec<f32>, ExperimentError> {
     let out = Command::new("ffmpeg")
         .args(["-hide_banner", "-loglevel", "error", "-nostdin", "-i"])
         .arg(path)
-        .args([
-            "-map",
-            "0:a:0",
-            "-f",
-            "f32le",
-            "-c:a",
-            "pcm_f32le",
-            "pipe:1",
-        ])
+        .args(["-map", "0:a:0"])
+        .args(options)
+        .args(["-f", "f32le", "-c:a", "pcm_f32le", "pipe:1"])
         .output()
         .map_err(|source| ExperimentError::Spawn {
             program: "ffmpeg".into(),
