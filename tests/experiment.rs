@@ -7,6 +7,8 @@
 //! jsPsych page plays in headless Chromium. The face here is a fake (a rectangle whose mouth
 //! opens with jaw_open) so that these checks do not depend on the renderer.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -556,22 +558,6 @@ fn frame_k_shows_k_over_fps_and_directories_get_pngs_and_a_wav() {
     let _ = std::fs::remove_dir_all(&d);
 }
 
-/// Whether `tool` runs; under `CI` a missing tool is a failure, elsewhere the test says it skips.
-fn have(tool: &str, test: &str) -> bool {
-    let found = Command::new("sh")
-        .args(["-c", &format!("command -v {tool}")])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !found {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "{tool} is not installed (scripts/setup installs it)"
-        );
-        eprintln!("skipped {test}: {tool} is not installed");
-    }
-    found
-}
-
 #[test]
 fn offsets_measured_in_the_files_are_the_asked_ones() {
     let list = "id,script,size,fps,av_offset_ms,modality\n\
@@ -863,7 +849,7 @@ fn exports_carry_every_column_and_latin_square_lists_balance() {
     );
 
     // The PsychoPy script is Python that compiles (PsychoPy itself is not needed for that).
-    if have("python3", "the PsychoPy script check") {
+    if common::require_tool("python3") {
         let o = Command::new("python3")
             .args(["-m", "py_compile"])
             .arg(out.join("play_psychopy.py"))
@@ -920,8 +906,10 @@ fn mouth_rows(img: &RgbaImage) -> u32 {
 #[test]
 fn the_jspsych_page_plays_the_first_video_and_saves_the_responses() {
     use talkinghead::experiment::export::{conditions_table, find_jspsych, write_exports, Export};
-    let test = "the jsPsych page test";
-    if !(have("node", test) && have("chromium", test) && have("python3", test)) {
+    if !(common::require_tool("node")
+        && common::require_tool("chromium")
+        && common::require_tool("python3"))
+    {
         return;
     }
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));

@@ -16,13 +16,15 @@ use crate::model::speaker::{ranges_of, targets_of, PhonemeTarget, Provenance, Sp
 use crate::params::{Param, Params, NAMES, N_PARAMS};
 use crate::phonetics::inventory::Class;
 use crate::phonetics::targets::default_table;
-use crate::session::{write_c3d, write_trc, BitePlane, Configuration, MarkerData, Session, Units};
+use crate::session::{
+    write_c3d, write_trc, BitePlane, CameraCalibration, Configuration, MarkerData, Session, Units,
+};
 
 use super::appearance::{blend, blend_matrix, mask_at, Skin};
 use super::markers::{place, Layout};
 use super::photos::{front_camera, PhotoRenderer};
 use super::spec::SynthSpec;
-use super::truth::TrueSpeaker;
+use super::truth::{TrueConfiguration, TrueSpeaker};
 use crate::rng::Rng;
 use crate::session::truth::{TruthConfiguration, TruthFile};
 
@@ -176,65 +178,90 @@ fn save(img: &image::RgbaImage, path: &Path) -> Result<(), SynthError> {
     })
 }
 
-/// Generates the session of `spec` (read from `spec_path`) into `out`, using the generic head in
-/// `generic_dir`. `progress(done, total, what)` is called as work proceeds.
-pub fn generate(
-    spec: &SynthSpec,
-    spec_path: &Path,
-    generic_dir: &Path,
-    out: &Path,
-    progress: &mut dyn FnMut(u64, u64, &str),
-) -> Result<Summary, SynthError> {
-    let start = Instant::now();
-    let generic = GenericHead::load(generic_dir)?;
-    // The markers go on the skin and on both rows of teeth, and the lips close on the teeth: a
-    // generic head without them, or without the mouth's feature points, cannot make a session.
-    if let Err(e) = MouthRig::find_in(&generic.mesh, &generic.file.feature_points) {
-        return Err(SynthError::Generic(GenericError::Inconsistent {
-            path: generic_dir.join("head.glb"),
-            what: format!(
-                "the generic head has {e}; synth places markers on the skin and both rows of teeth"
-            ),
-        }));
-    }
-    let anatomy = read_glb(&generic_dir.join("anatomy.glb"))?;
-    let mask_path = generic_dir.join("masks/lips.png");
-    let mask = image::open(&mask_path)
-        .map_err(|e| SynthError::Read {
-            path: mask_path.clone(),
-            why: e.to_string(),
-        })?
-        .to_luma8();
-    let table = default_table();
-    let names = |m: &MeshSet| -> Vec<String> {
-        let mut v: Vec<String> = m
-            .parts
-            .iter()
-            .flat_map(|p| p.targets.iter().map(|t| t.name.clone()))
-            .collect();
-        v.sort();
-        v.dedup();
-        v
-    };
-    let phonemes: Vec<String> = table.keys().cloned().collect();
-    spec.validate(
-        spec_path,
-        &names(&anatomy),
-        &names(&generic.mesh),
-        &phonemes,
-    )?;
-    let corpus = spec.corpus();
-    let total = corpus.len() as u64 * if spec.appearance.photos { 2 } else { 1 } + 3;
-    let mut done = 0;
-    progress(done, total, "building the speaker");
+/// What `generate` reads besides the spec: the generic head, its anatomy and lip mask, and the
+/// phonetic table the configurations are drawn from.
+struct Inputs {
+    generic: GenericHead,
+    anatomy: MeshSet,
+    mask: image::GrayImage,
+    table: BTreeMap<String, PhonemeTarget>,
+}
 
-    let speaker = TrueSpeaker::build(spec, &generic, &anatomy);
-    let si = speaker.skin_index();
-    let mut rng = Rng::new(spec.seed);
+impl Inputs {
+    /// Loads the generic head from `generic_dir` and checks the spec against it.
+    fn load(spec: &SynthSpec, spec_path: &Path, generic_dir: &Path) -> Result<Inputs, SynthError> {
+        let generic = GenericHead::load(generic_dir)?;
+        // The markers go on the skin and on both rows of teeth, and the lips close on the teeth: a
+        // generic head without them, or without the mouth's feature points, cannot make a session.
+        if let Err(e) = MouthRig::find_in(&generic.mesh, &generic.file.feature_points) {
+            return Err(SynthError::Generic(GenericError::Inconsistent {
+                path: generic_dir.join("head.glb"),
+                what: format!(
+                    "the generic head has {e}; synth places markers on the skin and both rows of teeth"
+                ),
+            }));
+        }
+        let anatomy = read_glb(&generic_dir.join("anatomy.glb"))?;
+        let mask_path = generic_dir.join("masks/lips.png");
+        let mask = image::open(&mask_path)
+            .map_err(|e| SynthError::Read {
+                path: mask_path.clone(),
+                why: e.to_string(),
+            })?
+            .to_luma8();
+        let table = default_table();
+        let names = |m: &MeshSet| -> Vec<String> {
+            let mut v: Vec<String> = m
+                .parts
+                .iter()
+                .flat_map(|p| p.targets.iter().map(|t| t.name.clone()))
+                .collect();
+            v.sort();
+            v.dedup();
+            v
+        };
+        let phonemes: Vec<String> = table.keys().cloned().collect();
+        spec.validate(
+            spec_path,
+            &names(&anatomy),
+            &names(&generic.mesh),
+            &phonemes,
+        )?;
+        Ok(Inputs {
+            generic,
+            anatomy,
+            mask,
+            table,
+        })
+    }
+}
+
+/// The corpus as the true speaker articulates it.
+struct Articulated {
+    /// The true meshes, one per configuration.
+    configs: Vec<TrueConfiguration>,
+    /// One unit of each parameter in the table's units: its σ over the corpus.
+    sigma: Params,
+    /// Each configuration's true parameters, in σ units.
+    true_a: Vec<Params>,
+    /// The true linear model per part: per parameter, per vertex, mm per σ.
+    models: Vec<Vec<Vec<[f64; 3]>>>,
+}
+
+/// Draws every configuration's parameters from the table (jittered by the spec), makes each one
+/// do what its label says, and measures the units and the true linear model.
+fn articulate_corpus(
+    spec: &SynthSpec,
+    speaker: &TrueSpeaker,
+    table: &BTreeMap<String, PhonemeTarget>,
+    corpus: &[String],
+    rng: &mut Rng,
+    configured: &mut dyn FnMut(&str),
+) -> Articulated {
     let table_a: Vec<Params> = corpus
         .iter()
         .map(|l| {
-            let mut a = table_params(l, &table);
+            let mut a = table_params(l, table);
             if l != "neutral" {
                 a.iter_mut().for_each(|v| *v += spec.jitter * rng.gauss());
             }
@@ -244,14 +271,13 @@ pub fn generate(
     let table_a: Vec<Params> = corpus
         .iter()
         .zip(table_a)
-        .map(|(label, a)| articulate(&speaker, &spec.nonlinear, label, a))
+        .map(|(label, a)| articulate(speaker, &spec.nonlinear, label, a))
         .collect();
     let configs: Vec<_> = corpus
         .iter()
         .zip(&table_a)
         .map(|(label, a)| {
-            done += 1;
-            progress(done, total, label);
+            configured(label);
             speaker.configure_as(a, is_labiodental(label))
         })
         .collect();
@@ -280,13 +306,60 @@ pub fn generate(
                 .collect()
         })
         .collect();
+    Articulated {
+        configs,
+        sigma,
+        true_a,
+        models,
+    }
+}
 
-    // Markers.
-    let lip_mask = |uv: [f32; 2]| mask_at(&mask, uv) > 0.5;
-    let layout: Layout = place(&generic, &spec.markers, spec.seed, &lip_mask);
+/// The fraction of the configurations' variance about their mean that `model(c, i)` (the
+/// displacement of point `i` from `base` in configuration `c`) explains.
+fn variance_explained(
+    truth: &[Vec<[f64; 3]>],
+    base: &[[f64; 3]],
+    model: &dyn Fn(usize, usize) -> [f64; 3],
+) -> f64 {
+    let count = base.len();
+    let mut mean = vec![[0.0; 3]; count];
+    for t in truth {
+        for (m, p) in mean.iter_mut().zip(t) {
+            (0..3).for_each(|x| m[x] += p[x] / truth.len() as f64);
+        }
+    }
+    let (mut res, mut var) = (0.0, 0.0);
+    for (c, t) in truth.iter().enumerate() {
+        for i in 0..count {
+            let d = model(c, i);
+            for x in 0..3 {
+                res += (t[i][x] - base[i][x] - d[x]).powi(2);
+                var += (t[i][x] - mean[i][x]).powi(2);
+            }
+        }
+    }
+    if var > 0.0 {
+        1.0 - res / var
+    } else {
+        1.0
+    }
+}
+
+/// The markers' true positions per configuration, and how much of the markers' and the skin's
+/// variance the true linear model explains.
+struct MarkerTruth {
+    labels: Vec<String>,
+    positions: Vec<Vec<[f64; 3]>>,
+    explained_markers: f64,
+    explained_skin: f64,
+}
+
+fn marker_truth(layout: &Layout, speaker: &TrueSpeaker, art: &Articulated) -> MarkerTruth {
+    let si = speaker.skin_index();
     let all = layout.all();
     let labels: Vec<String> = all.iter().map(|m| m.label.clone()).collect();
-    let true_markers: Vec<Vec<[f64; 3]>> = configs
+    let positions: Vec<Vec<[f64; 3]>> = art
+        .configs
         .iter()
         .map(|c| {
             all.iter()
@@ -294,7 +367,6 @@ pub fn generate(
                 .collect()
         })
         .collect();
-    // Variance explained by the true linear model.
     let marker_model: Vec<Vec<[f64; 3]>> = (0..N_PARAMS)
         .map(|k| {
             all.iter()
@@ -302,7 +374,7 @@ pub fn generate(
                     let mut d = [0.0; 3];
                     for (c, w) in m.corners.iter().zip(m.weights) {
                         for x in 0..3 {
-                            d[x] += w * models[m.part][k][*c as usize][x];
+                            d[x] += w * art.models[m.part][k][*c as usize][x];
                         }
                     }
                     d
@@ -314,39 +386,15 @@ pub fn generate(
         .iter()
         .map(|m| m.position(&speaker.neutral.parts[m.part].positions))
         .collect();
-    let explained =
-        |truth: &[Vec<[f64; 3]>], base: &[[f64; 3]], model: &dyn Fn(usize, usize) -> [f64; 3]| {
-            let count = base.len();
-            let mut mean = vec![[0.0; 3]; count];
-            for t in truth {
-                for (m, p) in mean.iter_mut().zip(t) {
-                    (0..3).for_each(|x| m[x] += p[x] / truth.len() as f64);
-                }
-            }
-            let (mut res, mut var) = (0.0, 0.0);
-            for (c, t) in truth.iter().enumerate() {
-                for i in 0..count {
-                    let d = model(c, i);
-                    for x in 0..3 {
-                        res += (t[i][x] - base[i][x] - d[x]).powi(2);
-                        var += (t[i][x] - mean[i][x]).powi(2);
-                    }
-                }
-            }
-            if var > 0.0 {
-                1.0 - res / var
-            } else {
-                1.0
-            }
-        };
-    let ve_markers = explained(&true_markers, &neutral_markers, &|c, i| {
+    let explained_markers = variance_explained(&positions, &neutral_markers, &|c, i| {
         let mut d = [0.0; 3];
         for k in 0..N_PARAMS {
-            (0..3).for_each(|x| d[x] += marker_model[k][i][x] * true_a[c][k]);
+            (0..3).for_each(|x| d[x] += marker_model[k][i][x] * art.true_a[c][k]);
         }
         d
     });
-    let skin_truth: Vec<Vec<[f64; 3]>> = configs
+    let skin_truth: Vec<Vec<[f64; 3]>> = art
+        .configs
         .iter()
         .map(|c| {
             c.positions[si]
@@ -360,15 +408,30 @@ pub fn generate(
         .iter()
         .map(|p| p.map(|v| v as f64))
         .collect();
-    let ve_skin = explained(&skin_truth, &skin_base, &|c, i| {
+    let explained_skin = variance_explained(&skin_truth, &skin_base, &|c, i| {
         let mut d = [0.0; 3];
         for k in 0..N_PARAMS {
-            (0..3).for_each(|x| d[x] += models[si][k][i][x] * true_a[c][k]);
+            (0..3).for_each(|x| d[x] += art.models[si][k][i][x] * art.true_a[c][k]);
         }
         d
     });
+    MarkerTruth {
+        labels,
+        positions,
+        explained_markers,
+        explained_skin,
+    }
+}
 
-    // Head motion and noise.
+/// The recorded markers: each frame's true markers moved by a random head pose and noise. Also
+/// returns each configuration's truth (parameters and pose).
+fn record(
+    spec: &SynthSpec,
+    corpus: &[String],
+    markers: &MarkerTruth,
+    true_a: &[Params],
+    rng: &mut Rng,
+) -> (MarkerData, Vec<TruthConfiguration>) {
     let mut truth_configs = Vec::new();
     let mut frames = Vec::new();
     for (c, label) in corpus.iter().enumerate() {
@@ -376,7 +439,7 @@ pub fn generate(
         let t: [f64; 3] = std::array::from_fn(|_| spec.head_motion.mm * rng.gauss());
         let r = rotation(deg);
         frames.push(
-            true_markers[c]
+            markers.positions[c]
                 .iter()
                 .map(|p| {
                     std::array::from_fn(|i| {
@@ -396,73 +459,83 @@ pub fn generate(
         });
     }
     let data = MarkerData {
-        labels: labels.clone(),
+        labels: markers.labels.clone(),
         rate: 1.0,
         units: "mm".into(),
         frames,
     };
-    let mkdir = |p: &Path| {
-        std::fs::create_dir_all(p).map_err(|e| SynthError::Write {
-            path: p.into(),
-            why: e.to_string(),
-        })
-    };
-    mkdir(out)?;
-    mkdir(&out.join("truth/clone/textures"))?;
-    mkdir(&out.join("truth/textures"))?;
-    write_c3d(&data, &out.join("markers.c3d"))?;
-    write_trc(&data, &out.join("markers.trc"))?;
-    let clean = MarkerData {
-        labels: labels.clone(),
-        rate: 1.0,
-        units: "mm".into(),
-        frames: true_markers.clone(),
-    };
-    write_trc(&clean, &out.join("truth/markers.trc"))?;
-    done += 1;
-    progress(done, total, "markers written");
+    (data, truth_configs)
+}
 
-    // Appearance: textures of [u], [a], [i] as the articulation leaves them, and B.
+/// The true shape-free textures of the neutral, [u], [a] and [i] as the articulation leaves
+/// the skin, and the blend matrix B that mixes them.
+fn true_textures(
+    spec: &SynthSpec,
+    speaker: &TrueSpeaker,
+    inputs: &Inputs,
+    sigma: &Params,
+) -> (CloneTextures, [[f64; 7]; 3]) {
+    let si = speaker.skin_index();
     let skin_look = Skin::new(
         &speaker.neutral.parts[si],
-        &mask,
+        &inputs.mask,
         &spec.appearance,
         spec.seed,
     );
-    let zeros = vec![0.0; skin_base.len()];
-    let neutral_tex = skin_look.texture(&zeros, &zeros);
+    let zeros = vec![0.0; speaker.neutral.parts[si].positions.len()];
+    let neutral = skin_look.texture(&zeros, &zeros);
     let vowel = |v: &str| -> (Params, image::RgbaImage) {
-        let a_table = table_params(v, &table);
+        let a_table = table_params(v, &inputs.table);
         let c = speaker.configure(&a_table);
         (
             std::array::from_fn(|k| a_table[k] / sigma[k]),
             skin_look.texture(&c.compression, &c.stretch),
         )
     };
-    let (au, tu) = vowel("u");
-    let (aa, ta) = vowel("a");
-    let (ai, ti) = vowel("i");
+    let (au, u) = vowel("u");
+    let (aa, a) = vowel("a");
+    let (ai, i) = vowel("i");
     let b = blend_matrix(&au, &aa, &ai);
-    let textures = CloneTextures {
-        neutral: neutral_tex,
-        u: tu,
-        a: ta,
-        i: ti,
-    };
+    (CloneTextures { neutral, u, a, i }, b)
+}
+
+fn to_ron(value: &impl serde::Serialize, path: &Path) -> Result<String, SynthError> {
+    let pretty = ron::ser::PrettyConfig::new()
+        .depth_limit(2)
+        .struct_names(true);
+    ron::ser::to_string_pretty(value, pretty).map_err(|e| SynthError::Write {
+        path: path.into(),
+        why: e.to_string(),
+    })
+}
+
+/// Writes the true linear model as a clone (loadable by `SpeakerClone::load` and the renderer)
+/// under `truth/clone/`, and returns its speaker file.
+#[allow(clippy::too_many_arguments)]
+fn write_truth_clone(
+    spec: &SynthSpec,
+    spec_path: &Path,
+    speaker: &TrueSpeaker,
+    generic: &GenericHead,
+    corpus: &[String],
+    art: &Articulated,
+    textures: &CloneTextures,
+    b: [[f64; 7]; 3],
+    out: &Path,
+) -> Result<SpeakerFile, SynthError> {
     for (stem, img) in CloneTextures::NAMES.iter().zip(textures.all()) {
         save(img, &out.join(format!("truth/clone/textures/{stem}.png")))?;
     }
-
-    // The true linear model as a clone (loadable by SpeakerClone::load and the renderer).
+    let si = speaker.skin_index();
     let mut clone_mesh = speaker.neutral.clone();
     for (pi, part) in clone_mesh.parts.iter_mut().enumerate() {
-        let moves = models[pi]
+        let moves = art.models[pi]
             .iter()
             .any(|d| d.iter().any(|v| v.iter().any(|c| c.abs() > 1e-9)));
         if pi == si || moves {
             part.targets = NAMES
                 .iter()
-                .zip(&models[pi])
+                .zip(&art.models[pi])
                 .map(|(name, d)| MorphTarget {
                     name: name.to_string(),
                     deltas: d.iter().map(|v| v.map(|c| c as f32)).collect(),
@@ -470,13 +543,11 @@ pub fn generate(
                 .collect();
         }
     }
-    let ranges = ranges_of(&true_a);
-    let targets = targets_of(&corpus, &true_a);
     let mut file = SpeakerFile {
         name: spec.name.clone(),
-        ranges,
+        ranges: ranges_of(&art.true_a),
         texture_blend: b,
-        targets,
+        targets: targets_of(corpus, &art.true_a),
         coarticulation: None,
         feature_points: generic.file.feature_points.clone(),
         fapu: None,
@@ -490,22 +561,31 @@ pub fn generate(
         .and_then(|skin| crate::mpeg4::map::measure_fapu(&file, skin, out).ok())
         .or(Some(generic.file.fapu));
     write_glb(&clone_mesh, &out.join("truth/clone/clone.glb"))?;
-    let pretty = ron::ser::PrettyConfig::new()
-        .depth_limit(2)
-        .struct_names(true);
-    let speaker_ron =
-        ron::ser::to_string_pretty(&file, pretty.clone()).map_err(|e| SynthError::Write {
-            path: out.join("truth/clone/speaker.ron"),
-            why: e.to_string(),
-        })?;
-    write(&out.join("truth/clone/speaker.ron"), speaker_ron)?;
+    let path = out.join("truth/clone/speaker.ron");
+    write(&path, to_ron(&file, &path)?)?;
+    Ok(file)
+}
 
-    // The true meshes: the neutral with one morph target per configuration.
+/// Writes the rest of `truth/`: the true meshes (the neutral with one morph target per
+/// configuration), the parameters as CSV and RON, each configuration's true texture, and the
+/// folder's README.
+#[allow(clippy::too_many_arguments)]
+fn write_truth(
+    spec: &SynthSpec,
+    speaker: &TrueSpeaker,
+    corpus: &[String],
+    art: &Articulated,
+    markers: &MarkerTruth,
+    truth_configs: Vec<TruthConfiguration>,
+    textures: &CloneTextures,
+    b: &[[f64; 7]; 3],
+    out: &Path,
+) -> Result<(), SynthError> {
     let mut config_mesh = speaker.neutral.clone();
     for (pi, part) in config_mesh.parts.iter_mut().enumerate() {
         part.targets = corpus
             .iter()
-            .zip(&configs)
+            .zip(&art.configs)
             .map(|(label, c)| MorphTarget {
                 name: label.clone(),
                 deltas: c.positions[pi]
@@ -530,71 +610,91 @@ pub fn generate(
     write(&out.join("truth/params.csv"), csv)?;
     let truth = TruthFile {
         speaker: spec.name.clone(),
-        param_sigma_table_units: sigma,
-        variance_explained_markers: ve_markers,
-        variance_explained_skin: ve_skin,
+        param_sigma_table_units: art.sigma,
+        variance_explained_markers: markers.explained_markers,
+        variance_explained_skin: markers.explained_skin,
         noise_mm: spec.noise_mm,
         head_motion: spec.head_motion.clone(),
-        configurations: truth_configs.clone(),
+        configurations: truth_configs,
     };
-    let truth_ron = ron::ser::to_string_pretty(&truth, pretty.depth_limit(2)).map_err(|e| {
-        SynthError::Write {
-            path: out.join("truth/truth.ron"),
-            why: e.to_string(),
-        }
-    })?;
-    write(&out.join("truth/truth.ron"), truth_ron)?;
-    for (c, label) in corpus.iter().enumerate() {
+    let path = out.join("truth/truth.ron");
+    write(&path, to_ron(&truth, &path)?)?;
+    for (c, a) in art.true_a.iter().enumerate() {
         let tex = blend(
             &textures.neutral,
             [&textures.u, &textures.a, &textures.i],
-            &b,
-            &true_a[c],
+            b,
+            a,
         );
-        let _ = label;
         save(&tex, &out.join(format!("truth/textures/{c:04}.png")))?;
     }
     write(
         &out.join("truth/README.md"),
-        readme(spec, &corpus, labels.len(), ve_markers, ve_skin, &sigma),
+        readme(
+            spec,
+            corpus,
+            markers.labels.len(),
+            markers.explained_markers,
+            markers.explained_skin,
+            &art.sigma,
+        ),
+    )
+}
+
+/// Photographs every configuration with the front camera into `photos/`, and returns the
+/// camera's calibration and each configuration's photo path.
+#[allow(clippy::too_many_arguments)]
+fn take_photos(
+    spec: &SynthSpec,
+    speaker: &TrueSpeaker,
+    file: &SpeakerFile,
+    corpus: &[String],
+    art: &Articulated,
+    textures: &CloneTextures,
+    b: &[[f64; 7]; 3],
+    out: &Path,
+    taken: &mut dyn FnMut(&str),
+) -> Result<(CameraCalibration, Vec<Option<String>>), SynthError> {
+    mkdir(&out.join("photos"))?;
+    let si = speaker.skin_index();
+    let bounds = speaker.neutral.parts[si]
+        .bounds()
+        .unwrap_or(([-100.0; 3], [100.0; 3]));
+    let (cam, calib) = front_camera(bounds, spec.appearance.photo_size);
+    let mut renderer = PhotoRenderer::new(
+        &speaker.neutral,
+        file,
+        textures,
+        cam,
+        spec.appearance.photo_size,
     )?;
-    done += 1;
-    progress(done, total, "truth written");
-
-    // Photos.
-    let mut camera = None;
-    let mut photo_paths = vec![None; corpus.len()];
-    if spec.appearance.photos {
-        mkdir(&out.join("photos"))?;
-        let bounds = speaker.neutral.parts[si]
-            .bounds()
-            .unwrap_or(([-100.0; 3], [100.0; 3]));
-        let (cam, calib) = front_camera(bounds, spec.appearance.photo_size);
-        let mut renderer = PhotoRenderer::new(
-            &speaker.neutral,
-            &file,
-            &textures,
-            cam,
-            spec.appearance.photo_size,
-        )?;
-        for (c, label) in corpus.iter().enumerate() {
-            let mut mesh = speaker.neutral.clone();
-            for (part, pos) in mesh.parts.iter_mut().zip(&configs[c].positions) {
-                part.positions = pos.clone();
-                part.normals =
-                    crate::model::mesh::Part::compute_normals(&part.positions, &part.indices);
-            }
-            let w = crate::model::clone::texture_weights(&b, &true_a[c]);
-            let img = renderer.photo(&mesh, &file, &textures, w);
-            let rel = format!("photos/{c:04}.png");
-            save(&img, &out.join(&rel))?;
-            photo_paths[c] = Some(rel);
-            done += 1;
-            progress(done, total, label);
+    let mut paths = Vec::with_capacity(corpus.len());
+    for (c, label) in corpus.iter().enumerate() {
+        let mut mesh = speaker.neutral.clone();
+        for (part, pos) in mesh.parts.iter_mut().zip(&art.configs[c].positions) {
+            part.positions = pos.clone();
+            part.normals =
+                crate::model::mesh::Part::compute_normals(&part.positions, &part.indices);
         }
-        camera = Some(calib);
+        let w = crate::model::clone::texture_weights(b, &art.true_a[c]);
+        let img = renderer.photo(&mesh, file, textures, w);
+        let rel = format!("photos/{c:04}.png");
+        save(&img, &out.join(&rel))?;
+        paths.push(Some(rel));
+        taken(label);
     }
+    Ok((calib, paths))
+}
 
+/// Writes `session.ron`: what a lab would write beside its recording.
+fn write_session(
+    spec: &SynthSpec,
+    corpus: &[String],
+    layout: &Layout,
+    camera: Option<CameraCalibration>,
+    photo_paths: &[Option<String>],
+    out: &Path,
+) -> Result<(), SynthError> {
     let session = Session {
         speaker: spec.name.clone(),
         markers: "markers.c3d".into(),
@@ -636,14 +736,100 @@ pub fn generate(
         path: session_path.clone(),
         why: e.to_string(),
     })?;
-    write(&session_path, text)?;
-    done += 1;
-    progress(done, total, "session written");
+    write(&session_path, text)
+}
+
+fn mkdir(p: &Path) -> Result<(), SynthError> {
+    std::fs::create_dir_all(p).map_err(|e| SynthError::Write {
+        path: p.into(),
+        why: e.to_string(),
+    })
+}
+
+/// Generates the session of `spec` (read from `spec_path`) into `out`, using the generic head in
+/// `generic_dir`. `progress(done, total, what)` is called as work proceeds.
+pub fn generate(
+    spec: &SynthSpec,
+    spec_path: &Path,
+    generic_dir: &Path,
+    out: &Path,
+    progress: &mut dyn FnMut(u64, u64, &str),
+) -> Result<Summary, SynthError> {
+    let start = Instant::now();
+    let inputs = Inputs::load(spec, spec_path, generic_dir)?;
+    let corpus = spec.corpus();
+    let total = corpus.len() as u64 * if spec.appearance.photos { 2 } else { 1 } + 3;
+    let mut done = 0;
+    progress(done, total, "building the speaker");
+    let mut step = |what: &str| {
+        done += 1;
+        progress(done, total, what);
+    };
+
+    let speaker = TrueSpeaker::build(spec, &inputs.generic, &inputs.anatomy);
+    // One stream of random numbers, in this order: the jitter of the targets, then each frame's
+    // head pose and marker noise.
+    let mut rng = Rng::new(spec.seed);
+    let art = articulate_corpus(spec, &speaker, &inputs.table, &corpus, &mut rng, &mut step);
+
+    let lip_mask = |uv: [f32; 2]| mask_at(&inputs.mask, uv) > 0.5;
+    let layout: Layout = place(&inputs.generic, &spec.markers, spec.seed, &lip_mask);
+    let markers = marker_truth(&layout, &speaker, &art);
+    let (data, truth_configs) = record(spec, &corpus, &markers, &art.true_a, &mut rng);
+    mkdir(out)?;
+    mkdir(&out.join("truth/clone/textures"))?;
+    mkdir(&out.join("truth/textures"))?;
+    write_c3d(&data, &out.join("markers.c3d"))?;
+    write_trc(&data, &out.join("markers.trc"))?;
+    let clean = MarkerData {
+        labels: markers.labels.clone(),
+        rate: 1.0,
+        units: "mm".into(),
+        frames: markers.positions.clone(),
+    };
+    write_trc(&clean, &out.join("truth/markers.trc"))?;
+    step("markers written");
+
+    let (textures, b) = true_textures(spec, &speaker, &inputs, &art.sigma);
+    let file = write_truth_clone(
+        spec,
+        spec_path,
+        &speaker,
+        &inputs.generic,
+        &corpus,
+        &art,
+        &textures,
+        b,
+        out,
+    )?;
+    write_truth(
+        spec,
+        &speaker,
+        &corpus,
+        &art,
+        &markers,
+        truth_configs,
+        &textures,
+        &b,
+        out,
+    )?;
+    step("truth written");
+
+    let (camera, photo_paths) = if spec.appearance.photos {
+        let (calib, paths) = take_photos(
+            spec, &speaker, &file, &corpus, &art, &textures, &b, out, &mut step,
+        )?;
+        (Some(calib), paths)
+    } else {
+        (None, vec![None; corpus.len()])
+    };
+    write_session(spec, &corpus, &layout, camera, &photo_paths, out)?;
+    step("session written");
     Ok(Summary {
-        markers: labels.len(),
+        markers: markers.labels.len(),
         frames: corpus.len(),
-        variance_explained_markers: ve_markers,
-        variance_explained_skin: ve_skin,
+        variance_explained_markers: markers.explained_markers,
+        variance_explained_skin: markers.explained_skin,
         seconds: start.elapsed().as_secs_f64(),
     })
 }

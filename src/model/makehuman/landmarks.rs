@@ -158,11 +158,39 @@ pub fn pick(inp: &Inputs) -> Result<Picked, ImportError> {
     eye_points.insert("3.5".to_string(), pl);
     eye_points.insert("3.6".to_string(), pr);
 
+    midline(&mut c, pupil_l[1])?;
+    lip_contour(&mut c)?;
+    nostrils(&mut c)?;
+    eyes_and_lids(&mut c, skin, eyes, [pupil_l, pupil_r])?;
+    eyebrows(&mut c, [pupil_l, pupil_r])?;
+    cheeks(&mut c)?;
+    jaw_and_skull(&mut c)?;
+    mirror_right_side(&mut c)?;
+    let y915 = c.at("9.15")[1];
+    let (x83, x84) = (c.at("8.3")[0], c.at("8.4")[0]);
+    let iris = ((c.at("3.1")[1] - c.at("3.3")[1]) + (c.at("3.2")[1] - c.at("3.4")[1])) / 2.0;
+    let fapu = Fapu {
+        es0: (pupil_l[0] - pupil_r[0]) as f64,
+        irisd0: iris as f64,
+        ens0: ((pupil_l[1] + pupil_r[1]) / 2.0 - y915) as f64,
+        mns0: (y915 - c.at("2.2")[1]) as f64,
+        mw0: (x83 - x84) as f64,
+    };
+    Ok(Picked {
+        points: c.points,
+        rules: c.rules,
+        eye_points,
+        fapu,
+    })
+}
+
+/// The nose tip, the middles of both lip contours, the subnasale and the chin, all on the midline.
+fn midline(c: &mut Ctx, pupil_y: f32) -> Result<(), ImportError> {
     // Nose and lips on the midline.
     c.pick(
         "9.3",
         "nose tip: the most forward front-facing midline vertex between the incisal edge and the pupils' height",
-        |c, i| c.mid(i) && c.front(i) && c.y(i) > 0.0 && c.y(i) < pupil_l[1],
+        |c, i| c.mid(i) && c.front(i) && c.y(i) > 0.0 && c.y(i) < pupil_y,
         |c, i| c.z(i),
     )?;
     c.pick(
@@ -213,6 +241,11 @@ pub fn pick(inp: &Inputs) -> Result<Picked, ImportError> {
         |c, i| c.z(i) - c.y(i),
     )?;
 
+    Ok(())
+}
+
+/// The lip corners and the outer contour's mid points.
+fn lip_contour(c: &mut Ctx) -> Result<(), ImportError> {
     // Lip corners and mid-contour points.
     c.pick(
         "8.3",
@@ -241,6 +274,12 @@ pub fn pick(inp: &Inputs) -> Result<Picked, ImportError> {
         )?;
     }
 
+    Ok(())
+}
+
+/// The nostrils: the widest points of the nose.
+fn nostrils(c: &mut Ctx) -> Result<(), ImportError> {
+    let y93 = c.at("9.3")[1];
     // Nostrils: the widest points of the nose.
     let (y915, z915) = (c.at("9.15")[1], c.at("9.15")[2]);
     for (fdp, sign, rule) in [
@@ -261,6 +300,17 @@ pub fn pick(inp: &Inputs) -> Result<Picked, ImportError> {
         )?;
     }
 
+    Ok(())
+}
+
+/// The eye corners and the middles of the eyelids, from the eyeball seen through the lids.
+fn eyes_and_lids(
+    c: &mut Ctx,
+    skin: &Part,
+    eyes: &Part,
+    pupils: [[f32; 3]; 2],
+) -> Result<(), ImportError> {
+    let [pupil_l, pupil_r] = pupils;
     // Eyes: the palpebral opening is where the eyeball is seen from the front (an orthographic
     // z-buffer of skin and eyes, 0.1 mm pixels); each point is the skin vertex nearest the
     // extreme visible eyeball pixel.
@@ -308,6 +358,12 @@ pub fn pick(inp: &Inputs) -> Result<Picked, ImportError> {
         }
     }
 
+    Ok(())
+}
+
+/// The inner ends, tops and outer ends of the eyebrows.
+fn eyebrows(c: &mut Ctx, pupils: [[f32; 3]; 2]) -> Result<(), ImportError> {
+    let [pupil_l, pupil_r] = pupils;
     // Eyebrows: the brow ridge (most forward point) 5–30 mm above the upper lid, above the inner
     // corner, the pupil and 5 mm beyond the outer corner.
     for (left, pupil) in [(true, pupil_l), (false, pupil_r)] {
@@ -337,6 +393,12 @@ pub fn pick(inp: &Inputs) -> Result<Picked, ImportError> {
         }
     }
 
+    Ok(())
+}
+
+/// The cheekbones and the cheeks.
+fn cheeks(c: &mut Ctx) -> Result<(), ImportError> {
+    let (y915, y81) = (c.at("9.15")[1], c.at("8.1")[1]);
     // Cheeks.
     for (left, fdp_bone, fdp_cheek) in [(true, "5.3", "5.1"), (false, "5.4", "5.2")] {
         let outer = c.at(if left { "3.7" } else { "3.12" });
@@ -358,6 +420,12 @@ pub fn pick(inp: &Inputs) -> Result<Picked, ImportError> {
         )?;
     }
 
+    Ok(())
+}
+
+/// The jaw angles, the top of the skull and the hairline.
+fn jaw_and_skull(c: &mut Ctx) -> Result<(), ImportError> {
+    let y915 = c.at("9.15")[1];
     // Jaw angles (gonion): the jaw vertex furthest back and down on each side.
     for (fdp, s, side) in [("2.13", 1.0f32, "left"), ("2.14", -1.0, "right")] {
         c.pick(
@@ -394,6 +462,11 @@ pub fn pick(inp: &Inputs) -> Result<Picked, ImportError> {
         )?;
     }
 
+    Ok(())
+}
+
+/// The right-side twins, mirrored from the left.
+fn mirror_right_side(c: &mut Ctx) -> Result<(), ImportError> {
     // hm08 is symmetric but MakeHuman's lip mask is painted by hand and ties break unevenly:
     // each right-side point is the mirror image of its left-side twin.
     for (l, r) in MIRRORED {
@@ -408,21 +481,8 @@ pub fn pick(inp: &Inputs) -> Result<Picked, ImportError> {
             },
         )?;
     }
-    let (x83, x84) = (c.at("8.3")[0], c.at("8.4")[0]);
-    let iris = ((c.at("3.1")[1] - c.at("3.3")[1]) + (c.at("3.2")[1] - c.at("3.4")[1])) / 2.0;
-    let fapu = Fapu {
-        es0: (pupil_l[0] - pupil_r[0]) as f64,
-        irisd0: iris as f64,
-        ens0: ((pupil_l[1] + pupil_r[1]) / 2.0 - y915) as f64,
-        mns0: (y915 - c.at("2.2")[1]) as f64,
-        mw0: (x83 - x84) as f64,
-    };
-    Ok(Picked {
-        points: c.points,
-        rules: c.rules,
-        eye_points,
-        fapu,
-    })
+
+    Ok(())
 }
 
 /// The eyeball points seen from the front around one pupil (±25 mm window, 0.1 mm pixels).
