@@ -6,6 +6,9 @@
 //! only; the PsychoPy and jsPsych exports carry every column, Latin-square lists balance, and the
 //! jsPsych page plays in headless Chromium. The face here is a fake (a rectangle whose mouth
 //! opens with jaw_open) so that these checks do not depend on the renderer.
+//!
+//! *Length.* About 1,000 lines: one file per command under test, as for the other commands;
+//! the fake face, the fake renderer and the local web server are shared by its tests.
 
 mod common;
 

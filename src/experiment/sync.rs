@@ -14,7 +14,7 @@
 //! so a wrong request cannot steer it.
 
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 use super::ExperimentError;
 use crate::sound::Sound;
@@ -34,26 +34,14 @@ pub struct SyncReport {
 /// The presentation time (seconds) of the first frame the decoder gives for `stream` (`v:0`,
 /// `a:0`); `None` when the file has no such stream.
 pub fn first_frame_pts(path: &Path, stream: &str) -> Result<Option<f64>, ExperimentError> {
-    let out = Command::new("ffprobe")
-        .args(["-v", "error", "-select_streams", stream, "-show_frames"])
+    let mut cmd = Command::new("ffprobe");
+    cmd.args(["-v", "error", "-select_streams", stream, "-show_frames"])
         // A few packets: the first audio one holds only the encoder's priming, which is skipped.
         .args(["-read_intervals", "%+#8", "-show_entries"])
         .args(["frame=best_effort_timestamp_time", "-of", "csv=p=0"])
-        .arg(path)
-        .stdin(Stdio::null())
-        .output()
-        .map_err(|source| ExperimentError::Spawn {
-            program: "ffprobe".into(),
-            source,
-        })?;
-    if !out.status.success() {
-        return Err(ExperimentError::Tool {
-            program: "ffprobe".into(),
-            path: path.to_path_buf(),
-            stderr: String::from_utf8_lossy(&out.stderr).trim().to_string(),
-        });
-    }
-    let text = String::from_utf8_lossy(&out.stdout);
+        .arg(path);
+    let out = super::video::tool_output(cmd, "ffprobe", path)?;
+    let text = String::from_utf8_lossy(&out);
     let Some(first) = text.lines().map(str::trim).find(|l| !l.is_empty()) else {
         return Ok(None);
     };

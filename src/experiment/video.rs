@@ -426,30 +426,43 @@ fn decode_hash(path: &Path, args: &[&str]) -> Result<Option<String>, ExperimentE
 
 /// Whether the file has an audio stream (ffprobe).
 pub fn has_audio(path: &Path) -> Result<bool, ExperimentError> {
-    let out = Command::new("ffprobe")
-        .args([
-            "-v",
-            "error",
-            "-select_streams",
-            "a",
-            "-show_entries",
-            "stream=index",
-        ])
-        .args(["-of", "csv=p=0"])
-        .arg(path)
+    let mut cmd = Command::new("ffprobe");
+    cmd.args([
+        "-v",
+        "error",
+        "-select_streams",
+        "a",
+        "-show_entries",
+        "stream=index",
+    ])
+    .args(["-of", "csv=p=0"])
+    .arg(path);
+    let out = tool_output(cmd, "ffprobe", path)?;
+    Ok(!String::from_utf8_lossy(&out).trim().is_empty())
+}
+
+/// Runs `cmd` (the program `program`, reading `path`) to its end: its standard output, or an
+/// error that carries what it printed on standard error.
+pub(crate) fn tool_output(
+    mut cmd: Command,
+    program: &str,
+    path: &Path,
+) -> Result<Vec<u8>, ExperimentError> {
+    let out = cmd
+        .stdin(Stdio::null())
         .output()
         .map_err(|source| ExperimentError::Spawn {
-            program: "ffprobe".into(),
+            program: program.into(),
             source,
         })?;
     if !out.status.success() {
         return Err(ExperimentError::Tool {
-            program: "ffprobe".into(),
+            program: program.into(),
             path: path.to_path_buf(),
             stderr: String::from_utf8_lossy(&out.stderr).trim().to_string(),
         });
     }
-    Ok(!String::from_utf8_lossy(&out.stdout).trim().is_empty())
+    Ok(out.stdout)
 }
 
 /// Decodes the first audio stream to interleaved f32 samples at its own rate (for checks).
@@ -460,26 +473,13 @@ pub fn decode_audio(path: &Path) -> Result<Vec<f32>, ExperimentError> {
 /// The first audio stream decoded by ffmpeg to f32 samples, `options` (e.g. `-ac 1 -ar 8000`)
 /// given before the output format.
 pub fn decode_f32(path: &Path, options: &[&str]) -> Result<Vec<f32>, ExperimentError> {
-    let out = Command::new("ffmpeg")
-        .args(["-hide_banner", "-loglevel", "error", "-nostdin", "-i"])
+    let mut cmd = Command::new("ffmpeg");
+    cmd.args(["-hide_banner", "-loglevel", "error", "-nostdin", "-i"])
         .arg(path)
         .args(["-map", "0:a:0"])
         .args(options)
-        .args(["-f", "f32le", "-c:a", "pcm_f32le", "pipe:1"])
-        .output()
-        .map_err(|source| ExperimentError::Spawn {
-            program: "ffmpeg".into(),
-            source,
-        })?;
-    if !out.status.success() {
-        return Err(ExperimentError::Tool {
-            program: "ffmpeg".into(),
-            path: path.to_path_buf(),
-            stderr: String::from_utf8_lossy(&out.stderr).trim().to_string(),
-        });
-    }
-    Ok(out
-        .stdout
+        .args(["-f", "f32le", "-c:a", "pcm_f32le", "pipe:1"]);
+    Ok(tool_output(cmd, "ffmpeg", path)?
         .chunks_exact(4)
         .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
         .collect())

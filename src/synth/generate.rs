@@ -1,5 +1,9 @@
 //! `talkinghead synth`: from a spec to a session directory (session.ron, markers.c3d/.trc,
 //! photos/) and its ground truth (truth/), deterministic from the spec's seed.
+//!
+//! *Length.* About 890 lines: the generator's steps in the order they run (inputs, articulation,
+//! marker truth, recording, textures, the truth clone, the truth files, photos, session), each a
+//! function of its own, with the text of `truth/README.md`; one file keeps the order readable.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
