@@ -157,7 +157,7 @@ fn the_ranges_keep_lips_apart_and_teeth_inside() {
         let mut intruding = 0;
         let samples = range_samples(&file, 200);
         for a in &samples {
-            let a = contacts.uncross(a);
+            let a = contacts.guard(a);
             let g = contacts.pair_gaps(&a);
             worst_cross = g.iter().copied().fold(worst_cross, f64::min);
             let skin = deform(part("skin"), &a);
@@ -181,18 +181,9 @@ fn the_ranges_keep_lips_apart_and_teeth_inside() {
                 -worst_cross
             ));
         }
-        // The goal is none. The fitted clones have no guard against teeth yet beyond the
-        // uncrossing of the lips, so this bounds today's counts (measured: default 12, f2 0,
-        // m1 19, m2 9 of 264) to keep them from growing.
-        let bound = match name {
-            "default" => 16,
-            "f2" => 0,
-            "m1" => 25,
-            _ => 12,
-        };
-        if intruding > bound {
+        if intruding > 0 {
             failures.push(format!(
-                "{name}: {intruding} of {} samples show a tooth through the lips (at most {bound} so far)",
+                "{name}: {intruding} of {} samples show a tooth through the lips",
                 samples.len()
             ));
         }

@@ -696,6 +696,9 @@ pub struct ContactModel {
     pairs: Vec<(Affine3, Affine3)>,
     lower_lip: Vec<Affine3>,
     edge: Vec<[f64; 3]>,
+    /// The skin, and what must stay inside it (teeth, tongue), with their six targets.
+    skin: Part,
+    inside: Vec<Part>,
     /// The signed midline gap of the neutral.
     pub neutral_gap: f64,
 }
@@ -725,6 +728,10 @@ impl ContactModel {
             .iter()
             .map(|&v| f64s(upper.positions[v]))
             .collect();
+        let inside = ["upper_teeth", "lower_teeth", "tongue"]
+            .iter()
+            .filter_map(|n| mesh.part(n).cloned())
+            .collect();
         let (um, lm) = (a(rig.upper_mid), a(rig.lower_mid));
         let neutral_gap = um.base[1] - lm.base[1];
         Ok(ContactModel {
@@ -733,6 +740,8 @@ impl ContactModel {
             pairs,
             lower_lip,
             edge,
+            skin: skin.clone(),
+            inside,
             neutral_gap,
             rig,
         })
@@ -896,5 +905,45 @@ impl ContactModel {
             }
         }
         x
+    }
+
+    /// `a` with the lips uncrossed and every tooth and the tongue inside the mouth (no vertex
+    /// of theirs [`MouthRig::intrusions`] finds): what the trajectory shows at every instant.
+    pub fn guard(&self, a: &Params) -> Params {
+        let x = self.uncross(a);
+        if self.intrusions(&x).is_empty() {
+            return x;
+        }
+        // A tooth out through the lips or cheeks is an extreme of the linear model (a jaw wide
+        // open under lips pressed shut, a jaw pushed forward through the lower lip): the face is
+        // drawn back towards the neutral, which has every tooth inside, just far enough
+        // (bisection on the fraction). The larynx stays.
+        let neutral: Params = std::array::from_fn(|k| if k == N_PARAMS - 1 { x[k] } else { 0.0 });
+        let at = |t: f64| -> Params { std::array::from_fn(|k| x[k] + t * (neutral[k] - x[k])) };
+        if !self.intrusions(&neutral).is_empty() {
+            return x;
+        }
+        let (mut lo, mut hi) = (0.0, 1.0);
+        for _ in 0..10 {
+            let mid = 0.5 * (lo + hi);
+            if self.intrusions(&at(mid)).is_empty() {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        self.uncross(&at(hi))
+    }
+
+    /// The teeth and tongue vertices that show outside the mouth at `a` ([`MouthRig::intrusions`]
+    /// on this clone's deformed skin).
+    pub fn intrusions(&self, a: &Params) -> Vec<usize> {
+        let skin = super::mesh::deform(&self.skin, a);
+        let inside: Vec<[f32; 3]> = self
+            .inside
+            .iter()
+            .flat_map(|p| super::mesh::deform(p, a))
+            .collect();
+        self.rig.intrusions(&skin, &inside)
     }
 }

@@ -524,7 +524,7 @@ impl ParamSource for Trajectory {
             }
             x = c.close_lips_uncrossed(&x, self.contact_weight(Contact::Lips, t));
             x = c.labiodental_uncrossed(&x, self.contact_weight(Contact::LabioDental, t));
-            x = c.uncross(&x);
+            x = c.guard(&x);
         }
         x
     }
