@@ -429,3 +429,70 @@ fn inspect_articulation_reports_and_draws_the_visemes() {
     assert!(img.height() > 2 * 256);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Every shipped speaker's textures against the true ones of the synthetic session it was fitted
+/// from (made again here by `synth`): no dark band or mark and no bright speck that the true skin
+/// does not have, over the seen and the filled-in texels alike.
+#[test]
+fn textures_match_their_truth() {
+    use talkinghead::fit::truth::texture_scores;
+    use talkinghead::synth::{generate, SynthSpec};
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let generic = talkinghead::model::generic::GenericHead::load(&assets_dir().join("generic"))
+        .expect("generic head");
+    let skin = generic.mesh.part("skin").expect("skin");
+    let mut failures: Vec<String> = Vec::new();
+    for (name, spec_name) in [("default", "f1"), ("f2", "f2"), ("m1", "m1"), ("m2", "m2")] {
+        let session = std::env::temp_dir().join(format!(
+            "th-texture-truth-{}-{spec_name}",
+            std::process::id()
+        ));
+        let spec_path = root.join(format!("assets/synth/{spec_name}.ron"));
+        let spec = SynthSpec::load(&spec_path).unwrap();
+        generate(
+            &spec,
+            &spec_path,
+            &assets_dir().join("generic"),
+            &session,
+            &mut |_, _, _| {},
+        )
+        .unwrap();
+        let dir = assets_dir().join("speakers").join(name);
+        let ours = talkinghead::model::clone::load_textures(&dir.join("textures")).unwrap();
+        let scores = texture_scores(&ours, &session.join("truth"), skin).unwrap();
+        // Measured on the shipped speakers: mean |Δ| 19–30 levels; far darker 3–8,297 texels of
+        // 56,056 (default 6,871–8,297, f2 5,911–8,245, m1 2,875–3,617, m2 3–80); far brighter
+        // 0–140 (m1's [a] 140). The fitted textures keep the shading of the photos they come
+        // from (the truth is the bare skin), which is most of the darker texels: the goal is
+        // none. These bounds, about 1.2× today's figures, keep them from growing.
+        let (mean_bound, darker_bound, brighter_bound) = match name {
+            "default" => (35.0, 10_000, 40),
+            "f2" => (36.0, 10_000, 45),
+            "m1" => (32.0, 4_400, 170),
+            _ => (25.0, 100, 15),
+        };
+        for s in &scores {
+            println!(
+                "{name} {}: {} texels, mean |Δ| {:.2}, 99th percentile {:.1}, {} far darker, {} far brighter",
+                s.texture, s.texels, s.mean_abs, s.p99_abs, s.far_darker, s.far_brighter
+            );
+            if s.texels < 50_000 {
+                failures.push(format!(
+                    "{name} {}: only {} texels compared",
+                    s.texture, s.texels
+                ));
+            }
+            if s.mean_abs > mean_bound
+                || s.far_darker > darker_bound
+                || s.far_brighter > brighter_bound
+            {
+                failures.push(format!(
+                    "{name} {}.png against the truth: mean |Δ| {:.2} (at most {mean_bound}), {} texels far darker (at most {darker_bound}), {} far brighter (at most {brighter_bound})",
+                    s.texture, s.mean_abs, s.far_darker, s.far_brighter
+                ));
+            }
+        }
+        let _ = std::fs::remove_dir_all(&session);
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

@@ -765,7 +765,8 @@ pub fn fit(
                 params: &gp.scores,
                 variance_explained: gp.variance_explained[N_PARAMS - 1],
             };
-            let s = super::truth::score(dir, &fitted)?;
+            let mut s = super::truth::score(dir, &fitted)?;
+            s.textures = super::truth::texture_scores(&textures, dir, skin_part)?;
             stage("truth", &mut lap);
             Some(s)
         }

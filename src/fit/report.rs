@@ -110,4 +110,23 @@ pub struct TruthScores {
     /// Rotation, degrees, and shift, mm, between our bite-plane frame and the truth's.
     pub frame_rotation_deg: f64,
     pub frame_shift_mm: f64,
+    /// The clone's four textures against the true ones (neutral, u, a, i).
+    pub textures: Vec<TextureScore>,
 }
+
+/// One of the clone's textures against the true one, in luminance levels (0–255), over every
+/// texel of the skin's UV islands: those the photos saw and those filled in.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct TextureScore {
+    pub texture: String,
+    pub texels: usize,
+    pub mean_abs: f64,
+    pub p99_abs: f64,
+    /// Texels more than [`FAR_LEVELS`] darker (a dark band or mark) or brighter (a speck, such
+    /// as a tooth seen through a lip) than the truth.
+    pub far_darker: usize,
+    pub far_brighter: usize,
+}
+
+/// How far from the truth a texel is "far": a quarter of the range.
+pub const FAR_LEVELS: f64 = 60.0;

@@ -12,9 +12,11 @@ use glam::DVec3;
 
 use super::align::Aligned;
 use super::matching::project::Surface;
-use super::report::{ParameterRecovery, Stat, TruthScores};
+use super::report::{ParameterRecovery, Stat, TextureScore, TruthScores, FAR_LEVELS};
 use super::rigid::rigid;
 use crate::linalg::sym_eigen;
+use crate::model::clone::CloneTextures;
+use crate::model::mesh::Part;
 use crate::model::read_glb;
 use crate::params::{Params, NAMES, N_PARAMS};
 use crate::session::read_trc;
@@ -40,6 +42,75 @@ pub struct Fitted<'a> {
     pub paired_feature_points: &'a [u32],
     pub params: &'a [Params],
     pub variance_explained: f64,
+}
+
+/// The clone's textures against the true ones in `dir` (`clone/textures/*.png`), compared at
+/// the truth's size over the texels of `skin`'s UV islands. A clone texture of a larger size is
+/// box-averaged onto the truth's texels when the sizes divide, else sampled at their centres.
+pub fn texture_scores(
+    ours: &CloneTextures,
+    dir: &Path,
+    skin: &Part,
+) -> Result<Vec<TextureScore>, TruthError> {
+    let bad = |path: PathBuf, what: String| TruthError::Bad { path, what };
+    let truth_dir = dir.join("clone/textures");
+    let truth = crate::model::clone::load_textures(&truth_dir)
+        .map_err(|e| bad(truth_dir.clone(), e.to_string()))?;
+    let lum =
+        |p: &image::Rgba<u8>| 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64;
+    let mut out = Vec::new();
+    for ((name, mine), theirs) in CloneTextures::NAMES.iter().zip(ours.all()).zip(truth.all()) {
+        let (w, h) = theirs.dimensions();
+        if w != h {
+            return Err(bad(
+                truth_dir.join(format!("{name}.png")),
+                format!("is {w}×{h}; textures are square"),
+            ));
+        }
+        let (mw, mh) = mine.dimensions();
+        let (kx, ky) = (mw / w.max(1), mh / h.max(1));
+        let divides = kx >= 1 && ky >= 1 && mw == kx * w && mh == ky * h;
+        let ours_at = |x: u32, y: u32| -> f64 {
+            if divides {
+                let mut sum = 0.0;
+                for j in 0..ky {
+                    for i in 0..kx {
+                        sum += lum(mine.get_pixel(x * kx + i, y * ky + j));
+                    }
+                }
+                sum / (kx * ky) as f64
+            } else {
+                let sx = (((x as f64 + 0.5) / w as f64 * mw as f64) as u32).min(mw - 1);
+                let sy = (((y as f64 + 0.5) / h as f64 * mh as f64) as u32).min(mh - 1);
+                lum(mine.get_pixel(sx, sy))
+            }
+        };
+        let map = crate::model::raster::texel_map(skin, w as usize);
+        let mut diffs = Vec::new();
+        for (k, hit) in map.iter().enumerate() {
+            if hit.is_none() {
+                continue;
+            }
+            let (x, y) = ((k % w as usize) as u32, (k / w as usize) as u32);
+            diffs.push(ours_at(x, y) - lum(theirs.get_pixel(x, y)));
+        }
+        let mut abs: Vec<f64> = diffs.iter().map(|d| d.abs()).collect();
+        abs.sort_by(f64::total_cmp);
+        let n = abs.len();
+        out.push(TextureScore {
+            texture: name.to_string(),
+            texels: n,
+            mean_abs: if n > 0 {
+                abs.iter().sum::<f64>() / n as f64
+            } else {
+                0.0
+            },
+            p99_abs: if n > 0 { abs[(n - 1) * 99 / 100] } else { 0.0 },
+            far_darker: diffs.iter().filter(|&&d| d < -FAR_LEVELS).count(),
+            far_brighter: diffs.iter().filter(|&&d| d > FAR_LEVELS).count(),
+        });
+    }
+    Ok(out)
 }
 
 /// Scores `fit` against the truth in `dir`.
@@ -209,6 +280,8 @@ pub fn score(dir: &Path, fit: &Fitted) -> Result<TruthScores, TruthError> {
         fitted_variance_explained: fit.variance_explained,
         frame_rotation_deg: to_truth.angle_degrees(),
         frame_shift_mm: DVec3::from(to_truth.translation).length(),
+        // Scored separately, by texture_scores, once the textures are made.
+        textures: Vec::new(),
     })
 }
 
