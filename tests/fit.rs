@@ -1,6 +1,8 @@
 //! The clone builder on a stock synthetic session, scored against its truth, and on broken
 //! sessions.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
@@ -12,29 +14,11 @@ use talkinghead::model::{assets_dir, SpeakerClone};
 use talkinghead::session::c3d::{c3d_bytes_as, Layout, Processor};
 use talkinghead::session::TruthFile;
 use talkinghead::session::{read_c3d, write_trc, Session};
-use talkinghead::synth::{generate, SynthSpec};
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 /// The stock session of f1, generated once per test run.
 fn session() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let dir = std::env::temp_dir().join(format!("talkinghead-fit-{}", std::process::id()));
-        let spec_path = root().join("assets/synth/f1.ron");
-        let spec = SynthSpec::load(&spec_path).expect("spec");
-        generate(
-            &spec,
-            &spec_path,
-            &assets_dir().join("generic"),
-            &dir,
-            &mut |_, _, _| {},
-        )
-        .expect("synthetic session");
-        dir
-    })
+    DIR.get_or_init(|| common::synth_session("f1", "fit", |_| {}))
 }
 
 fn talkinghead(args: &[&str]) -> (bool, String) {
@@ -118,6 +102,14 @@ fn fits_the_stock_session_within_the_issue_bounds() {
     // 0.9985, lip_opening 0.9807, lip_raise 0.9904, larynx 0.9651; correlation jaw_open 0.9860,
     // lip_protrusion 0.9907.
     assert!(1.0 - r.variance_explained[5] <= 1.3 * (1.0 - 0.9668));
+    // The textures against the true ones, as the report gives them (mean |Δ| 27.2–29.0 levels
+    // on every texel of the UV islands; the photos' shading stays in the clone's textures).
+    let names: Vec<&str> = t.textures.iter().map(|x| x.texture.as_str()).collect();
+    assert_eq!(names, ["neutral", "u", "a", "i"]);
+    for x in &t.textures {
+        assert!(x.texels > 50_000, "{x:?}");
+        assert!(x.mean_abs > 0.0 && x.mean_abs <= 1.3 * 29.0, "{x:?}");
+    }
     assert!(
         t.neutral_skin.mean_mm <= 1.3 * 0.350,
         "{:?}",
@@ -452,20 +444,11 @@ fn check_lists_what_is_missing_before_fitting() {
 fn the_skin_lies_one_bead_radius_behind_the_centres() {
     // f1 with 1.5 mm beads (centres off the skin along the normal) and feature-point markers
     // stuck 1–2 mm off their landmarks; no photos.
-    let spec_path = root().join("assets/synth/f1.ron");
-    let mut spec = SynthSpec::load(&spec_path).unwrap();
-    spec.markers.radius_mm = 1.5;
-    spec.markers.landmark_offset_mm = (1.0, 2.0);
-    spec.appearance.photos = false;
-    let dir = std::env::temp_dir().join(format!("talkinghead-fit-{}-beads", std::process::id()));
-    generate(
-        &spec,
-        &spec_path,
-        &assets_dir().join("generic"),
-        &dir,
-        &mut |_, _, _| {},
-    )
-    .unwrap();
+    let dir = common::synth_session("f1", "fit-beads", |spec| {
+        spec.markers.radius_mm = 1.5;
+        spec.markers.landmark_offset_mm = (1.0, 2.0);
+        spec.appearance.photos = false;
+    });
     let session = Session::load(&dir.join("session.ron")).unwrap();
     assert_eq!(
         session.marker_radius,

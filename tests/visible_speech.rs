@@ -436,27 +436,12 @@ fn inspect_articulation_reports_and_draws_the_visemes() {
 #[test]
 fn textures_match_their_truth() {
     use talkinghead::fit::truth::texture_scores;
-    use talkinghead::synth::{generate, SynthSpec};
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let generic = talkinghead::model::generic::GenericHead::load(&assets_dir().join("generic"))
         .expect("generic head");
     let skin = generic.mesh.part("skin").expect("skin");
     let mut failures: Vec<String> = Vec::new();
     for (name, spec_name) in [("default", "f1"), ("f2", "f2"), ("m1", "m1"), ("m2", "m2")] {
-        let session = std::env::temp_dir().join(format!(
-            "th-texture-truth-{}-{spec_name}",
-            std::process::id()
-        ));
-        let spec_path = root.join(format!("assets/synth/{spec_name}.ron"));
-        let spec = SynthSpec::load(&spec_path).unwrap();
-        generate(
-            &spec,
-            &spec_path,
-            &assets_dir().join("generic"),
-            &session,
-            &mut |_, _, _| {},
-        )
-        .unwrap();
+        let session = common::synth_session(spec_name, "texture-truth", |_| {});
         let dir = assets_dir().join("speakers").join(name);
         let ours = talkinghead::model::clone::load_textures(&dir.join("textures")).unwrap();
         let scores = texture_scores(&ours, &session.join("truth"), skin).unwrap();

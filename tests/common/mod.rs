@@ -62,3 +62,26 @@ pub fn dark_pixels(img: &image::RgbaImage, background: [u8; 3]) -> usize {
     let median = sorted[sorted.len() / 2];
     face.iter().filter(|&&l| l < median / 3.0).count()
 }
+
+/// The stock synthetic session `assets/synth/{spec}.ron`, changed by `edit`, made by `synth`
+/// into a temporary directory named after `tag`; the directory.
+pub fn synth_session(
+    spec: &str,
+    tag: &str,
+    edit: impl FnOnce(&mut talkinghead::synth::SynthSpec),
+) -> std::path::PathBuf {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let spec_path = root.join(format!("assets/synth/{spec}.ron"));
+    let mut s = talkinghead::synth::SynthSpec::load(&spec_path).expect("spec");
+    edit(&mut s);
+    let dir = std::env::temp_dir().join(format!("th-{tag}-{}-{spec}", std::process::id()));
+    talkinghead::synth::generate(
+        &s,
+        &spec_path,
+        &talkinghead::model::assets_dir().join("generic"),
+        &dir,
+        &mut |_, _, _| {},
+    )
+    .expect("synthetic session");
+    dir
+}
