@@ -2,6 +2,8 @@
 //! on the GPU with the speaker's Face Units, at a human blink rate that never covers a bilabial
 //! closure's centre, and never touching the six parameters; their flags and list columns.
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -537,25 +539,9 @@ fn list_columns_switch_the_channels() {
     std::fs::remove_dir_all(&d).ok();
 }
 
-/// Whether ffmpeg runs; without it a test fails under `CI` and is skipped (saying so) outside.
-fn have_ffmpeg(test: &str) -> bool {
-    let ok = Command::new("ffmpeg")
-        .arg("-version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "{test}: ffmpeg is missing (scripts/setup installs it)"
-        );
-        println!("skipped {test}: ffmpeg is missing (scripts/setup installs it)");
-    }
-    ok
-}
-
 #[test]
 fn experiment_records_the_channels_in_the_manifest_and_repeats_its_bytes() {
-    if !have_ffmpeg("experiment_records_the_channels_in_the_manifest_and_repeats_its_bytes") {
+    if !common::require_tool("ffmpeg") {
         return;
     }
     let d = tmp("experiment");

@@ -5,6 +5,8 @@
 //! and `<name>-difference.png` into `target/docs-images-out/`. The negative control compares two
 //! speakers' contact sheets, which must fail the same thresholds.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -17,13 +19,6 @@ const AT_995: f32 = 0.12;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn have(tool: &str) -> bool {
-    Command::new("sh")
-        .args(["-c", &format!("command -v {tool}")])
-        .output()
-        .is_ok_and(|o| o.status.success())
 }
 
 /// FLIP's mean and 99.5th percentile, and the error image (magma).
@@ -58,13 +53,11 @@ fn files(dir: &Path, ext: &str) -> Vec<String> {
 
 #[test]
 fn the_committed_readme_images_are_what_the_script_makes() {
-    if !cfg!(feature = "espeak") {
-        eprintln!("skipped: built without the espeak feature, which `say` needs");
-        return;
-    }
-    if !have("bash") {
-        assert!(std::env::var_os("CI").is_none(), "bash is missing");
-        eprintln!("skipped: bash is not installed");
+    if !common::require(
+        cfg!(feature = "espeak"),
+        "built without the espeak feature, which `say` needs",
+    ) || !common::require_tool("bash")
+    {
         return;
     }
     let committed = root().join("docs/images");

@@ -12,6 +12,8 @@
 //! lacks. The accuracy table is checked against the committed fit reports, the contact table
 //! against the committed articulation reports, and every image the README shows must exist.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
@@ -91,19 +93,12 @@ fn opens_a_window(text: &str) -> bool {
     })
 }
 
-fn have(tool: &str) -> bool {
-    Command::new("sh")
-        .args(["-c", &format!("command -v {tool}")])
-        .output()
-        .is_ok_and(|o| o.status.success())
-}
-
 /// Whether the tools the README's blocks use are here: under CI a missing one fails the test,
 /// otherwise the test says so in one line and skips.
 fn tools_present() -> bool {
     let missing: Vec<&str> = ["bash", "xvfb-run", "timeout", "ffmpeg", "espeak-ng"]
         .into_iter()
-        .filter(|t| !have(t))
+        .filter(|t| !common::on_path(t))
         .collect();
     if missing.is_empty() && cfg!(feature = "espeak") {
         return true;
@@ -113,12 +108,7 @@ fn tools_present() -> bool {
     } else {
         format!("{} (scripts/setup installs them)", missing.join(", "))
     };
-    assert!(
-        std::env::var_os("CI").is_none(),
-        "the README's blocks need {what}"
-    );
-    eprintln!("skipped: the README's blocks need {what}");
-    false
+    common::require(false, &format!("the README's blocks need {what}"))
 }
 
 /// A temporary directory that looks like the repository root to a block.

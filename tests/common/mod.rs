@@ -26,14 +26,18 @@ pub fn require(available: bool, what: &str) -> bool {
     false
 }
 
-/// Whether `program` is on `PATH`, through [`require`].
-pub fn require_tool(program: &str) -> bool {
-    let found = std::process::Command::new("sh")
+/// Whether `program` is on `PATH`.
+pub fn on_path(program: &str) -> bool {
+    std::process::Command::new("sh")
         .args(["-c", &format!("command -v {program} >/dev/null")])
         .status()
-        .is_ok_and(|s| s.success());
+        .is_ok_and(|s| s.success())
+}
+
+/// Whether `program` is on `PATH`, through [`require`].
+pub fn require_tool(program: &str) -> bool {
     require(
-        found,
+        on_path(program),
         &format!("{program} is not installed (scripts/setup installs it)"),
     )
 }
