@@ -376,11 +376,10 @@ fn viseme_textures_have_no_bright_specks() {
                 .filter(|(v, n)| lum(v) > lum(n) + 60.0)
                 .count();
             println!("{name} {stem}: {specks} texels far brighter than the neutral");
-            // The goal is none. These bound today's counts (measured at most: default 22, f2 16,
-            // m1 116, m2 23, with the photos' lighting taken out of the textures; default was 11
-            // with it kept) so that they do not grow.
+            // The goal is none. These bound today's counts (measured at most: default 11, f2 15,
+            // m1 101, m2 22) so that they do not grow.
             let bound = match name {
-                "default" => 27,
+                "default" => 15,
                 "f2" => 20,
                 "m1" => 130,
                 _ => 30,
@@ -451,25 +450,13 @@ fn textures_match_their_truth() {
         // 0–140 (m1's [a] 140). The fitted textures keep the shading of the photos they come
         // from (the truth is the bare skin), which is most of the darker texels: the goal is
         // none. These bounds, about 1.2× today's figures, keep them from growing.
-        //
-        // Far brighter at [a]: with the photos' lighting taken out of the textures, the
-        // perioral skin of [a] (which the truth darkens where the open mouth stretches it, and
-        // where the normals graze the camera) comes out brighter than the truth: measured
-        // default 1,496, f2 296, m1 1,064, m2 783 texels; m2's [u] 20. The bounds allow those,
-        // about 1.2×; every texture's mean error and far-off count (darker plus brighter) is
-        // lower than with the shading kept, except m2's [a] (30 before).
-        let (mean_bound, darker_bound, brighter_bound, brighter_at_a) = match name {
-            "default" => (35.0, 10_000, 40, 1_800),
-            "f2" => (36.0, 10_000, 53, 360),
-            "m1" => (32.0, 4_400, 170, 1_300),
-            _ => (25.0, 100, 24, 950),
+        let (mean_bound, darker_bound, brighter_bound) = match name {
+            "default" => (35.0, 10_000, 40),
+            "f2" => (36.0, 10_000, 45),
+            "m1" => (32.0, 4_400, 170),
+            _ => (25.0, 100, 15),
         };
         for s in &scores {
-            let brighter_bound = if s.texture == "a" {
-                brighter_at_a
-            } else {
-                brighter_bound
-            };
             println!(
                 "{name} {}: {} texels, mean |Δ| {:.2}, 99th percentile {:.1}, {} far darker, {} far brighter",
                 s.texture, s.texels, s.mean_abs, s.p99_abs, s.far_darker, s.far_brighter
