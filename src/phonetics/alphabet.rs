@@ -267,7 +267,16 @@ pub fn ipa_phone_to_sampa(ipa: &str, language: &str) -> Option<String> {
         return Some(s.to_string());
     }
     let s = to_sampa(ipa, Alphabet::Ipa, "");
-    super::inventory::info(&s).is_some().then_some(s)
+    if super::inventory::info(&s).is_some() {
+        return Some(s);
+    }
+    // A geminate (Italian `ss`, `tt`, written as one phone) looks like its single consonant:
+    // only its duration differs, and the script's timing carries that.
+    let mut chars = ipa.chars();
+    match (chars.next(), chars.next(), chars.next()) {
+        (Some(a), Some(b), None) if a == b => ipa_phone_to_sampa(&a.to_string(), language),
+        _ => None,
+    }
 }
 
 /// The SAMPA spellings that differ between the languages the tools meet (espeak-ng's voices and
@@ -284,7 +293,7 @@ fn language_spelling(ipa: &str, language: &str) -> Option<&'static str> {
             "y" | "yː" | "ʏ" => Some("y"),
             "ø" | "øː" => Some("2"),
             "œ" => Some("9"),
-            "ɔø" | "ɔʏ" | "oi" | "ɔi" => Some("OI"),
+            "ɔø" | "ɔʏ" | "oi" | "ɔi" | "oɪ" | "oj" | "ɔj" => Some("OI"),
             "aɪ" | "ai" | "aj" => Some("aI"),
             "aʊ" | "au" | "aw" => Some("aU"),
             "ɐ" | "ɜ" => Some("@"),
@@ -330,8 +339,11 @@ fn language_spelling(ipa: &str, language: &str) -> Option<&'static str> {
             "ɜː" | "ɜ" | "ɝ" => Some("3:"),
             "əʊ" | "oʊ" | "o" => Some("@U"),
             "ɹ" | "r" => Some("r"),
-            "l̩" => Some("l"),
-            "n̩" => Some("n"),
+            "l̩" | "əl" => Some("l"),
+            "n̩" | "ən" => Some("n"),
+            "iə" | "ɪə" => Some("I@"),
+            "eə" | "ɛə" => Some("e@"),
+            "ʊə" | "uə" => Some("U@"),
             _ => None,
         },
         _ => None,
@@ -558,5 +570,16 @@ mod tests {
             Some("en")
         );
         assert_eq!(detect_language(&["a", "p", "i"], Alphabet::Sampa), None);
+    }
+
+    #[test]
+    fn geminates_and_diphthongs_map_to_their_phonemes() {
+        assert_eq!(ipa_phone_to_sampa("ss", "it").as_deref(), Some("s"));
+        assert_eq!(ipa_phone_to_sampa("tt", "it").as_deref(), Some("t"));
+        assert_eq!(ipa_phone_to_sampa("oɪ", "es").as_deref(), Some("OI"));
+        assert_eq!(ipa_phone_to_sampa("iə", "en").as_deref(), Some("I@"));
+        assert_eq!(ipa_phone_to_sampa("əl", "en").as_deref(), Some("l"));
+        // Two different letters are not a geminate.
+        assert_eq!(ipa_phone_to_sampa("qx", "it"), None);
     }
 }

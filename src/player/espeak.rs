@@ -290,6 +290,11 @@ enum Mapped {
 
 /// Maps one espeak IPA phoneme name to SAMPA (French SAMPA for `fr`, English SAMPA for `en`).
 fn ipa_to_sampa(ipa: &str, lang: &str) -> Mapped {
+    // A switch of language for a foreign word (`(en)` before "whisky" in French, `(fr)` after
+    // it) is not a phone.
+    if ipa.len() >= 3 && ipa.starts_with('(') && ipa.ends_with(')') {
+        return Mapped::Skip;
+    }
     // Stress, syllable and tie marks carry no articulation of their own.
     let clean: String = ipa
         .chars()
@@ -402,15 +407,22 @@ mod tests {
         assert_eq!(w.len(), 1);
     }
 
-    /// German, Spanish and Italian sentences that use their languages' typical sounds: every
-    /// phone espeak-ng emits maps to a phoneme with a target, none by class.
+    /// Sentences, pangrams and word lists in German, Spanish, Italian, French and English that
+    /// use each language's typical and rarer sounds (diphthongs, geminates, syllabic consonants,
+    /// foreign words): every phone espeak-ng emits maps to a phoneme with a target, none by class.
     #[test]
-    fn german_spanish_and_italian_map_every_phoneme() {
+    fn five_languages_map_every_phoneme() {
         let table = crate::phonetics::TargetTable::default_speaker();
         for (voice, text) in [
             ("de", "Guten Morgen, ich möchte zwei Brötchen und eine Tasse Kaffee. Die Bücher über Physik sind schön, aber teuer. Pfeffer, Zucker, Straße, Eichhörnchen, Quatsch, Flüsse, Hände, Öl, Äpfel, Jahr, ach so, richtig, Hund."),
             ("es", "Buenos días, quiero un café con leche. El perro corre por la calle, y la niña juega con el gato. Mañana llueve, zapato, jamón, guerra, agua, hielo, yo, chico, ciudad."),
             ("it", "Buongiorno, vorrei un caffè e una pizza. Gli gnocchi sono buoni, la famiglia mangia insieme. Zucchero, ciao, scena, sciarpa, pesce, bello, aglio, cuore, ragazzo, figlio, gelato."),
+            // Pangrams and words that use each language's rarer sounds and loanwords.
+            ("de", "Zwölf Boxkämpfer jagen Viktor quer über den großen Sylter Deich. Falsches Üben von Xylophonmusik quält jeden größeren Zwerg. Chemie, Chor, Genie, Journal, Restaurant, Garage, Orange, Sauerstoff, Teufel, Euro, Häuser, Mädchen, Käse, ihr, Uhr, Bier, Tür, hören, gehen, sehen, Büro, Milch, Kirche, Licht, lachen, Buch, Pferd, Katze, singen, Bank, Vogel, Wasser, Thron, Rhythmus."),
+            ("es", "El veloz murciélago hindú comía feliz cardillo y kiwi. La cigüeña tocaba el saxofón detrás del palenque de paja. Exacto, taxi, México, Xavier, hueso, huevo, whisky, pingüino, año, llave, rey, hoy, muy, auto, peine, boina, fuego, jefe, gente, giro, ñu, chancla, leyenda."),
+            ("it", "Quel vituperabile xenofobo zelante assaggia il whisky ed esclama: alleluja! Pranzo d'acqua fa volti sghembi. Gnomo, sciame, chiesa, ghiaccio, maglia, ghianda, azzurro, mezzo, pazzo, jeans, yogurt, uova, fiume, aiuola, poi, mai, lei, più, questo, quando, treno, ruota."),
+            ("fr", "Portez ce vieux whisky au juge blond qui fume. Voyez le brick géant que j'examine près du wharf. Un bon vin blanc, brun, lundi, parfum, oignon, agneau, camping, feuille, soleil, paille, huit, lui, oui, nuit, pied, yeux, œuf, peur, deux, jeu, sœur, fête, thé, fille, chose, garçon, jardin, hier."),
+            ("en", "The quick brown fox jumps over the lazy dog. Sphinx of black quartz, judge my vow. Thin, this, measure, vision, church, judge, sing, thing, yes, wet, red, hat, cure, pure, hair, here, tour, boy, buy, now, go, day, bird, about, cup, cot, caught, father, cat, kit, feet, put, food, bottle, button."),
         ] {
             let s = synthesize(text, voice).unwrap();
             assert!(s.warnings.is_empty(), "{voice}: {:?}", s.warnings);
