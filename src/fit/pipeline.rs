@@ -764,9 +764,9 @@ pub fn fit(
                 paired_feature_points: &paired,
                 params: &gp.scores,
                 variance_explained: gp.variance_explained[N_PARAMS - 1],
+                textures: &textures,
             };
-            let mut s = super::truth::score(dir, &fitted)?;
-            s.textures = super::truth::texture_scores(&textures, dir, skin_part)?;
+            let s = super::truth::score(dir, &fitted)?;
             stage("truth", &mut lap);
             Some(s)
         }

@@ -42,6 +42,8 @@ pub struct Fitted<'a> {
     pub paired_feature_points: &'a [u32],
     pub params: &'a [Params],
     pub variance_explained: f64,
+    /// The clone's textures, scored against the true ones.
+    pub textures: &'a CloneTextures,
 }
 
 /// The clone's textures against the true ones in `dir` (`clone/textures/*.png`), compared at
@@ -58,6 +60,9 @@ pub fn texture_scores(
         .map_err(|e| bad(truth_dir.clone(), e.to_string()))?;
     let lum =
         |p: &image::Rgba<u8>| 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64;
+    // Which texels lie in the UV islands, made again only if a texture's size differs from the
+    // one before (the four textures of a clone share one size).
+    let mut map = (0usize, Vec::new());
     let mut out = Vec::new();
     for ((name, mine), theirs) in CloneTextures::NAMES.iter().zip(ours.all()).zip(truth.all()) {
         let (w, h) = theirs.dimensions();
@@ -85,9 +90,14 @@ pub fn texture_scores(
                 lum(mine.get_pixel(sx, sy))
             }
         };
-        let map = crate::model::raster::texel_map(skin, w as usize);
+        if map.0 != w as usize {
+            map = (
+                w as usize,
+                crate::model::raster::texel_map(skin, w as usize),
+            );
+        }
         let mut diffs = Vec::new();
-        for (k, hit) in map.iter().enumerate() {
+        for (k, hit) in map.1.iter().enumerate() {
             if hit.is_none() {
                 continue;
             }
@@ -280,8 +290,7 @@ pub fn score(dir: &Path, fit: &Fitted) -> Result<TruthScores, TruthError> {
         fitted_variance_explained: fit.variance_explained,
         frame_rotation_deg: to_truth.angle_degrees(),
         frame_shift_mm: DVec3::from(to_truth.translation).length(),
-        // Scored separately, by texture_scores, once the textures are made.
-        textures: Vec::new(),
+        textures: texture_scores(fit.textures, dir, skin)?,
     })
 }
 
