@@ -242,6 +242,36 @@ fn blended_session(b: &[[f64; 7]; 3], params: &[Params]) -> Vec<RgbaImage> {
         .collect()
 }
 
+/// The appearance model of configurations given as shape-free textures (no camera), at
+/// `texture_size`.
+fn model_of_textures(
+    skin: &Part,
+    pos: &[[f64; 3]],
+    labels: &[&str],
+    params: &[Params],
+    images: &[RgbaImage],
+    texture_size: u32,
+) -> AppearanceModel {
+    let configurations = (0..params.len())
+        .map(|c| ConfigurationImage {
+            params: params[c],
+            ..config(labels[c], pos, vec![], &images[c])
+        })
+        .collect();
+    build_appearance(
+        &AppearanceInput {
+            skin,
+            occluders: vec![],
+            configurations,
+            camera: None,
+            texture_size,
+            lip_mask: None,
+        },
+        &mut |_, _| {},
+    )
+    .unwrap()
+}
+
 #[test]
 fn blend_and_linear_model_recover_synthetic_textures() {
     let (skin, pos) = square(2, 0.0, false);
@@ -265,24 +295,7 @@ fn blend_and_linear_model_recover_synthetic_textures() {
         params.push([f(0), f(1), f(2), f(3) - 0.5, f(4) * 0.5, f(5)]);
     }
     let images = blended_session(&b, &params);
-    let configurations = (0..params.len())
-        .map(|c| ConfigurationImage {
-            params: params[c],
-            ..config(labels[c], &pos, vec![], &images[c])
-        })
-        .collect();
-    let model = build_appearance(
-        &AppearanceInput {
-            skin: &skin,
-            occluders: vec![],
-            configurations,
-            camera: None,
-            texture_size: 32,
-            lip_mask: None,
-        },
-        &mut |_, _| {},
-    )
-    .unwrap();
+    let model = model_of_textures(&skin, &pos, &labels, &params, &images, 32);
     let r = &model.report;
     assert!(
         r.blend_rms < 0.6,
@@ -338,24 +351,7 @@ fn linear_model_is_exact_on_linear_textures() {
             })
         })
         .collect();
-    let configurations = (0..params.len())
-        .map(|c| ConfigurationImage {
-            params: params[c],
-            ..config(labels[c], &pos, vec![], &images[c])
-        })
-        .collect();
-    let model = build_appearance(
-        &AppearanceInput {
-            skin: &skin,
-            occluders: vec![],
-            configurations,
-            camera: None,
-            texture_size: 16,
-            lip_mask: None,
-        },
-        &mut |_, _| {},
-    )
-    .unwrap();
+    let model = model_of_textures(&skin, &pos, &labels, &params, &images, 16);
     // Truncation to u8 is the only departure from linearity (≤ 1, RMS ≈ 0.29 per value).
     assert!(model.report.linear_rms < 0.6, "{}", model.report.linear_rms);
 }
