@@ -448,7 +448,10 @@ struct ShieldGrid<'a> {
     cell: f32,
     nx: usize,
     ny: usize,
-    bins: Vec<Vec<u32>>,
+    /// The triangles of bin `b` are `tri_of[start[b]..start[b + 1]]` (one allocation for all
+    /// bins: the grid is built for every configuration the guard checks).
+    start: Vec<u32>,
+    tri_of: Vec<u32>,
 }
 
 impl<'a> ShieldGrid<'a> {
@@ -470,8 +473,8 @@ impl<'a> ShieldGrid<'a> {
         }
         let nx = ((hi[0] - lo[0]) / cell) as usize + 1;
         let ny = ((hi[1] - lo[1]) / cell) as usize + 1;
-        let mut bins = vec![Vec::new(); nx * ny];
-        for (i, t) in tris.iter().enumerate() {
+        // The bins each triangle's (x, y) box covers, counted, then filled in triangle order.
+        let cells = |t: &[u32; 3]| {
             let (mut a, mut b) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
             for &v in t {
                 let q = skin[v as usize];
@@ -482,16 +485,29 @@ impl<'a> ShieldGrid<'a> {
             }
             let (i0, i1) = (
                 ((a[0] - lo[0]) / cell) as usize,
-                ((b[0] - lo[0]) / cell) as usize,
+                (((b[0] - lo[0]) / cell) as usize).min(nx - 1),
             );
             let (j0, j1) = (
                 ((a[1] - lo[1]) / cell) as usize,
-                ((b[1] - lo[1]) / cell) as usize,
+                (((b[1] - lo[1]) / cell) as usize).min(ny - 1),
             );
-            for j in j0..=j1.min(ny - 1) {
-                for ii in i0..=i1.min(nx - 1) {
-                    bins[j * nx + ii].push(i as u32);
-                }
+            (j0..=j1).flat_map(move |j| (i0..=i1).map(move |ii| j * nx + ii))
+        };
+        let mut start = vec![0u32; nx * ny + 1];
+        for t in tris {
+            for b in cells(t) {
+                start[b + 1] += 1;
+            }
+        }
+        for b in 0..nx * ny {
+            start[b + 1] += start[b];
+        }
+        let mut fill = start.clone();
+        let mut tri_of = vec![0u32; start[nx * ny] as usize];
+        for (i, t) in tris.iter().enumerate() {
+            for b in cells(t) {
+                tri_of[fill[b] as usize] = i as u32;
+                fill[b] += 1;
             }
         }
         ShieldGrid {
@@ -501,7 +517,8 @@ impl<'a> ShieldGrid<'a> {
             cell,
             nx,
             ny,
-            bins,
+            start,
+            tri_of,
         }
     }
 
@@ -514,7 +531,8 @@ impl<'a> ShieldGrid<'a> {
             return None;
         }
         let mut best: Option<(f32, bool)> = None;
-        for &ti in &self.bins[j * self.nx + i] {
+        let b = j * self.nx + i;
+        for &ti in &self.tri_of[self.start[b] as usize..self.start[b + 1] as usize] {
             let t = self.tris[ti as usize];
             let [a, b, c] = t.map(|v| self.skin[v as usize]);
             // The triangle's (x, y) projection contains o's, by barycentric coordinates.
