@@ -20,19 +20,12 @@ use talkinghead::phonetics::{Alphabet, ParamSource, SpeakerModel};
 
 const SPEAKERS: [&str; 4] = ["default", "f2", "m1", "m2"];
 
-/// Largest inner-lip gap (mm) of a closure. The goal is 0.3; the default speaker measures up
-/// to 0.35, alone and in running speech (its lips keep a third of a millimetre in depth where
-/// their corners press together). The other speakers stay under 0.25.
-const CLOSED_MM: f64 = 0.36;
-
-/// Largest lower-lip-to-incisor distance (mm) of a labiodental. The goal is 1.0; the default
-/// speaker measures 1.00 ([f]) and 1.03 ([v]); the others 0.30–0.45.
-const LABIODENTAL_MM: f64 = 1.05;
-
-/// The same at 5.5 syllables a second, where the contacts start from further away. Goals 0.3
-/// and 1.0 mm; measured up to 0.55 mm (m1's closures) and 1.11 mm (m2's [f v]).
-const CLOSED_RUNNING_MM: f64 = 0.6;
-const LABIODENTAL_RUNNING_MM: f64 = 1.2;
+/// Largest inner-lip gap (mm) of a closure, and the largest lower-lip-to-incisor distance of a
+/// labiodental, said alone and at 5.5 syllables a second: the goals. Measured on the shipped
+/// speakers: closures 0.00 mm in both; labiodentals up to 0.16 mm alone and 0.18 mm in running
+/// speech.
+const CLOSED_MM: f64 = 0.3;
+const LABIODENTAL_MM: f64 = 1.0;
 
 fn speaker(
     name: &str,
@@ -239,18 +232,21 @@ fn running_speech_closes_and_opens() {
                 let t = ph.centre();
                 let m = measure(&mesh, rig, &traj.at(t));
                 match ph.phone.as_str() {
-                    "p" | "b" | "m" if m.inner_gap.abs() > CLOSED_RUNNING_MM => {
-                        failures.push(format!(
-                            "{name} {} [{}] at {t:.3} s: inner gap {:.2} mm",
-                            s.language, ph.phone, m.inner_gap
-                        ))
-                    }
-                    "f" | "v" if m.lip_to_incisor > LABIODENTAL_RUNNING_MM => {
-                        failures.push(format!(
-                            "{name} {} [{}] at {t:.3} s: lower lip {:.2} mm from the incisors",
-                            s.language, ph.phone, m.lip_to_incisor
-                        ))
-                    }
+                    "p" | "b" | "m" | "f" | "v" => println!(
+                        "{name} {} [{}] at {t:.3} s: inner gap {:.2} mm, lower lip {:.2} mm from the incisors",
+                        s.language, ph.phone, m.inner_gap, m.lip_to_incisor
+                    ),
+                    _ => {}
+                }
+                match ph.phone.as_str() {
+                    "p" | "b" | "m" if m.inner_gap.abs() > CLOSED_MM => failures.push(format!(
+                        "{name} {} [{}] at {t:.3} s: inner gap {:.2} mm",
+                        s.language, ph.phone, m.inner_gap
+                    )),
+                    "f" | "v" if m.lip_to_incisor > LABIODENTAL_MM => failures.push(format!(
+                        "{name} {} [{}] at {t:.3} s: lower lip {:.2} mm from the incisors",
+                        s.language, ph.phone, m.lip_to_incisor
+                    )),
                     "a" | "{" | "V" => {
                         let alone = measure(&mesh, rig, &realise(&model, &ph.phone).unwrap());
                         println!(

@@ -11,14 +11,16 @@
 //! 2.2–2.3. At a few stations across the mouth width, the *inner-lip pair* is the upper-lip
 //! vertex just above the slit and the lower-lip vertex just below it; the signed gap of a pair is
 //! `y(upper) − y(lower)`, so a negative gap is lips crossed (or compressed, when small). The
-//! upper incisors' edge is the lowest row of front upper-teeth vertices.
+//! upper incisors' edge is the polyline through the lowest vertex of each column of the front
+//! teeth, across the mouth (the teeth mesh is coarse: one column per tooth).
 //!
 //! # Contacts as functions of the parameters
 //! A clone is `P = M + A·a`, so every vertex, and every gap, is an affine function of the six
 //! parameters. [`ContactModel`] holds those functions for the mouth's vertices and solves the
 //! contacts in closed form: the smallest change of `a` (in a metric that lets the lips move
-//! freely, the jaw a little and nothing else) that closes the midline gap, brings the lower lip
-//! onto the incisors' edge, or lifts every crossed pair back to contact. The trajectory applies
+//! freely, the jaw a little and nothing else) that closes the midline gap or brings the lower lip
+//! onto the incisors' edge while no inner-lip pair crosses (a small quadratic programme with the
+//! pairs as inequalities), or that lifts every crossed pair back to contact. The trajectory applies
 //! these corrections, so what the screen shows is also what a trajectory CSV, a FAP stream or a
 //! glTF animation of the same script carries: the clone itself stays linear.
 //!
@@ -85,7 +87,7 @@ pub struct MouthRig {
     pub pairs: Vec<(usize, usize)>,
     /// Lower-lip skin vertices near the midline that can meet the upper incisors.
     pub lower_lip: Vec<usize>,
-    /// Upper-teeth vertices along the incisors' edge.
+    /// Upper-teeth vertices along the incisors' edge, in order across the mouth.
     pub incisor_edge: Vec<usize>,
     /// The lower-teeth vertex at the top of the lower incisors.
     pub lower_incisor: usize,
@@ -99,7 +101,8 @@ pub struct MouthRig {
 /// What the mouth does at one configuration, in mm.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Measures {
-    /// Signed distance between FDP 2.2 and 2.3 (negative: upper below lower).
+    /// Signed distance between FDP 2.2 and 2.3 in the midsagittal plane (y and z; negative:
+    /// upper below lower).
     pub inner_gap: f64,
     /// Smallest and largest signed gap of the inner-lip pairs.
     pub min_pair_gap: f64,
@@ -108,7 +111,7 @@ pub struct Measures {
     pub width: f64,
     /// z of the outer lip midpoints (mean of 8.1 and 8.2), ahead of the upper incisors' edge.
     pub protrusion: f64,
-    /// Closest lower-lip vertex to the upper incisors' edge.
+    /// Distance from the closest lower-lip vertex to the upper incisors' edge (a polyline).
     pub lip_to_incisor: f64,
     /// Vertical distance from the upper incisors' edge down to the lower incisors' tip.
     pub jaw_opening: f64,
@@ -246,19 +249,22 @@ impl MouthRig {
         if !front_z.is_finite() {
             return Err(MouthError::NoIncisors);
         }
-        let mut incisor_edge = Vec::new();
-        for slab in -4..4 {
-            let (x0, x1) = (slab as f64, slab as f64 + 1.0);
-            if let Some(v) = (0..teeth.len())
-                .filter(|&v| {
-                    let q = teeth[v];
-                    q[0] >= x0 && q[0] < x1 && q[2] > front_z - 3.0
+        // The edge: the front teeth's lowest vertices (each the lowest of its column), in order
+        // across the mouth. A coarse teeth mesh has one column per tooth, so the edge is the
+        // polyline through them, not a set of points.
+        let front: Vec<usize> = (0..teeth.len())
+            .filter(|&v| teeth[v][0].abs() < 10.0 && teeth[v][2] > front_z - 3.0)
+            .collect();
+        let mut incisor_edge: Vec<usize> = front
+            .iter()
+            .copied()
+            .filter(|&v| {
+                front.iter().all(|&w| {
+                    (teeth[w][0] - teeth[v][0]).abs() >= 1.0 || teeth[w][1] >= teeth[v][1]
                 })
-                .min_by(|&a, &b| teeth[a][1].total_cmp(&teeth[b][1]))
-            {
-                incisor_edge.push(v);
-            }
-        }
+            })
+            .collect();
+        incisor_edge.sort_by(|&a, &b| teeth[a][0].total_cmp(&teeth[b][0]));
         if incisor_edge.is_empty() {
             return Err(MouthError::NoIncisors);
         }
@@ -334,17 +340,17 @@ impl MouthRig {
     pub fn measure(&self, skin: &[[f32; 3]], upper: &[[f32; 3]], lower: &[[f32; 3]]) -> Measures {
         let s = |v: usize| f64s(skin[v]);
         let (u, l) = (s(self.upper_mid), s(self.lower_mid));
-        let d = DVec3::from(u).distance(l.into());
+        // In the midsagittal plane: the two vertices sit on the midline only to within a few
+        // tenths of a millimetre, and a lip's surface runs on across it, so their offset
+        // across the face is no opening.
+        let d = (u[1] - l[1]).hypot(u[2] - l[2]);
         let inner_gap = if u[1] >= l[1] { d } else { -d };
         let gaps: Vec<f64> = self.pairs.iter().map(|&(a, b)| s(a)[1] - s(b)[1]).collect();
         let edge: Vec<[f64; 3]> = self.incisor_edge.iter().map(|&v| f64s(upper[v])).collect();
         let lip_to_incisor = self
             .lower_lip
             .iter()
-            .flat_map(|&v| {
-                edge.iter()
-                    .map(move |e| DVec3::from(s(v)).distance((*e).into()))
-            })
+            .map(|&v| closest_on_edge(&edge, s(v)).1)
             .fold(f64::INFINITY, f64::min);
         let edge_y = edge.iter().map(|e| e[1]).fold(f64::INFINITY, f64::min);
         let edge_z = edge.iter().map(|e| e[2]).fold(f64::NEG_INFINITY, f64::max);
@@ -590,6 +596,25 @@ impl MouthRig {
     }
 }
 
+/// The closest point to `p` of the incisors' edge, the polyline through `edge` (its points in
+/// order across the mouth), and its distance: a curve, so that how densely the teeth are
+/// sampled along it does not count as distance.
+fn closest_on_edge(edge: &[[f64; 3]], p: [f64; 3]) -> ([f64; 3], f64) {
+    let p = DVec3::from(p);
+    let mut best = (edge[0], p.distance(edge[0].into()));
+    for w in edge.windows(2) {
+        let (a, b) = (DVec3::from(w[0]), DVec3::from(w[1]));
+        let ab = b - a;
+        let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+        let q = a + t * ab;
+        let d = p.distance(q);
+        if d < best.1 {
+            best = (q.to_array(), d);
+        }
+    }
+    best
+}
+
 /// The closest point of triangle `abc` to `p`, and its barycentric coordinates (Ericson,
 /// Real-Time Collision Detection, 5.1.5).
 pub fn closest_on_triangle(
@@ -832,57 +857,94 @@ impl ContactModel {
         std::array::from_fn(|j| l0 * w0[j] + l1 * w1[j])
     }
 
-    /// `a` moved a fraction `k` of the way to a closure that also keeps every inner-lip pair
-    /// from crossing: alternating projections onto the closure (two equations) and onto the
-    /// uncrossed half-spaces, which converge to a point of both where the lips allow one.
+    /// The smallest change `δ` (metric [`FREEDOM`], lightly damped) that meets the equations
+    /// `g·δ = r` of `eqs` and keeps every inner-lip pair of `a` from crossing (gap ≥
+    /// −[`COMPRESSION_MM`]): a small quadratic programme, solved by active sets. The model is
+    /// linear, so this is exact: no alternation between the contact and the pairs that it
+    /// would push through each other.
+    fn step_uncrossed(&self, a: &Params, eqs: &[(Params, f64)]) -> Params {
+        let limit = -COMPRESSION_MM + 0.05;
+        let ineqs: Vec<(Params, f64)> = self
+            .pairs
+            .iter()
+            .map(|(u, l)| (Self::diff_grad(u, l, 1), limit - (u.at(a)[1] - l.at(a)[1])))
+            .collect();
+        let w = |q: &Params| -> Params { std::array::from_fn(|j| FREEDOM[j] * q[j]) };
+        let mut active: Vec<usize> = Vec::new();
+        let mut delta = [0.0; N_PARAMS];
+        for _ in 0..4 * (ineqs.len() + 1) {
+            let rows: Vec<&(Params, f64)> = eqs
+                .iter()
+                .chain(active.iter().map(|&i| &ineqs[i]))
+                .collect();
+            let n = rows.len();
+            let mut m = vec![0.0; n * n];
+            for (i, ri) in rows.iter().enumerate() {
+                let wi = w(&ri.0);
+                for (j, rj) in rows.iter().enumerate() {
+                    m[i * n + j] = dot(&wi, &rj.0) + if i == j { DAMPING } else { 0.0 };
+                }
+            }
+            let r: Vec<f64> = rows.iter().map(|q| q.1).collect();
+            let Some(mu) = crate::linalg::solve(n, &m, &r) else {
+                // Dependent constraints: the last one added says nothing new.
+                active.pop();
+                break;
+            };
+            delta = [0.0; N_PARAMS];
+            for (q, mu) in rows.iter().zip(&mu) {
+                let wq = w(&q.0);
+                (0..N_PARAMS).for_each(|j| delta[j] += mu * wq[j]);
+            }
+            // A pair held at the limit that pulls the wrong way is let go; otherwise the most
+            // crossed pair joins the active ones.
+            let release = (0..active.len())
+                .map(|k| (k, mu[eqs.len() + k]))
+                .filter(|&(_, m)| m < 0.0)
+                .min_by(|x, y| x.1.total_cmp(&y.1));
+            if let Some((k, _)) = release {
+                active.remove(k);
+                continue;
+            }
+            let worst = (0..ineqs.len())
+                .filter(|i| !active.contains(i))
+                .map(|i| (i, dot(&ineqs[i].0, &delta) - ineqs[i].1))
+                .filter(|&(_, s)| s < -1e-6)
+                .min_by(|x, y| x.1.total_cmp(&y.1));
+            match worst {
+                Some((i, _)) if active.len() + eqs.len() < N_PARAMS => active.push(i),
+                _ => break,
+            }
+        }
+        delta
+    }
+
+    /// `a` moved a fraction `k` of the way to a closure that keeps every inner-lip pair from
+    /// crossing: FDP 2.2 onto 2.3 (vertical gap [`CLOSURE_GAP_MM`], no offset in depth), the
+    /// rest of the lips following, pressed together at most by [`COMPRESSION_MM`].
     pub fn close_lips_uncrossed(&self, a: &Params, k: f64) -> Params {
         if k <= 0.0 {
             return *a;
         }
-        let mut x = *a;
-        for _ in 0..12 {
-            x = self.uncross(&self.close_lips(&x, 1.0, None));
-        }
-        std::array::from_fn(|i| a[i] + k * (x[i] - a[i]))
+        let (u, l) = (self.upper_mid.at(a), self.lower_mid.at(a));
+        let eqs = [
+            (
+                Self::diff_grad(&self.upper_mid, &self.lower_mid, 1),
+                CLOSURE_GAP_MM - (u[1] - l[1]),
+            ),
+            (
+                Self::diff_grad(&self.upper_mid, &self.lower_mid, 2),
+                -(u[2] - l[2]),
+            ),
+        ];
+        let d = self.step_uncrossed(a, &eqs);
+        self.uncross(&std::array::from_fn(|i| a[i] + k * d[i]))
     }
 
     /// `a` moved a fraction `k` of the way to a labiodental contact that keeps the lips from
-    /// crossing (alternating projections, as for a closure).
+    /// crossing: the lower lip's closest vertex onto the upper incisors' edge (in y and z; a few
+    /// Gauss–Newton steps, since which vertex is closest changes as the lip moves).
     pub fn labiodental_uncrossed(&self, a: &Params, k: f64) -> Params {
-        if k <= 0.0 {
-            return *a;
-        }
-        let mut x = *a;
-        for _ in 0..6 {
-            x = self.uncross(&self.labiodental(&x, 1.0));
-        }
-        std::array::from_fn(|i| a[i] + k * (x[i] - a[i]))
-    }
-
-    /// The closest lower-lip vertex to the incisors' edge and the edge point it is closest to.
-    fn labiodental_pair(&self, a: &Params) -> Option<(usize, [f64; 3], f64)> {
-        let mut best = None;
-        for (i, v) in self.lower_lip.iter().enumerate() {
-            let p = v.at(a);
-            for e in &self.edge {
-                let d = DVec3::from(p).distance((*e).into());
-                if best.is_none_or(|(_, _, b)| d < b) {
-                    best = Some((i, *e, d));
-                }
-            }
-        }
-        best
-    }
-
-    /// The distance from the lower lip to the upper incisors' edge.
-    pub fn lip_to_incisor(&self, a: &Params) -> f64 {
-        self.labiodental_pair(a).map_or(f64::INFINITY, |b| b.2)
-    }
-
-    /// `a` moved a fraction `k` of the way to a labiodental contact: the lower lip's closest
-    /// vertex onto the upper incisors' edge (solved in y and z; a few Gauss–Newton steps, since
-    /// which vertex is closest changes as the lip moves).
-    pub fn labiodental(&self, a: &Params, k: f64) -> Params {
         if k <= 0.0 {
             return *a;
         }
@@ -896,10 +958,29 @@ impl ContactModel {
             }
             let v = &self.lower_lip[i];
             let p = v.at(&x);
-            let d = Self::step2(&[v.grad(1), v.grad(2)], [e[1] - p[1], e[2] - p[2]]);
+            let eqs = [(v.grad(1), e[1] - p[1]), (v.grad(2), e[2] - p[2])];
+            let d = self.step_uncrossed(&x, &eqs);
             (0..N_PARAMS).for_each(|j| x[j] += d[j]);
         }
-        std::array::from_fn(|j| a[j] + k * (x[j] - a[j]))
+        self.uncross(&std::array::from_fn(|j| a[j] + k * (x[j] - a[j])))
+    }
+
+    /// The closest lower-lip vertex to the incisors' edge and the point of the edge it is
+    /// closest to.
+    fn labiodental_pair(&self, a: &Params) -> Option<(usize, [f64; 3], f64)> {
+        let mut best = None;
+        for (i, v) in self.lower_lip.iter().enumerate() {
+            let (e, d) = closest_on_edge(&self.edge, v.at(a));
+            if best.is_none_or(|(_, _, b)| d < b) {
+                best = Some((i, e, d));
+            }
+        }
+        best
+    }
+
+    /// The distance from the lower lip to the upper incisors' edge.
+    pub fn lip_to_incisor(&self, a: &Params) -> f64 {
+        self.labiodental_pair(a).map_or(f64::INFINITY, |b| b.2)
     }
 
     /// `a` with every crossed inner-lip pair lifted back to contact (gap ≥ −[`COMPRESSION_MM`]):
