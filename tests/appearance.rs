@@ -29,8 +29,12 @@ fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The true mesh of every configuration (one morph target per label), all parts, in mm.
+/// The true mesh of every configuration (one morph target per label), all parts, in mm, where
+/// the head stood when its photo was taken (its true head pose, in the lab's coordinates that
+/// the camera is calibrated in).
 fn true_meshes(dir: &Path, labels: &[String]) -> (MeshSet, Vec<Vec<Vec<[f64; 3]>>>) {
+    let truth: talkinghead::session::truth::TruthFile =
+        ron::from_str(&std::fs::read_to_string(dir.join("truth/truth.ron")).unwrap()).unwrap();
     let set = read_glb(&dir.join("truth/configurations.glb")).unwrap();
     let per_config = labels
         .iter()
@@ -44,7 +48,9 @@ fn true_meshes(dir: &Path, labels: &[String]) -> (MeshSet, Vec<Vec<Vec<[f64; 3]>
                     p.positions
                         .iter()
                         .zip(&t.deltas)
-                        .map(|(q, d)| [0, 1, 2].map(|k| (q[k] + d[k]) as f64))
+                        .map(|(q, d)| {
+                            truth.configurations[c].to_lab([0, 1, 2].map(|k| (q[k] + d[k]) as f64))
+                        })
                         .collect()
                 })
                 .collect()

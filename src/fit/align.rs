@@ -73,6 +73,9 @@ pub struct Aligned {
     pub feature_points: Vec<(String, usize)>,
     /// Markers left out, with why.
     pub dropped: Vec<(String, String)>,
+    /// The recording's coordinates (the lab's) to the bite-plane frame, from the neutral's
+    /// upper-teeth markers.
+    pub bite_plane: Similarity,
 }
 
 impl Aligned {
@@ -84,6 +87,15 @@ impl Aligned {
 
     pub fn neutral_markers(&self) -> &[[f64; 3]] {
         &self.configurations[self.neutral].markers
+    }
+
+    /// Configuration `c`'s bite-plane frame to the lab's coordinates where its frame was
+    /// recorded: where the head stood, as a camera calibrated in the lab saw it.
+    pub fn to_lab(&self, c: usize) -> Similarity {
+        self.configurations[c]
+            .head
+            .inverse()
+            .then(&self.bite_plane.inverse())
     }
 }
 
@@ -278,6 +290,7 @@ pub fn align(
         neutral,
         feature_points,
         dropped,
+        bite_plane: frame,
     })
 }
 

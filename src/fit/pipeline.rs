@@ -522,15 +522,32 @@ fn appearance_of(
             .filter(|(pi, _)| *pi != si)
             .map(|(pi, p)| (p.indices.as_slice(), pi))
             .collect();
+        // A photo was taken where the head stood in its frame, by a camera calibrated in the
+        // lab: each configuration's matched meshes go back to the lab's coordinates through
+        // that frame's head pose (shape-free textures need no camera, and no pose).
+        let posed: Vec<Vec<Vec<[f64; 3]>>> = with_image
+            .iter()
+            .map(|&c| match session.camera {
+                Some(_) => {
+                    let pose = al.to_lab(c);
+                    meshes[c]
+                        .iter()
+                        .map(|part| part.iter().map(|&p| pose.apply(p)).collect())
+                        .collect()
+                }
+                None => meshes[c].clone(),
+            })
+            .collect();
         let configs: Vec<ConfigurationImage> = with_image
             .iter()
-            .map(|&c| ConfigurationImage {
+            .zip(&posed)
+            .map(|(&c, mesh)| ConfigurationImage {
                 label: &al.configurations[c].label,
                 params: scores[c],
-                skin_positions: &meshes[c][si],
+                skin_positions: &mesh[si],
                 other_positions: occluders
                     .iter()
-                    .map(|(_, pi)| meshes[c][*pi].as_slice())
+                    .map(|(_, pi)| mesh[*pi].as_slice())
                     .collect(),
                 image: images[c].as_ref().expect("filtered"),
             })

@@ -46,6 +46,18 @@ impl Similarity {
         }
     }
 
+    /// `self` followed by `next`: `p ↦ next(self(p))`.
+    pub fn then(&self, next: &Similarity) -> Similarity {
+        let (a, b) = (&self.rotation, &next.rotation);
+        Similarity {
+            rotation: std::array::from_fn(|i| {
+                std::array::from_fn(|j| (0..3).map(|k| b[i][k] * a[k][j]).sum())
+            }),
+            translation: std::array::from_fn(|i| next.apply(self.translation)[i]),
+            scale: self.scale * next.scale,
+        }
+    }
+
     /// The rotation angle, degrees.
     pub fn angle_degrees(&self) -> f64 {
         let r = &self.rotation;

@@ -92,21 +92,23 @@ pub struct Configuration {
     pub texture: Option<String>,
 }
 
-/// A calibrated pinhole camera. Pixel `(u, v)` (origin top-left, v down) of a point `X` in the
-/// bite-plane frame: `Xc = pose · [X, 1]` (camera frame: x right, y down, z forward, mm), then
-/// `u = fx·Xc.x/Xc.z + cx`, `v = fy·Xc.y/Xc.z + cy`.
+/// A calibrated pinhole camera, fixed in the lab. Pixel `(u, v)` (origin top-left, v down) of a
+/// point `X` in the marker file's coordinates (the lab's, as the markers were recorded):
+/// `Xc = pose · [X, 1]` (camera frame: x right, y down, z forward, mm), then
+/// `u = fx·Xc.x/Xc.z + cx`, `v = fy·Xc.y/Xc.z + cy`. Each configuration's photo is taken at its
+/// marker frame, so the head stands in it where that frame's markers put it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CameraCalibration {
     /// `[fx, fy, cx, cy]` in pixels.
     pub intrinsics: Vec<f64>,
-    /// 4×4 row-major: camera from bite plane.
+    /// 4×4 row-major: camera from lab.
     pub pose: Vec<f64>,
     /// `[width, height]` in pixels.
     pub size: Vec<u32>,
 }
 
 impl CameraCalibration {
-    /// The pixel a bite-plane point projects to, and its depth (mm).
+    /// The pixel a point (lab coordinates, mm) projects to, and its depth (mm).
     pub fn project(&self, p: [f64; 3]) -> ([f64; 2], f64) {
         let m = &self.pose;
         let c: Vec<f64> = (0..3)

@@ -35,6 +35,41 @@ pub struct TruthConfiguration {
     pub head_translation_mm: [f64; 3],
 }
 
+impl TruthConfiguration {
+    /// `p` (the head's own frame, mm) where the head stood in this configuration's frame: in
+    /// the lab's coordinates, as the markers were recorded and the photo was taken.
+    pub fn to_lab(&self, p: [f64; 3]) -> [f64; 3] {
+        let r = head_rotation(self.head_rotation_deg);
+        std::array::from_fn(|i| {
+            (0..3).map(|k| r[i][k] * p[k]).sum::<f64>() + self.head_translation_mm[i]
+        })
+    }
+}
+
+/// The rotation `Rz·Ry·Rx` of a head pose given in degrees about x, y and z.
+pub fn head_rotation(deg: [f64; 3]) -> [[f64; 3]; 3] {
+    let [a, b, c] = deg.map(f64::to_radians);
+    let rx = [
+        [1.0, 0.0, 0.0],
+        [0.0, a.cos(), -a.sin()],
+        [0.0, a.sin(), a.cos()],
+    ];
+    let ry = [
+        [b.cos(), 0.0, b.sin()],
+        [0.0, 1.0, 0.0],
+        [-b.sin(), 0.0, b.cos()],
+    ];
+    let rz = [
+        [c.cos(), -c.sin(), 0.0],
+        [c.sin(), c.cos(), 0.0],
+        [0.0, 0.0, 1.0],
+    ];
+    let mul = |x: [[f64; 3]; 3], y: [[f64; 3]; 3]| {
+        std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| x[i][k] * y[k][j]).sum()))
+    };
+    mul(rz, mul(ry, rx))
+}
+
 /// σ of the rigid head motion per configuration.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct HeadMotion {

@@ -249,15 +249,39 @@ impl Lips {
     /// edge (just in front of and below it), the lower lip following within `LIP_RADIUS_MM`
     /// of it, and an upper lip hanging over the edge is lifted clear of it. `upper` is the
     /// upper teeth's positions.
+    /// The distance from the lower lip to the incisors' edge at the midline, where
+    /// [`Lips::tuck_under_incisors`] puts it.
+    pub fn lip_to_midline_incisors(&self, pos: &[[f32; 3]], upper: &[[f32; 3]]) -> f64 {
+        let edge: Vec<[f32; 3]> = self.rig.incisor_edge.iter().map(|&v| upper[v]).collect();
+        let Some(e) = edge_at_midline(&edge) else {
+            return f64::INFINITY;
+        };
+        self.rig
+            .lower_lip
+            .iter()
+            .map(|&v| {
+                (0..3)
+                    .map(|k| (pos[v][k] - e[k]).powi(2))
+                    .sum::<f32>()
+                    .sqrt() as f64
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
     pub fn tuck_under_incisors(&self, pos: &mut [[f32; 3]], upper: &[[f32; 3]]) {
         let edge: Vec<[f32; 3]> = self.rig.incisor_edge.iter().map(|&v| upper[v]).collect();
         let d2 = |a: [f32; 3], b: [f32; 3]| -> f32 { (0..3).map(|k| (a[k] - b[k]).powi(2)).sum() };
-        let Some((lv, e)) = self
+        // The lip tucks under the central incisors: the edge (a polyline across the mouth, in
+        // order of x) where it crosses the midline.
+        let Some(e) = edge_at_midline(&edge) else {
+            return;
+        };
+        let Some(lv) = self
             .rig
             .lower_lip
             .iter()
-            .flat_map(|&v| edge.iter().map(move |&e| (v, e)))
-            .min_by(|x, y| d2(pos[x.0], x.1).total_cmp(&d2(pos[y.0], y.1)))
+            .copied()
+            .min_by(|&x, &y| d2(pos[x], e).total_cmp(&d2(pos[y], e)))
         else {
             return;
         };
@@ -282,4 +306,24 @@ impl Lips {
             }
         }
     }
+}
+
+/// The point of the incisors' edge (points in order of x) at x = 0, or the end nearest to it.
+fn edge_at_midline(edge: &[[f32; 3]]) -> Option<[f32; 3]> {
+    let first = *edge.first()?;
+    if first[0] >= 0.0 {
+        return Some(first);
+    }
+    for w in edge.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        if a[0] <= 0.0 && b[0] >= 0.0 {
+            let t = if b[0] > a[0] {
+                -a[0] / (b[0] - a[0])
+            } else {
+                0.0
+            };
+            return Some([0.0, a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])]);
+        }
+    }
+    edge.last().copied()
 }

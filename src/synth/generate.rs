@@ -111,11 +111,12 @@ pub fn articulate(
             }
         }
         Some(Class::Labiodental) => {
-            // Greedy descent towards the lower lip on the upper incisors' edge: at each step,
+            // Greedy descent towards the lower lip on the upper incisors' edge at the midline
+            // (the central incisors, where the contact then tucks it): at each step,
             // raise the lower lip (lip_raise), lift the upper lip off the edge (lip_opening) or
             // close the jaw a little (jaw_open), whichever brings the lip closest.
             let (lr, jo) = (Param::LipRaise.index(), Param::JawOpen.index());
-            let dist = |b: &Params| speaker.measure(&speaker.configure(b)).lip_to_incisor;
+            let dist = |b: &Params| speaker.lip_to_midline_incisors(&speaker.configure(b));
             // The rest is done by the contact itself (TrueSpeaker::configure_as).
             let mut d = dist(&a);
             for _ in 0..40 {
@@ -143,29 +144,6 @@ pub fn articulate(
         _ => {}
     }
     a
-}
-
-fn rotation(deg: [f64; 3]) -> [[f64; 3]; 3] {
-    let [a, b, c] = deg.map(f64::to_radians);
-    let rx = [
-        [1.0, 0.0, 0.0],
-        [0.0, a.cos(), -a.sin()],
-        [0.0, a.sin(), a.cos()],
-    ];
-    let ry = [
-        [b.cos(), 0.0, b.sin()],
-        [0.0, 1.0, 0.0],
-        [-b.sin(), 0.0, b.cos()],
-    ];
-    let rz = [
-        [c.cos(), -c.sin(), 0.0],
-        [c.sin(), c.cos(), 0.0],
-        [0.0, 0.0, 1.0],
-    ];
-    let mul = |x: [[f64; 3]; 3], y: [[f64; 3]; 3]| {
-        std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| x[i][k] * y[k][j]).sum()))
-    };
-    mul(rz, mul(ry, rx))
 }
 
 fn write(path: &Path, bytes: impl AsRef<[u8]>) -> Result<(), SynthError> {
@@ -441,7 +419,7 @@ fn record(
     for (c, label) in corpus.iter().enumerate() {
         let deg: [f64; 3] = std::array::from_fn(|_| spec.head_motion.degrees * rng.gauss());
         let t: [f64; 3] = std::array::from_fn(|_| spec.head_motion.mm * rng.gauss());
-        let r = rotation(deg);
+        let r = crate::session::truth::head_rotation(deg);
         frames.push(
             markers.positions[c]
                 .iter()
@@ -645,8 +623,9 @@ fn write_truth(
     )
 }
 
-/// Photographs every configuration with the front camera into `photos/`, and returns the
-/// camera's calibration and each configuration's photo path.
+/// Photographs every configuration into `photos/` with a camera fixed in the lab, the head
+/// standing where its markers were recorded (each configuration's head pose), and returns the
+/// camera's calibration (lab frame) and each configuration's photo path.
 #[allow(clippy::too_many_arguments)]
 fn take_photos(
     spec: &SynthSpec,
@@ -654,6 +633,7 @@ fn take_photos(
     file: &SpeakerFile,
     corpus: &[String],
     art: &Articulated,
+    poses: &[TruthConfiguration],
     textures: &CloneTextures,
     b: &[[f64; 7]; 3],
     out: &Path,
@@ -676,7 +656,10 @@ fn take_photos(
     for (c, label) in corpus.iter().enumerate() {
         let mut mesh = speaker.neutral.clone();
         for (part, pos) in mesh.parts.iter_mut().zip(&art.configs[c].positions) {
-            part.positions = pos.clone();
+            part.positions = pos
+                .iter()
+                .map(|p| poses[c].to_lab(p.map(f64::from)).map(|v| v as f32))
+                .collect();
             part.normals =
                 crate::model::mesh::Part::compute_normals(&part.positions, &part.indices);
         }
@@ -812,7 +795,7 @@ pub fn generate(
         &corpus,
         &art,
         &markers,
-        truth_configs,
+        truth_configs.clone(),
         &textures,
         &b,
         out,
@@ -821,7 +804,16 @@ pub fn generate(
 
     let (camera, photo_paths) = if spec.appearance.photos {
         let (calib, paths) = take_photos(
-            spec, &speaker, &file, &corpus, &art, &textures, &b, out, &mut step,
+            spec,
+            &speaker,
+            &file,
+            &corpus,
+            &art,
+            &truth_configs,
+            &textures,
+            &b,
+            out,
+            &mut step,
         )?;
         (Some(calib), paths)
     } else {

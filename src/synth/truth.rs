@@ -379,6 +379,23 @@ impl TrueSpeaker {
         y(self.lips.rig.upper_mid) - y(self.lips.rig.lower_mid)
     }
 
+    /// The distance from the lower lip to the upper incisors' edge at the midline.
+    pub fn lip_to_midline_incisors(&self, c: &TrueConfiguration) -> f64 {
+        let (si, ui) = (
+            self.skin_index(),
+            self.neutral
+                .parts
+                .iter()
+                .position(|p| p.name == "upper_teeth"),
+        );
+        match ui {
+            Some(ui) => self
+                .lips
+                .lip_to_midline_incisors(&c.positions[si], &c.positions[ui]),
+            None => f64::INFINITY,
+        }
+    }
+
     /// The mouth's measures of a configuration (see [`MouthRig::measure`]).
     pub fn measure(&self, c: &TrueConfiguration) -> crate::model::mouth::Measures {
         let get = |name: &str| {

@@ -87,7 +87,9 @@ pub struct ConfigurationImage<'a> {
     pub label: &'a str,
     /// Its six parameters (guided-PCA scores, neutral = 0).
     pub params: Params,
-    /// The matched skin of this configuration (bite-plane frame, mm), one per skin vertex.
+    /// The matched skin of this configuration, one per skin vertex (mm): in the camera
+    /// calibration's frame (the lab's, where the head stood in the photo), or in any frame
+    /// when the image is a shape-free texture.
     pub skin_positions: &'a [[f64; 3]],
     /// The occluders' positions in this configuration, in the order of `occluders`.
     pub other_positions: Vec<&'a [[f64; 3]]>,
