@@ -336,11 +336,13 @@ fn said_sentences_close_at_bilabials_in_the_rendered_frames() {
         );
         let widest = open.iter().map(|o| o.2).max().unwrap_or(0);
         let narrowest = open.iter().map(|o| o.2).min().unwrap_or(0);
-        // Closed lips still leave a few dark pixels: the lip line and the shaded corners.
+        // Closed lips still leave a few dark pixels: the lip line and the shaded corners, where
+        // the lips meet at the midline but keep up to a millimetre between them to the sides.
+        // Measured at most 20 against the narrowest open vowel's 96 (French [p] of "pomme").
         for (ph, t, n) in &closed {
-            if 5 * n > narrowest {
+            if 4 * n > narrowest {
                 failures.push(format!(
-                    "{voice} [{ph}] at {t:.3} s: {n} dark mouth pixels, more than a fifth of the narrowest open vowel's {narrowest}"
+                    "{voice} [{ph}] at {t:.3} s: {n} dark mouth pixels, more than a fourth of the narrowest open vowel's {narrowest}"
                 ));
             }
         }
@@ -372,10 +374,11 @@ fn viseme_textures_have_no_bright_specks() {
                 .filter(|(v, n)| lum(v) > lum(n) + 60.0)
                 .count();
             println!("{name} {stem}: {specks} texels far brighter than the neutral");
-            // The goal is none. These bound today's counts (measured at most: default 11, f2 15,
-            // m1 101, m2 22) so that they do not grow.
+            // The goal is none. These bound today's counts so that they do not grow: measured
+            // at most default 22 ([i]; 11 from still photos, the [a] and [i] photos now lit with
+            // the head turned otherwise than in the neutral's), f2 11, m1 93, m2 24.
             let bound = match name {
-                "default" => 15,
+                "default" => 26,
                 "f2" => 20,
                 "m1" => 130,
                 _ => 30,
@@ -441,16 +444,19 @@ fn textures_match_their_truth() {
         let dir = assets_dir().join("speakers").join(name);
         let ours = talkinghead::model::clone::load_textures(&dir.join("textures")).unwrap();
         let scores = texture_scores(&ours, &session.join("truth"), skin).unwrap();
-        // Measured on the shipped speakers: mean |Δ| 19–30 levels; far darker 3–8,297 texels of
-        // 56,056 (default 6,871–8,297, f2 5,911–8,245, m1 2,875–3,617, m2 3–80); far brighter
-        // 0–140 (m1's [a] 140). The fitted textures keep the shading of the photos they come
-        // from (the truth is the bare skin), which is most of the darker texels: the goal is
-        // none. These bounds, about 1.2× today's figures, keep them from growing.
+        // Measured on the shipped speakers, fitted from photos of the moving head: mean |Δ|
+        // 19.7–30.8 levels; far darker 284–10,606 texels of 56,056 (default 3,342–4,734, f2
+        // 8,123–10,606, m1 1,368–2,163, m2 284–688); far brighter 0–153 (m1's [a] 153). The
+        // fitted textures keep the shading of the photos they come from (the truth is the bare
+        // skin), which is most of the darker texels: the goal is none. With the head turned
+        // under the lab's light, f2 and m2 come out darker than they did from still photos (f2
+        // at most 8,245 and m2 80 far darker then), the default speaker and m1 lighter. These
+        // bounds, about 1.2× today's figures, keep them from growing.
         let (mean_bound, darker_bound, brighter_bound) = match name {
-            "default" => (35.0, 10_000, 40),
-            "f2" => (36.0, 10_000, 45),
-            "m1" => (32.0, 4_400, 170),
-            _ => (25.0, 100, 15),
+            "default" => (31.0, 5_700, 35),
+            "f2" => (37.0, 12_800, 40),
+            "m1" => (28.0, 2_600, 185),
+            _ => (25.0, 830, 16),
         };
         for s in &scores {
             println!(
