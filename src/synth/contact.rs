@@ -245,10 +245,6 @@ impl Lips {
         }
     }
 
-    /// A labiodental: the lower lip's vertex nearest the upper incisors' edge is drawn onto the
-    /// edge (just in front of and below it), the lower lip following within `LIP_RADIUS_MM`
-    /// of it, and an upper lip hanging over the edge is lifted clear of it. `upper` is the
-    /// upper teeth's positions.
     /// The distance from the lower lip to the incisors' edge at the midline, where
     /// [`Lips::tuck_under_incisors`] puts it.
     pub fn lip_to_midline_incisors(&self, pos: &[[f32; 3]], upper: &[[f32; 3]]) -> f64 {
@@ -268,6 +264,10 @@ impl Lips {
             .fold(f64::INFINITY, f64::min)
     }
 
+    /// A labiodental: the lower lip's vertex nearest the upper incisors' edge at the midline is drawn onto the
+    /// edge (just in front of and below it), the lower lip following within `LIP_RADIUS_MM`
+    /// of it, and an upper lip hanging over the edge is lifted clear of it. `upper` is the
+    /// upper teeth's positions.
     pub fn tuck_under_incisors(&self, pos: &mut [[f32; 3]], upper: &[[f32; 3]]) {
         let edge: Vec<[f32; 3]> = self.rig.incisor_edge.iter().map(|&v| upper[v]).collect();
         let d2 = |a: [f32; 3], b: [f32; 3]| -> f32 { (0..3).map(|k| (a[k] - b[k]).powi(2)).sum() };
