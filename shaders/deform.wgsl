@@ -1,4 +1,5 @@
-// The clone's deformation, every frame: P = M + sum_k a_k A_k for every vertex, then the channel
+// The clone's deformation, every frame: P = M + sum_k a_k A_k for every vertex, then the lip
+// seal's units (a clone of the generic head), then the channel
 // Face Units (eyelids, eye rotation) with their weights, then the head's rotation about a pivot;
 // then smooth normals from the deformed triangles. All parts share one vertex array; a part
 // without targets has zero deltas and no adjacency, so it keeps its neutral position and normal
@@ -14,6 +15,11 @@ struct Weights {
     vertex_count: u32,
     rotate: u32,
     unit_count: u32,
+    // 0 without a lip seal, else the number of seal units.
+    seal_count: u32,
+    // The seal units' weights (from the six parameters: the lips brought together across the
+    // mouth once they meet at the middle).
+    s: array<vec4<f32>, 5>,
 }
 
 struct Vertex {
@@ -33,6 +39,8 @@ struct Vertex {
 @group(0) @binding(6) var<storage, read_write> deformed: array<Vertex>;
 // Unit-major, as `targets`: the delta of vertex v for channel unit j is units[j * vertex_count + v].
 @group(0) @binding(7) var<storage, read> units: array<vec4<f32>>;
+// Unit-major, as `targets`: the delta of vertex v for seal unit j is seal[j * vertex_count + v].
+@group(0) @binding(8) var<storage, read> seal: array<vec4<f32>>;
 
 fn weight(k: u32) -> f32 {
     return weights.a[k / 4u][k % 4u];
@@ -40,6 +48,10 @@ fn weight(k: u32) -> f32 {
 
 fn unit_weight(j: u32) -> f32 {
     return weights.u[j / 4u][j % 4u];
+}
+
+fn seal_weight(j: u32) -> f32 {
+    return weights.s[j / 4u][j % 4u];
 }
 
 @compute @workgroup_size(64)
@@ -52,6 +64,12 @@ fn deform_positions(@builtin(global_invocation_id) id: vec3<u32>) {
     var p = neutral[v].position.xyz;
     for (var k = 0u; k < 6u; k = k + 1u) {
         p = p + weight(k) * targets[k * n + v].xyz;
+    }
+    for (var j = 0u; j < weights.seal_count; j = j + 1u) {
+        let w = seal_weight(j);
+        if (w != 0.0) {
+            p = p + w * seal[j * n + v].xyz;
+        }
     }
     for (var j = 0u; j < weights.unit_count; j = j + 1u) {
         let w = unit_weight(j);

@@ -55,3 +55,57 @@ fn deformation_moves_what_the_targets_say() {
     let i = teeth.first_vertex as usize;
     assert_eq!(neutral[i].normal, data.neutral[i].normal);
 }
+
+/// On a clone of the generic head the pass adds the lip seal: the GPU and the CPU reference
+/// agree, the seal closes the lips across the mouth at a closure, and leaves an open mouth as
+/// the six targets put it.
+#[test]
+fn the_lip_seal_matches_on_gpu_and_cpu_and_closes_the_mouth() {
+    use talkinghead::model::clone::assets_dir;
+    use talkinghead::phonetics::articulation::realise;
+    use talkinghead::phonetics::SpeakerModel;
+    let dir = assets_dir().join("speakers/default");
+    let mesh = talkinghead::model::read_glb(&dir.join("clone.glb")).unwrap();
+    let data = DeformData::from_mesh(&mesh);
+    let seal = data
+        .lip_seal
+        .as_ref()
+        .expect("the default speaker has a lip seal");
+    let model = SpeakerModel::load(&dir).unwrap();
+    let (p, a) = (realise(&model, "p").unwrap(), realise(&model, "a").unwrap());
+    assert!(seal.strength(&p) > 0.99, "{}", seal.strength(&p));
+    assert_eq!(seal.strength(&a), 0.0);
+    let ctx = GpuContext::with_choice(AdapterChoice::Cpu).expect("a GPU adapter (lavapipe)");
+    let gpu = GpuDeform::new(&ctx.device, &data);
+    for params in [p, a, [0.0; 6]] {
+        let got = gpu.run_and_read(&ctx.device, &ctx.queue, &params);
+        let want = deform_cpu(&data, &params);
+        let dp = got
+            .iter()
+            .zip(&want)
+            .flat_map(|(g, w)| (0..3).map(move |c| (g.position[c] - w.position[c]).abs()))
+            .fold(0.0f32, f32::max);
+        assert!(dp <= 1e-4, "positions differ by {dp} mm for {params:?}");
+    }
+    // At [p] the sealed skin differs from the six targets' only around the lips; at [a] not at
+    // all.
+    let skin = data.part("skin").unwrap();
+    let plain = talkinghead::model::mesh::deform(mesh.part("skin").unwrap(), &p);
+    let sealed = deform_cpu(&data, &p);
+    let moved = (0..plain.len())
+        .filter(|&v| {
+            let s = sealed[skin.first_vertex as usize + v].position;
+            (0..3).any(|c| (s[c] - plain[v][c]).abs() > 1e-3)
+        })
+        .count();
+    assert!(
+        moved > 20 && moved < plain.len() / 10,
+        "{moved} vertices moved"
+    );
+    let plain_a = talkinghead::model::mesh::deform(mesh.part("skin").unwrap(), &a);
+    let sealed_a = deform_cpu(&data, &a);
+    for (v, q) in plain_a.iter().enumerate() {
+        let s = sealed_a[skin.first_vertex as usize + v].position;
+        assert!((0..3).all(|c| (s[c] - q[c]).abs() < 1e-3));
+    }
+}

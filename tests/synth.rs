@@ -274,7 +274,7 @@ fn bad_specs_are_clear_errors() {
 #[test]
 fn true_configurations_make_their_contacts() {
     use talkinghead::model::generic::GenericHead;
-    use talkinghead::synth::generate::{articulate, is_labiodental};
+    use talkinghead::synth::generate::{articulate, contact_of};
     use talkinghead::synth::truth::TrueSpeaker;
     let generic_dir = repo().join("assets/generic");
     let generic = GenericHead::load(&generic_dir).unwrap();
@@ -297,7 +297,7 @@ fn true_configurations_make_their_contacts() {
                 None => table[label].params,
             };
             let a = articulate(&speaker, &spec.nonlinear, label, a);
-            let c = speaker.configure_as(&a, is_labiodental(label));
+            let c = speaker.configure_as(&a, contact_of(label));
             let m = speaker.measure(&c);
             let skin = &c.positions[idx("skin").unwrap()];
             let mut teeth = c.positions[idx("upper_teeth").unwrap()].clone();
@@ -308,12 +308,13 @@ fn true_configurations_make_their_contacts() {
                 println!("  first tooth point out: {:?}", teeth[i]);
             }
             println!(
-                "{stock} {label}: inner gap {:.2}, pair min {:.2}, lip-incisor {:.2}, teeth out {out}",
-                m.inner_gap, m.min_pair_gap, m.lip_to_incisor
+                "{stock} {label}: inner gap {:.2}, pair min {:.2} max {:.2}, lip-incisor {:.2}, teeth out {out}",
+                m.inner_gap, m.min_pair_gap, m.max_pair_gap, m.lip_to_incisor
             );
             let bad = match label {
                 "neutral" => m.inner_gap.abs() > 0.3,
-                "p_a" | "m_i" | "b_u" => m.inner_gap.abs() > 0.3,
+                // Closed at the middle and across the whole mouth.
+                "p_a" | "m_i" | "b_u" => m.inner_gap.abs() > 0.3 || m.max_pair_gap > 0.3,
                 "f_a" | "v_i" => m.lip_to_incisor > 1.0,
                 "a" => m.inner_gap < 12.0,
                 _ => false,

@@ -20,10 +20,11 @@ use talkinghead::phonetics::{Alphabet, ParamSource, SpeakerModel};
 
 const SPEAKERS: [&str; 4] = ["default", "f2", "m1", "m2"];
 
-/// Largest inner-lip gap (mm) of a closure, and the largest lower-lip-to-incisor distance of a
-/// labiodental, said alone and at 5.5 syllables a second: the goals. Measured on the shipped
-/// speakers: closures 0.00 mm in both; labiodentals up to 0.16 mm alone and 0.18 mm in running
-/// speech.
+/// Largest inner-lip gap (mm) of a closure, at the midline and at every inner-lip pair across
+/// the mouth, and the largest lower-lip-to-incisor distance of a labiodental, said alone and at
+/// 5.5 syllables a second: the goals. Measured on the shipped speakers: closures 0.00 mm in both,
+/// across the mouth too (with the lip seal; up to 2.9 mm to the sides without it);
+/// labiodentals up to 0.16 mm alone and 0.18 mm in running speech.
 const CLOSED_MM: f64 = 0.3;
 const LABIODENTAL_MM: f64 = 1.0;
 
@@ -71,11 +72,18 @@ fn phonemes_said_alone_make_their_contacts() {
         let rig = &model.contacts.as_ref().unwrap().rig;
         let m = |ph: &str| measure(&mesh, rig, &realise(&model, ph).unwrap());
         for ph in ["p", "b", "m"] {
-            let g = m(ph).inner_gap;
-            println!("{name} [{ph}] inner gap {g:.2} mm");
+            let mm = m(ph);
+            let (g, widest) = (mm.inner_gap, mm.max_pair_gap);
+            println!("{name} [{ph}] inner gap {g:.2} mm, widest pair {widest:.2} mm");
             if g.abs() > CLOSED_MM {
                 failures.push(format!(
                     "{name} [{ph}]: inner gap {g:.2} mm, expected |gap| ≤ {CLOSED_MM}"
+                ));
+            }
+            // Closed across the whole mouth, not only at the middle (the lip seal).
+            if widest > CLOSED_MM {
+                failures.push(format!(
+                    "{name} [{ph}]: an inner-lip pair {widest:.2} mm apart, expected ≤ {CLOSED_MM}"
                 ));
             }
         }
@@ -233,16 +241,20 @@ fn running_speech_closes_and_opens() {
                 let m = measure(&mesh, rig, &traj.at(t));
                 match ph.phone.as_str() {
                     "p" | "b" | "m" | "f" | "v" => println!(
-                        "{name} {} [{}] at {t:.3} s: inner gap {:.2} mm, lower lip {:.2} mm from the incisors",
-                        s.language, ph.phone, m.inner_gap, m.lip_to_incisor
+                        "{name} {} [{}] at {t:.3} s: inner gap {:.2} mm, widest pair {:.2} mm, lower lip {:.2} mm from the incisors",
+                        s.language, ph.phone, m.inner_gap, m.max_pair_gap, m.lip_to_incisor
                     ),
                     _ => {}
                 }
                 match ph.phone.as_str() {
-                    "p" | "b" | "m" if m.inner_gap.abs() > CLOSED_MM => failures.push(format!(
-                        "{name} {} [{}] at {t:.3} s: inner gap {:.2} mm",
-                        s.language, ph.phone, m.inner_gap
-                    )),
+                    "p" | "b" | "m"
+                        if m.inner_gap.abs() > CLOSED_MM || m.max_pair_gap > CLOSED_MM =>
+                    {
+                        failures.push(format!(
+                            "{name} {} [{}] at {t:.3} s: inner gap {:.2} mm, widest pair {:.2} mm",
+                            s.language, ph.phone, m.inner_gap, m.max_pair_gap
+                        ))
+                    }
                     "f" | "v" if m.lip_to_incisor > LABIODENTAL_MM => failures.push(format!(
                         "{name} {} [{}] at {t:.3} s: lower lip {:.2} mm from the incisors",
                         s.language, ph.phone, m.lip_to_incisor
@@ -336,13 +348,13 @@ fn said_sentences_close_at_bilabials_in_the_rendered_frames() {
         );
         let widest = open.iter().map(|o| o.2).max().unwrap_or(0);
         let narrowest = open.iter().map(|o| o.2).min().unwrap_or(0);
-        // Closed lips still leave a few dark pixels: the lip line and the shaded corners, where
-        // the lips meet at the midline but keep up to a millimetre between them to the sides.
-        // Measured at most 20 against the narrowest open vowel's 96 (French [p] of "pomme").
+        // Closed lips still leave a few dark pixels: the lip line and the shaded corners.
+        // Measured at most 16 against the narrowest open vowel's 96 (English [p] of "pay"); 20
+        // before the lip seal closed the sides of the mouth.
         for (ph, t, n) in &closed {
-            if 4 * n > narrowest {
+            if 5 * n > narrowest {
                 failures.push(format!(
-                    "{voice} [{ph}] at {t:.3} s: {n} dark mouth pixels, more than a fourth of the narrowest open vowel's {narrowest}"
+                    "{voice} [{ph}] at {t:.3} s: {n} dark mouth pixels, more than a fifth of the narrowest open vowel's {narrowest}"
                 ));
             }
         }

@@ -8,6 +8,7 @@ pub mod mesh;
 pub mod mouth;
 pub mod raster;
 pub mod ron_error;
+pub mod seal;
 pub mod speaker;
 pub mod test_clone;
 

@@ -667,13 +667,22 @@ pub fn closest_on_triangle(
 
 /// The mouth of the generic head (`assets/generic`), found once; `None` when it cannot be read.
 pub fn generic_rig() -> Option<&'static MouthRig> {
-    static RIG: std::sync::OnceLock<Option<MouthRig>> = std::sync::OnceLock::new();
+    generic_rig_and_skin().map(|(rig, _)| rig)
+}
+
+/// [`generic_rig`] and the generic head's skin positions (its lips apart), found once.
+pub fn generic_rig_and_skin() -> Option<(&'static MouthRig, &'static [[f32; 3]])> {
+    type Found = Option<(MouthRig, Vec<[f32; 3]>)>;
+    static RIG: std::sync::OnceLock<Found> = std::sync::OnceLock::new();
     RIG.get_or_init(|| {
         let dir = super::clone::assets_dir().join("generic");
         let generic = super::generic::GenericHead::load(&dir).ok()?;
-        MouthRig::find_in(&generic.mesh, &generic.file.feature_points).ok()
+        let rig = MouthRig::find_in(&generic.mesh, &generic.file.feature_points).ok()?;
+        let skin = generic.mesh.part("skin")?.positions.clone();
+        Some((rig, skin))
     })
     .as_ref()
+    .map(|(rig, skin)| (rig, skin.as_slice()))
 }
 
 impl MouthRig {

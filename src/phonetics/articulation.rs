@@ -52,10 +52,16 @@ pub fn realise(speaker: &SpeakerModel, sampa: &str) -> Result<Params, BuildError
     Ok(speaker.trajectory(&script, false)?.at(centre))
 }
 
-/// The mouth of `mesh` at `a`.
+/// The mouth of `mesh` at `a`, as the renderer deforms it (with the lip seal of a clone of
+/// the generic head).
 pub fn measure(mesh: &MeshSet, rig: &MouthRig, a: &Params) -> Measures {
+    let seal = crate::model::seal::of_mesh(mesh);
     let get = |name: &str| mesh.part(name).map(|p| deform(p, a)).unwrap_or_default();
-    rig.measure(&get("skin"), &get("upper_teeth"), &get("lower_teeth"))
+    let skin = mesh
+        .part("skin")
+        .map(|p| crate::model::seal::deform_sealed(seal.as_ref(), p, a))
+        .unwrap_or_default();
+    rig.measure(&skin, &get("upper_teeth"), &get("lower_teeth"))
 }
 
 /// One phoneme's row of the articulation report.

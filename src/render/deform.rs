@@ -2,7 +2,9 @@
 //! triangles: the data laid out for the GPU ([`DeformData`]), the compute pass ([`GpuDeform`],
 //! `shaders/deform.wgsl`) and a CPU reference of the same maths ([`deform_cpu`]).
 //!
-//! The same pass adds the channel Face Units (eyelids, eye rotation: [`FaceUnits`]) with the
+//! After the six parameters the pass adds the lip seal of a clone of the generic head
+//! ([`crate::model::seal`]: the lips brought together across the mouth once they meet at the
+//! middle, weights from the six parameters). The same pass adds the channel Face Units (eyelids, eye rotation: [`FaceUnits`]) with the
 //! weights of a [`Pose`], after the six parameters, and turns the whole head by the pose's
 //! rotation about a pivot in the neck; with the pose at rest both steps are skipped, so the
 //! six-parameter frames are bit for bit what they are without units.
@@ -21,6 +23,7 @@ use glam::{Mat4, Vec3};
 
 use super::units::FaceUnits;
 use crate::channels::{Pose, N_UNITS};
+use crate::model::seal::{LipSeal, N_SEAL};
 use crate::model::{MeshSet, Part};
 use crate::params::{Param, Params, N_PARAMS};
 
@@ -61,6 +64,10 @@ pub struct DeformData {
     pub units: Vec<[f32; 4]>,
     /// The channel units' gaze mapping, when there are units.
     pub face_units: Option<FaceUnits>,
+    /// The lip seal of a clone of the generic head, and its units: `seal[j * n + v]` the delta
+    /// of vertex `v` for seal unit `j` (mm); empty without a seal.
+    pub lip_seal: Option<LipSeal>,
+    pub seal: Vec<[f32; 4]>,
 }
 
 impl DeformData {
@@ -132,6 +139,17 @@ impl DeformData {
                 index_count: part.indices.len() as u32,
             });
         }
+        if let (Some(seal), Some(skin)) = (crate::model::seal::of_mesh(mesh), d.part("skin")) {
+            let first = skin.first_vertex as usize;
+            d.seal = vec![[0.0; 4]; N_SEAL * n];
+            for j in 0..N_SEAL {
+                for v in 0..seal.vertex_count() {
+                    let t = seal.delta(j, v);
+                    d.seal[j * n + first + v] = [t[0], t[1], t[2], 0.0];
+                }
+            }
+            d.lip_seal = Some(seal);
+        }
         d.offsets.push(0);
         for list in &adjacency_lists {
             d.adjacency.extend(list);
@@ -193,7 +211,10 @@ struct WeightsUniform {
     rotate: u32,
     /// 0 without units, else [`N_UNITS`].
     unit_count: u32,
-    _pad: u32,
+    /// 0 without a lip seal, else [`N_SEAL`].
+    seal_count: u32,
+    /// The seal units' weights.
+    s: [f32; 20],
 }
 
 /// The head's rotation for `head_deg` (pitch up, yaw left, roll left, degrees) about `pivot`.
@@ -213,9 +234,14 @@ fn weights_uniform(
     params: &Params,
     pose: &Pose,
     data_units: Option<&FaceUnits>,
+    seal: Option<&LipSeal>,
     pivot: [f32; 3],
     vertex_count: usize,
 ) -> WeightsUniform {
+    let mut sw = [0.0f32; 20];
+    if let Some(seal) = seal {
+        sw[..N_SEAL].copy_from_slice(&seal.weights(params));
+    }
     let mut a = [0.0f32; 8];
     for (dst, src) in a.iter_mut().zip(params) {
         *dst = *src as f32;
@@ -241,7 +267,8 @@ fn weights_uniform(
         } else {
             0
         },
-        _pad: 0,
+        seal_count: if seal.is_some() { N_SEAL as u32 } else { 0 },
+        s: sw,
     }
 }
 
@@ -259,7 +286,14 @@ pub fn deform_cpu_posed(
     pivot: [f32; 3],
 ) -> Vec<GpuVertex> {
     let n = data.vertex_count();
-    let uni = weights_uniform(params, pose, data.face_units.as_ref(), pivot, n);
+    let uni = weights_uniform(
+        params,
+        pose,
+        data.face_units.as_ref(),
+        data.lip_seal.as_ref(),
+        pivot,
+        n,
+    );
     let w = uni.a;
     let head = Mat4::from_cols_array_2d(&uni.head);
     let mut out: Vec<GpuVertex> = (0..n)
@@ -270,6 +304,15 @@ pub fn deform_cpu_posed(
                 let t = data.targets[k * n + v];
                 for c in 0..3 {
                     p[c] += wk * t[c];
+                }
+            }
+            for j in 0..uni.seal_count as usize {
+                let wj = uni.s[j];
+                if wj != 0.0 {
+                    let t = data.seal[j * n + v];
+                    for c in 0..3 {
+                        p[c] += wj * t[c];
+                    }
                 }
             }
             for j in 0..uni.unit_count as usize {
@@ -321,6 +364,7 @@ pub fn deform_cpu_posed(
 pub struct GpuDeform {
     vertex_count: usize,
     units: Option<FaceUnits>,
+    seal: Option<LipSeal>,
     /// The point the head turns about (mm).
     pivot: [f32; 3],
     weights: wgpu::Buffer,
@@ -361,6 +405,7 @@ impl GpuDeform {
         let adjacency = storage("deform adjacency", bytemuck::cast_slice(&data.adjacency));
         let indices = storage("deform indices", bytemuck::cast_slice(&data.indices));
         let units = storage("deform units", bytemuck::cast_slice(&data.units));
+        let seal = storage("deform seal", bytemuck::cast_slice(&data.seal));
         let output = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("deformed vertices"),
             size: (n.max(1) * std::mem::size_of::<GpuVertex>()) as u64,
@@ -374,6 +419,7 @@ impl GpuDeform {
             contents: bytemuck::bytes_of(&weights_uniform(
                 &[0.0; N_PARAMS],
                 &Pose::REST,
+                None,
                 None,
                 pivot,
                 n,
@@ -402,10 +448,11 @@ impl GpuDeform {
                 entry(5, read),
                 entry(6, wgpu::BufferBindingType::Storage { read_only: false }),
                 entry(7, read),
+                entry(8, read),
             ],
         });
         let buffers = [
-            &weights, &neutral, &targets, &offsets, &adjacency, &indices, &output, &units,
+            &weights, &neutral, &targets, &offsets, &adjacency, &indices, &output, &units, &seal,
         ];
         let entries: Vec<wgpu::BindGroupEntry> = buffers
             .iter()
@@ -442,6 +489,7 @@ impl GpuDeform {
         GpuDeform {
             vertex_count: n,
             units: data.face_units.clone(),
+            seal: data.lip_seal.clone(),
             pivot,
             weights,
             output,
@@ -465,6 +513,7 @@ impl GpuDeform {
                 params,
                 pose,
                 self.units.as_ref(),
+                self.seal.as_ref(),
                 self.pivot,
                 self.vertex_count,
             )),

@@ -28,7 +28,7 @@ use super::appearance::{blend, blend_matrix, mask_at, Skin};
 use super::markers::{place, Layout};
 use super::photos::{front_camera, PhotoRenderer};
 use super::spec::SynthSpec;
-use super::truth::{TrueConfiguration, TrueSpeaker};
+use super::truth::{Contact, TrueConfiguration, TrueSpeaker};
 use crate::rng::Rng;
 use crate::session::truth::{TruthConfiguration, TruthFile};
 
@@ -80,10 +80,15 @@ fn table_params(label: &str, table: &BTreeMap<String, PhonemeTarget>) -> Params 
     }
 }
 
-/// Whether a configuration's label is a labiodental consonant ([f v] in some vowel context).
-pub fn is_labiodental(label: &str) -> bool {
+/// The contact a configuration's label asks for: a bilabial or labiodental consonant ([p b m],
+/// [f v] in some vowel context), or none.
+pub fn contact_of(label: &str) -> Contact {
     let phoneme = label.split('_').next().unwrap_or(label);
-    crate::phonetics::inventory::info(phoneme).is_some_and(|i| i.class == Class::Labiodental)
+    match crate::phonetics::inventory::info(phoneme).map(|i| i.class) {
+        Some(Class::Bilabial) => Contact::Bilabial,
+        Some(Class::Labiodental) => Contact::Labiodental,
+        _ => Contact::None,
+    }
 }
 
 /// The parameters (table units) with which a configuration does what its label says: the
@@ -260,7 +265,7 @@ fn articulate_corpus(
         .zip(&table_a)
         .map(|(label, a)| {
             configured(label);
-            speaker.configure_as(a, is_labiodental(label))
+            speaker.configure_as(a, contact_of(label))
         })
         .collect();
     // One unit of each parameter is its σ over the corpus, neutral stays 0.

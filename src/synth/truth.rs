@@ -27,6 +27,16 @@ pub struct JawMotion {
     pub shift: [f64; 3],
 }
 
+/// The contact a configuration's consonant makes, beyond the linear mix.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Contact {
+    None,
+    /// [p b m]: the lips meet across the whole mouth.
+    Bilabial,
+    /// [f v]: the lower lip on the upper incisors' edge.
+    Labiodental,
+}
+
 /// The true speaker.
 pub struct TrueSpeaker {
     /// The neutral mesh (anatomy + bumps), no morph targets.
@@ -264,12 +274,13 @@ impl TrueSpeaker {
     /// contacts (lips that meet flatten against each other, lips stay in front of the teeth),
     /// then the bulge of compressed skin, then the contacts again.
     pub fn configure(&self, a: &Params) -> TrueConfiguration {
-        self.configure_as(a, false)
+        self.configure_as(a, Contact::None)
     }
 
-    /// [`TrueSpeaker::configure`], for a labiodental (`labiodental`) with the lower lip tucked
-    /// onto the upper incisors' edge after the linear mix.
-    pub fn configure_as(&self, a: &Params, labiodental: bool) -> TrueConfiguration {
+    /// [`TrueSpeaker::configure`] with the contact that a consonant makes after the linear mix:
+    /// a bilabial's lips brought together across the whole mouth, a labiodental's lower lip
+    /// tucked onto the upper incisors' edge.
+    pub fn configure_as(&self, a: &Params, contact: Contact) -> TrueConfiguration {
         let si = self.skin_index();
         let mut positions: Vec<Vec<[f32; 3]>> = Vec::with_capacity(self.neutral.parts.len());
         for (pi, part) in self.neutral.parts.iter().enumerate() {
@@ -321,12 +332,21 @@ impl TrueSpeaker {
         );
         let part = &self.neutral.parts[si];
         let pos = &mut positions[si];
-        if labiodental {
-            // Lips pushed apart where they met undo part of the tuck: tuck again.
-            for _ in 0..3 {
-                self.lips.tuck_under_incisors(pos, &upper);
-                self.lips.settle(pos, 0.0);
+        match contact {
+            Contact::Labiodental => {
+                // Lips pushed apart where they met undo part of the tuck: tuck again.
+                for _ in 0..3 {
+                    self.lips.tuck_under_incisors(pos, &upper);
+                    self.lips.settle(pos, 0.0);
+                }
             }
+            Contact::Bilabial => {
+                // The linear mix presses the lips together at the middle; to the sides they may
+                // still stand apart: they meet along the whole slit.
+                self.lips.settle(pos, 0.0);
+                self.lips.close_to(pos, 0.0);
+            }
+            Contact::None => {}
         }
         self.lips.settle(pos, 0.0);
         self.lips.keep_before_teeth(pos, &upper, &lower);
@@ -358,6 +378,10 @@ impl TrueSpeaker {
             *p = add(*p, [n[0] as f64, n[1] as f64, n[2] as f64], k);
         }
         self.lips.settle(pos, 0.0);
+        if contact == Contact::Bilabial {
+            // The bulge of the pressed lips opens them a little to the sides again.
+            self.lips.close_to(pos, 0.0);
+        }
         self.lips.keep_before_teeth(pos, &upper, &lower);
         TrueConfiguration {
             positions,
