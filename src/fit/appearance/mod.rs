@@ -59,6 +59,10 @@ pub const DEPTH_TOLERANCE_MM: f64 = 0.5;
 /// Texels seen at more than acos(MIN_COS) ≈ 73° from the line of sight count as hidden.
 pub const MIN_COS: f64 = 0.3;
 
+/// Below this cosine a seen texel is near the silhouette, where a photo's pixel is trusted only
+/// when its colour is ordinary skin's ([`SEED_LUMINANCE`] of the median seen).
+pub const SILHOUETTE_COS: f64 = 0.5;
+
 /// Pixels around a texel's footprint that must show the same surface (no silhouette, no
 /// occluding edge), and how far in depth (mm, plus the texel's own slope allowance) they may be.
 pub const EDGE_PIXELS: i64 = 2;

@@ -242,6 +242,8 @@ pub fn shape_free_texture(
         })
         .collect();
     let pixel_angle = 1.0 / cam.k[0].abs().min(cam.k[1].abs());
+    // Seen texels towards the silhouette, with their cosine.
+    let mut oblique: Vec<usize> = Vec::new();
     for (k, m) in map.iter().enumerate() {
         let Some((t, w)) = *m else { continue };
         let tri = &skin.indices[3 * t as usize..3 * t as usize + 3];
@@ -283,6 +285,29 @@ pub fn shape_free_texture(
         }
         rgb[k] = bilinear(img, p);
         visible[k] = true;
+        if cos < SILHOUETTE_COS {
+            oblique.push(k);
+        }
+    }
+    // Towards the silhouette, a matched surface a millimetre off the true one (where no marker
+    // holds it: the neck, behind the jaw) projects onto the photo's background or onto a
+    // shadowed fold beside it: such texels, far darker or brighter than the skin seen, are left
+    // to the fill like those no photo saw.
+    let lum = |v: &[f32; 3]| 0.2126 * v[0] + 0.7152 * v[1] + 0.0722 * v[2];
+    let mut seen: Vec<f32> = (0..rgb.len())
+        .filter(|&k| visible[k])
+        .map(|k| lum(&rgb[k]))
+        .collect();
+    if !seen.is_empty() {
+        seen.sort_by(f32::total_cmp);
+        let median = seen[seen.len() / 2];
+        for k in oblique {
+            let l = lum(&rgb[k]);
+            if l < SEED_LUMINANCE.0 * median || l > SEED_LUMINANCE.1 * median {
+                visible[k] = false;
+                rgb[k] = [0.0; 3];
+            }
+        }
     }
     Ok(ShapeFree { rgb, visible })
 }

@@ -144,6 +144,47 @@ fn occluded_and_back_facing_texels_are_hidden() {
 }
 
 #[test]
+fn off_colour_texels_near_the_silhouette_are_left_to_the_fill() {
+    // Skin colour with a dark stripe (columns 62-65), as a matched surface slightly off the
+    // true one would see the background beside a silhouette.
+    let photo = RgbaImage::from_fn(128, 128, |j, _| {
+        if (62..66).contains(&j) {
+            image::Rgba([40, 40, 48, 255])
+        } else {
+            image::Rgba([200, 160, 140, 255])
+        }
+    });
+    let cam = camera();
+    let size = 32;
+    let lum = |v: &[f32; 3]| 0.2126 * v[0] + 0.7152 * v[1] + 0.0722 * v[2];
+    // Face on, every texel is trusted, the stripe with it.
+    let (skin, pos) = square(8, 0.0, false);
+    let map = texel_map(&skin, size);
+    let cfg = config("neutral", &pos, vec![], &photo);
+    let sf = shape_free_texture(&skin, &[], &cfg, Some(&cam), &map, size).unwrap();
+    let dark_seen = (0..size * size)
+        .filter(|&k| sf.visible[k] && lum(&sf.rgb[k]) < 100.0)
+        .count();
+    assert!(dark_seen > 10, "{dark_seen} dark texels seen face on");
+    // Turned 65° about y (cosine 0.42 towards the camera): the stripe's texels are hidden, the
+    // skin's are seen.
+    let (c, s) = (65f64.to_radians().cos(), 65f64.to_radians().sin());
+    let turned: Vec<[f64; 3]> = pos.iter().map(|p| [p[0] * c, p[1], -p[0] * s]).collect();
+    let cfg = config("neutral", &turned, vec![], &photo);
+    let sf = shape_free_texture(&skin, &[], &cfg, Some(&cam), &map, size).unwrap();
+    let seen: Vec<f32> = (0..size * size)
+        .filter(|&k| sf.visible[k])
+        .map(|k| lum(&sf.rgb[k]))
+        .collect();
+    assert!(seen.len() > 50, "{} texels seen turned", seen.len());
+    assert!(
+        seen.iter().all(|&l| l > 0.5 * 170.0),
+        "a dark texel was kept at an oblique angle: {:?}",
+        seen.iter().copied().fold(f32::INFINITY, f32::min)
+    );
+}
+
+#[test]
 fn unseen_texels_take_the_colour_of_the_nearest_seen_surface() {
     // A 40 mm square: its left half seen red, its right half seen blue except a strip
     // near the right edge; the strip is filled from the blue side, not the red.
