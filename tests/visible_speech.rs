@@ -386,18 +386,12 @@ fn viseme_textures_have_no_bright_specks() {
                 .filter(|(v, n)| lum(v) > lum(n) + 60.0)
                 .count();
             println!("{name} {stem}: {specks} texels far brighter than the neutral");
-            // The goal is none. These bound today's counts so that they do not grow: measured
-            // at most default 22 ([i]; 11 from still photos, the [a] and [i] photos now lit with
-            // the head turned otherwise than in the neutral's), f2 11, m1 93, m2 24.
-            let bound = match name {
-                "default" => 26,
-                "f2" => 20,
-                "m1" => 130,
-                _ => 30,
-            };
+            // None: the fit leaves out a seen texel far brighter than the neutral's (a tooth
+            // past a lip). Before it did, up to 22 (default), 11 (f2), 93 (m1) and 24 (m2).
+            let bound = 0;
             if specks > bound {
                 failures.push(format!(
-                    "{name} {stem}.png: {specks} texels far brighter than neutral.png (at most {bound} so far)"
+                    "{name} {stem}.png: {specks} texels far brighter than neutral.png (at most {bound})"
                 ));
             }
         }

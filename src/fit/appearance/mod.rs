@@ -59,6 +59,10 @@ pub const DEPTH_TOLERANCE_MM: f64 = 0.5;
 /// Texels seen at more than acos(MIN_COS) ≈ 73° from the line of sight count as hidden.
 pub const MIN_COS: f64 = 0.3;
 
+/// Luminance levels (of 255) by which a seen texel may be brighter than the neutral's at the
+/// same texel before it is taken for a tooth or a highlight and left out.
+pub const BRIGHTER_THAN_NEUTRAL: f32 = 45.0;
+
 /// Below this cosine a seen texel is near the silhouette, where a photo's pixel is trusted only
 /// when its colour is ordinary skin's ([`SEED_LUMINANCE`] of the median seen).
 pub const SILHOUETTE_COS: f64 = 0.5;
@@ -456,9 +460,19 @@ pub fn build_appearance(
         &input.skin.indices,
     );
     push_pull(&mut neutral, &neutral_seen, size);
+    let lum = |v: &[f32; 3]| 0.2126 * v[0] + 0.7152 * v[1] + 0.0722 * v[2];
     for t in textures.iter_mut() {
         for k in 0..size * size {
-            if inside[k] && !t.visible[k] {
+            if !inside[k] {
+                continue;
+            }
+            // Far brighter than the neutral skin at the same texel is a tooth seen past a lip
+            // whose matched edge is a little off the true one (or a highlight), not the skin:
+            // such a texel is treated as unseen.
+            if t.visible[k] && lum(&t.rgb[k]) > lum(&neutral[k]) + BRIGHTER_THAN_NEUTRAL {
+                t.visible[k] = false;
+            }
+            if !t.visible[k] {
                 t.rgb[k] = neutral[k];
             }
         }
