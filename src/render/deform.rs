@@ -306,21 +306,17 @@ pub fn deform_cpu_posed(
                     p[c] += wk * t[c];
                 }
             }
-            for j in 0..uni.seal_count as usize {
-                let wj = uni.s[j];
-                if wj != 0.0 {
-                    let t = data.seal[j * n + v];
-                    for c in 0..3 {
-                        p[c] += wj * t[c];
-                    }
-                }
-            }
-            for j in 0..uni.unit_count as usize {
-                let wj = uni.u[j];
-                if wj != 0.0 {
-                    let t = data.units[j * n + v];
-                    for c in 0..3 {
-                        p[c] += wj * t[c];
+            // The seal's units, then the channels' (unit-major deltas, zero weights skipped).
+            for (weights, deltas) in [
+                (&uni.s[..uni.seal_count as usize], &data.seal),
+                (&uni.u[..uni.unit_count as usize], &data.units),
+            ] {
+                for (j, &wj) in weights.iter().enumerate() {
+                    if wj != 0.0 {
+                        let t = deltas[j * n + v];
+                        for c in 0..3 {
+                            p[c] += wj * t[c];
+                        }
                     }
                 }
             }
