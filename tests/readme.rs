@@ -351,7 +351,8 @@ fn the_contact_table_is_the_committed_articulation_reports() {
                 .map(str::to_string)
                 .collect()
         };
-        // Columns: phoneme, inner gap, pair min, width, protrusion, lip-incisor, jaw, source.
+        // Columns: phoneme, inner gap, pair min, pair max, width, protrusion, lip-incisor, jaw,
+        // source.
         let (p, b, m, f, v, a, i, u) = (
             row("p"),
             row("b"),
@@ -363,8 +364,8 @@ fn the_contact_table_is_the_committed_articulation_reports() {
             row("u"),
         );
         let want = format!(
-            "| {name} | {} / {} / {} | {} / {} | {} | {} | {} / {} |",
-            p[1], b[1], m[1], f[5], v[5], a[6], i[3], u[3], u[4]
+            "| {name} | {} / {} / {} | {} / {} / {} | {} / {} | {} | {} | {} / {} |",
+            p[1], b[1], m[1], p[3], b[3], m[3], f[6], v[6], a[7], i[4], u[4], u[5]
         );
         assert!(
             md.contains(&want),

@@ -426,6 +426,8 @@ fn inspect_articulation_reports_and_draws_the_visemes() {
     };
     let gap = |ph: &str| row(ph)[1].parse::<f64>().unwrap();
     assert!(gap("p").abs() <= CLOSED_MM, "{text}");
+    // The widest gap across the mouth at [p]: the lips closed to the sides too.
+    assert!(row("p")[3].parse::<f64>().unwrap() <= CLOSED_MM, "{text}");
     assert!(gap("a") >= 12.0, "{text}");
     assert_eq!(row("p").last().unwrap(), "measured");
     assert_eq!(row("a~").last().unwrap(), "derived");

@@ -15,9 +15,10 @@ use talkinghead::phonetics::SpeakerModel;
 /// parameter ranges, phoneme targets, texture sizes, feature points, then its mesh.
 ///
 /// With --articulation, for a clone: every phoneme said alone, at its centre, measured on the
-/// speaker's own mesh in mm (inner-lip gap, smallest gap across the mouth, mouth width,
-/// protrusion, lower lip to the upper incisors, jaw opening), saying which targets the session
-/// measured and which were derived; and a contact sheet of its visemes (front and profile).
+/// speaker's own mesh in mm (inner-lip gap, smallest and widest gap across the mouth, mouth
+/// width, protrusion, lower lip to the upper incisors, jaw opening), saying which targets the
+/// session measured and which were derived; and a contact sheet of its visemes (front and
+/// profile).
 ///
 /// Examples:
 ///   talkinghead inspect assets/speakers/default

@@ -105,23 +105,24 @@ pub fn format_report(name: &str, neutral: &Measures, rows: &[Row]) -> String {
     let _ = writeln!(
         s,
         "  inner gap: FDP 2.2 to 2.3 in the midsagittal plane, negative when the upper lip is below\n  \
-         the lower; pair min: the smallest gap across the mouth; width: 8.3 to 8.4; protrusion:\n  \
-         outer lips ahead of the upper incisors; lip-incisor: lower lip to the upper incisors' edge;\n  \
-         jaw: upper to lower incisors"
+         the lower; pair min, pair max: the smallest and widest gap across the mouth; width: 8.3\n  \
+         to 8.4; protrusion: outer lips ahead of the upper incisors; lip-incisor: lower lip to the\n  \
+         upper incisors' edge; jaw: upper to lower incisors"
     );
     let _ = writeln!(
         s,
-        "{:<8} {:>9} {:>9} {:>7} {:>11} {:>13} {:>6}  source",
-        "phoneme", "inner gap", "pair min", "width", "protrusion", "lip-incisor", "jaw"
+        "{:<8} {:>9} {:>9} {:>9} {:>7} {:>11} {:>13} {:>6}  source",
+        "phoneme", "inner gap", "pair min", "pair max", "width", "protrusion", "lip-incisor", "jaw"
     );
     // Two decimals, with no "-0.00" for a contact solved to a hair's breadth below zero.
     let c = |v: f64| if v.abs() < 0.005 { 0.0 } else { v };
     let line = |s: &mut String, label: &str, m: &Measures, source: &str| {
         let _ = writeln!(
             s,
-            "{label:<8} {:>9.2} {:>9.2} {:>7.2} {:>11.2} {:>13.2} {:>6.2}  {source}",
+            "{label:<8} {:>9.2} {:>9.2} {:>9.2} {:>7.2} {:>11.2} {:>13.2} {:>6.2}  {source}",
             c(m.inner_gap),
             c(m.min_pair_gap),
+            c(m.max_pair_gap),
             c(m.width),
             c(m.protrusion),
             c(m.lip_to_incisor),
