@@ -69,8 +69,8 @@ fn phonemes_said_alone_make_their_contacts() {
     let mut failures = Vec::new();
     for name in SPEAKERS {
         let (model, mesh, _) = speaker(name);
-        let rig = &model.contacts.as_ref().unwrap().rig;
-        let m = |ph: &str| measure(&mesh, rig, &realise(&model, ph).unwrap());
+        let contacts = model.contacts.as_deref().unwrap();
+        let m = |ph: &str| measure(&mesh, contacts, &realise(&model, ph).unwrap());
         for ph in ["p", "b", "m"] {
             let mm = m(ph);
             let (g, widest) = (mm.inner_gap, mm.max_pair_gap);
@@ -233,12 +233,12 @@ fn running_speech_closes_and_opens() {
     let mut failures = Vec::new();
     for name in SPEAKERS {
         let (model, mesh, _) = speaker(name);
-        let rig = &model.contacts.as_ref().unwrap().rig;
+        let contacts = model.contacts.as_deref().unwrap();
         for s in [&french, &english] {
             let traj = model.trajectory(s, false).unwrap();
             for ph in &s.phones {
                 let t = ph.centre();
-                let m = measure(&mesh, rig, &traj.at(t));
+                let m = measure(&mesh, contacts, &traj.at(t));
                 match ph.phone.as_str() {
                     "p" | "b" | "m" | "f" | "v" => println!(
                         "{name} {} [{}] at {t:.3} s: inner gap {:.2} mm, widest pair {:.2} mm, lower lip {:.2} mm from the incisors",
@@ -260,7 +260,7 @@ fn running_speech_closes_and_opens() {
                         s.language, ph.phone, m.lip_to_incisor
                     )),
                     "a" | "{" | "V" => {
-                        let alone = measure(&mesh, rig, &realise(&model, &ph.phone).unwrap());
+                        let alone = measure(&mesh, contacts, &realise(&model, &ph.phone).unwrap());
                         println!(
                             "{name} [{}] at {t:.3} s: {:.2} mm of {:.2} alone",
                             ph.phone, m.inner_gap, alone.inner_gap
@@ -276,7 +276,7 @@ fn running_speech_closes_and_opens() {
                 }
             }
             // Rest: the lips lightly closed in the pauses at both ends.
-            let m = measure(&mesh, rig, &traj.at(0.15));
+            let m = measure(&mesh, contacts, &traj.at(0.15));
             if m.inner_gap > 1.0 {
                 failures.push(format!(
                     "{name}: lips {:.2} mm apart in the opening pause",

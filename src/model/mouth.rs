@@ -702,7 +702,8 @@ pub struct Affine3 {
 }
 
 impl Affine3 {
-    fn of(part: &Part, v: usize) -> Affine3 {
+    /// Vertex `v` of `part` as a function of the six parameters (its targets' deltas).
+    pub(crate) fn of(part: &Part, v: usize) -> Affine3 {
         let mut d = [[0.0; 3]; N_PARAMS];
         for (k, name) in crate::params::NAMES.iter().enumerate() {
             if let Some(t) = part.target(name) {
@@ -753,6 +754,8 @@ pub struct ContactModel {
     inside: Vec<Part>,
     /// The signed midline gap of the neutral.
     pub neutral_gap: f64,
+    /// The lip seal the renderer adds (a clone of the generic head; see [`super::seal`]).
+    pub seal: Option<super::seal::LipSeal>,
 }
 
 impl ContactModel {
@@ -795,6 +798,7 @@ impl ContactModel {
             skin: skin.clone(),
             inside,
             neutral_gap,
+            seal: super::seal::of_mesh(mesh),
             rig,
         })
     }
@@ -822,24 +826,31 @@ impl ContactModel {
         std::array::from_fn(|k| wg[k] * r / den)
     }
 
-    /// `a` moved a fraction `k` of the way to a bilabial closure: FDP 2.2 onto 2.3, the
-    /// vertical gap at [`CLOSURE_GAP_MM`] (or at `target` when given) and no offset in depth,
-    /// the rest of the lips following.
-    pub fn close_lips(&self, a: &Params, k: f64, target: Option<f64>) -> Params {
+    /// `a` moved a fraction `k` of the way to a bilabial closure: FDP 2.2 onto 2.3 (vertical
+    /// gap [`CLOSURE_GAP_MM`], no offset in depth), the rest of the lips following, crossing or
+    /// not (the rest of a pause; [`ContactModel::close_lips_uncrossed`] keeps them apart).
+    pub fn close_lips(&self, a: &Params, k: f64) -> Params {
         if k <= 0.0 {
             return *a;
         }
-        let (u, l) = (self.upper_mid.at(a), self.lower_mid.at(a));
-        let g = [
-            Self::diff_grad(&self.upper_mid, &self.lower_mid, 1),
-            Self::diff_grad(&self.upper_mid, &self.lower_mid, 2),
-        ];
-        let r = [
-            target.unwrap_or(CLOSURE_GAP_MM) - (u[1] - l[1]),
-            -(u[2] - l[2]),
-        ];
-        let d = Self::step2(&g, r);
+        let eqs = self.closure_eqs(a);
+        let d = Self::min_norm_step(&[&eqs[0], &eqs[1]]).map_or([0.0; N_PARAMS], |(d, _)| d);
         std::array::from_fn(|i| a[i] + k * d[i])
+    }
+
+    /// The closure's two equations at `a`: FDP 2.2 onto 2.3 in height and in depth.
+    fn closure_eqs(&self, a: &Params) -> [(Params, f64); 2] {
+        let (u, l) = (self.upper_mid.at(a), self.lower_mid.at(a));
+        [
+            (
+                Self::diff_grad(&self.upper_mid, &self.lower_mid, 1),
+                CLOSURE_GAP_MM - (u[1] - l[1]),
+            ),
+            (
+                Self::diff_grad(&self.upper_mid, &self.lower_mid, 2),
+                -(u[2] - l[2]),
+            ),
+        ]
     }
 
     /// The gradient of `u[c] − l[c]`.
@@ -848,22 +859,26 @@ impl ContactModel {
         std::array::from_fn(|k| gu[k] - gl[k])
     }
 
-    /// The smallest change `δ` (metric [`FREEDOM`], lightly damped) with `g_i·δ = r_i` for two
-    /// equations.
-    fn step2(g: &[Params; 2], r: [f64; 2]) -> Params {
+    /// The smallest change `δ` (metric [`FREEDOM`], lightly damped) with `g·δ = r` for every
+    /// row `(g, r)`, and the rows' multipliers; `None` when the rows are dependent.
+    fn min_norm_step(rows: &[&(Params, f64)]) -> Option<(Params, Vec<f64>)> {
         let w = |q: &Params| -> Params { std::array::from_fn(|j| FREEDOM[j] * q[j]) };
-        let (w0, w1) = (w(&g[0]), w(&g[1]));
-        let m = [
-            [dot(&g[0], &w0) + DAMPING, dot(&g[0], &w1)],
-            [dot(&g[1], &w0), dot(&g[1], &w1) + DAMPING],
-        ];
-        let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
-        if det.abs() < 1e-12 {
-            return [0.0; N_PARAMS];
+        let n = rows.len();
+        let mut m = vec![0.0; n * n];
+        for (i, ri) in rows.iter().enumerate() {
+            let wi = w(&ri.0);
+            for (j, rj) in rows.iter().enumerate() {
+                m[i * n + j] = dot(&wi, &rj.0) + if i == j { DAMPING } else { 0.0 };
+            }
         }
-        let l0 = (r[0] * m[1][1] - r[1] * m[0][1]) / det;
-        let l1 = (m[0][0] * r[1] - m[1][0] * r[0]) / det;
-        std::array::from_fn(|j| l0 * w0[j] + l1 * w1[j])
+        let r: Vec<f64> = rows.iter().map(|q| q.1).collect();
+        let mu = crate::linalg::solve(n, &m, &r)?;
+        let mut delta = [0.0; N_PARAMS];
+        for (q, mu) in rows.iter().zip(&mu) {
+            let wq = w(&q.0);
+            (0..N_PARAMS).for_each(|j| delta[j] += mu * wq[j]);
+        }
+        Some((delta, mu))
     }
 
     /// The smallest change `δ` (metric [`FREEDOM`], lightly damped) that meets the equations
@@ -878,7 +893,6 @@ impl ContactModel {
             .iter()
             .map(|(u, l)| (Self::diff_grad(u, l, 1), limit - (u.at(a)[1] - l.at(a)[1])))
             .collect();
-        let w = |q: &Params| -> Params { std::array::from_fn(|j| FREEDOM[j] * q[j]) };
         let mut active: Vec<usize> = Vec::new();
         let mut delta = [0.0; N_PARAMS];
         for _ in 0..4 * (ineqs.len() + 1) {
@@ -886,25 +900,12 @@ impl ContactModel {
                 .iter()
                 .chain(active.iter().map(|&i| &ineqs[i]))
                 .collect();
-            let n = rows.len();
-            let mut m = vec![0.0; n * n];
-            for (i, ri) in rows.iter().enumerate() {
-                let wi = w(&ri.0);
-                for (j, rj) in rows.iter().enumerate() {
-                    m[i * n + j] = dot(&wi, &rj.0) + if i == j { DAMPING } else { 0.0 };
-                }
-            }
-            let r: Vec<f64> = rows.iter().map(|q| q.1).collect();
-            let Some(mu) = crate::linalg::solve(n, &m, &r) else {
+            let Some((step, mu)) = Self::min_norm_step(&rows) else {
                 // Dependent constraints: the last one added says nothing new.
                 active.pop();
                 break;
             };
-            delta = [0.0; N_PARAMS];
-            for (q, mu) in rows.iter().zip(&mu) {
-                let wq = w(&q.0);
-                (0..N_PARAMS).for_each(|j| delta[j] += mu * wq[j]);
-            }
+            delta = step;
             // A pair held at the limit that pulls the wrong way is let go; otherwise the most
             // crossed pair joins the active ones.
             let release = (0..active.len())
@@ -935,18 +936,7 @@ impl ContactModel {
         if k <= 0.0 {
             return *a;
         }
-        let (u, l) = (self.upper_mid.at(a), self.lower_mid.at(a));
-        let eqs = [
-            (
-                Self::diff_grad(&self.upper_mid, &self.lower_mid, 1),
-                CLOSURE_GAP_MM - (u[1] - l[1]),
-            ),
-            (
-                Self::diff_grad(&self.upper_mid, &self.lower_mid, 2),
-                -(u[2] - l[2]),
-            ),
-        ];
-        let d = self.step_uncrossed(a, &eqs);
+        let d = self.step_uncrossed(a, &self.closure_eqs(a));
         self.uncross(&std::array::from_fn(|i| a[i] + k * d[i]))
     }
 

@@ -19,8 +19,8 @@
 use glam::Vec3;
 
 use super::mesh::{MeshSet, Part};
-use super::mouth::{MouthRig, STATIONS};
-use crate::params::{Params, N_PARAMS};
+use super::mouth::{Affine3, MouthRig, STATIONS};
+use crate::params::Params;
 
 /// Radius (mm) of a lip's share of the seal around its inner edge.
 pub const LIP_RADIUS_MM: f32 = 6.0;
@@ -32,19 +32,6 @@ pub const SEAL_NONE_MM: f64 = 1.5;
 /// Number of seal units: one vertical and one in depth per station.
 pub const N_SEAL: usize = 2 * STATIONS.len();
 
-/// An affine function of the parameters: `base + Σ a_k·d_k`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Affine {
-    base: f64,
-    d: Params,
-}
-
-impl Affine {
-    fn at(&self, a: &Params) -> f64 {
-        self.base + a.iter().zip(&self.d).map(|(x, d)| x * d).sum::<f64>()
-    }
-}
-
 /// A clone's lip seal (see the module documentation).
 #[derive(Clone, Debug, PartialEq)]
 pub struct LipSeal {
@@ -54,12 +41,9 @@ pub struct LipSeal {
     /// two stations it lies between with their interpolation weights.
     share: Vec<f32>,
     stations: Vec<([usize; 2], [f32; 2])>,
-    /// Per station: the vertical gap and the depth offset (lower − upper) of its pair.
-    gaps: Vec<Affine>,
-    depths: Vec<Affine>,
-    /// The midline's vertical gap and depth offset.
-    midline: Affine,
-    midline_depth: Affine,
+    /// Per station, its inner-lip pair (upper, lower vertex), and the midline's (FDP 2.2, 2.3).
+    pairs: Vec<(Affine3, Affine3)>,
+    midline: (Affine3, Affine3),
     /// Row-major, stations × stations: the unit weights that change each pair's gap (or depth
     /// offset) by a given amount: the inverse of how much each unit moves each pair (the pairs'
     /// vertices lie near but not on their stations, so a unit reaches its neighbours' pairs).
@@ -106,32 +90,8 @@ impl LipSeal {
             share[a] = 1.0;
             share[b] = -1.0;
         }
-        let affine = |v: usize, c: usize| -> Affine {
-            let mut d = [0.0; N_PARAMS];
-            for (k, name) in crate::params::NAMES.iter().enumerate() {
-                if let Some(t) = skin.target(name) {
-                    d[k] = t.deltas[v][c] as f64;
-                }
-            }
-            Affine {
-                base: skin.positions[v][c] as f64,
-                d,
-            }
-        };
-        let diff = |x: Affine, y: Affine| Affine {
-            base: x.base - y.base,
-            d: std::array::from_fn(|k| x.d[k] - y.d[k]),
-        };
-        let gaps = rig
-            .pairs
-            .iter()
-            .map(|&(a, b)| diff(affine(a, 1), affine(b, 1)))
-            .collect();
-        let depths = rig
-            .pairs
-            .iter()
-            .map(|&(a, b)| diff(affine(b, 2), affine(a, 2)))
-            .collect();
+        let a = |v: usize| Affine3::of(skin, v);
+        let pairs: Vec<(Affine3, Affine3)> = rig.pairs.iter().map(|&(u, l)| (a(u), a(l))).collect();
         // How far unit s moves pair i's gap: half through each of its two vertices.
         let m = STATIONS.len();
         let weight_at = |v: usize, st: usize| -> f64 {
@@ -157,10 +117,8 @@ impl LipSeal {
             skin_vertices: n,
             share,
             stations,
-            gaps,
-            depths,
-            midline: diff(affine(rig.upper_mid, 1), affine(rig.lower_mid, 1)),
-            midline_depth: diff(affine(rig.upper_mid, 2), affine(rig.lower_mid, 2)),
+            pairs,
+            midline: (a(rig.upper_mid), a(rig.lower_mid)),
         })
     }
 
@@ -168,7 +126,8 @@ impl LipSeal {
     /// distance is taken in the midsagittal plane, so that a lower lip tucked behind the upper
     /// one (a labiodental: close in height, millimetres apart in depth) does not seal.
     pub fn strength(&self, a: &Params) -> f64 {
-        let d = self.midline.at(a).max(0.0).hypot(self.midline_depth.at(a));
+        let (u, l) = (self.midline.0.at(a), self.midline.1.at(a));
+        let d = (u[1] - l[1]).max(0.0).hypot(u[2] - l[2]);
         ((SEAL_NONE_MM - d) / (SEAL_NONE_MM - SEAL_FULL_MM)).clamp(0.0, 1.0)
     }
 
@@ -182,8 +141,12 @@ impl LipSeal {
             return w;
         }
         let m = STATIONS.len();
-        let close: Vec<f64> = self.gaps.iter().map(|g| -g.at(a).max(0.0) * k).collect();
-        let align: Vec<f64> = self.depths.iter().map(|d| d.at(a) * k).collect();
+        let (mut close, mut align) = (Vec::with_capacity(m), Vec::with_capacity(m));
+        for (u, l) in &self.pairs {
+            let (u, l) = (u.at(a), l.at(a));
+            close.push(-(u[1] - l[1]).max(0.0) * k);
+            align.push((l[2] - u[2]) * k);
+        }
         for r in 0..m {
             let row = &self.unmix[r * m..(r + 1) * m];
             w[r] = row.iter().zip(&close).map(|(u, c)| u * c).sum::<f64>() as f32;

@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 
 use crate::model::mesh::deform;
 use crate::model::mesh::MeshSet;
-use crate::model::mouth::{Measures, MouthRig};
+use crate::model::mouth::{ContactModel, Measures};
 use crate::params::Params;
 
 use super::alphabet::Alphabet;
@@ -53,15 +53,16 @@ pub fn realise(speaker: &SpeakerModel, sampa: &str) -> Result<Params, BuildError
 }
 
 /// The mouth of `mesh` at `a`, as the renderer deforms it (with the lip seal of a clone of
-/// the generic head).
-pub fn measure(mesh: &MeshSet, rig: &MouthRig, a: &Params) -> Measures {
-    let seal = crate::model::seal::of_mesh(mesh);
+/// the generic head); `contacts` is the speaker's contact model of this mesh.
+pub fn measure(mesh: &MeshSet, contacts: &ContactModel, a: &Params) -> Measures {
     let get = |name: &str| mesh.part(name).map(|p| deform(p, a)).unwrap_or_default();
     let skin = mesh
         .part("skin")
-        .map(|p| crate::model::seal::deform_sealed(seal.as_ref(), p, a))
+        .map(|p| crate::model::seal::deform_sealed(contacts.seal.as_ref(), p, a))
         .unwrap_or_default();
-    rig.measure(&skin, &get("upper_teeth"), &get("lower_teeth"))
+    contacts
+        .rig
+        .measure(&skin, &get("upper_teeth"), &get("lower_teeth"))
 }
 
 /// One phoneme's row of the articulation report.
@@ -80,8 +81,7 @@ pub fn report(speaker: &SpeakerModel, mesh: &MeshSet) -> Result<(Measures, Vec<R
         .contacts
         .as_ref()
         .ok_or("the speaker has no geometry to measure")?;
-    let rig = &contacts.rig;
-    let neutral = measure(mesh, rig, &[0.0; 6]);
+    let neutral = measure(mesh, contacts, &[0.0; 6]);
     let mut rows = Vec::new();
     for (sampa, target) in &speaker.table.map {
         let a = realise(speaker, sampa).map_err(|e| e.to_string())?;
@@ -89,7 +89,7 @@ pub fn report(speaker: &SpeakerModel, mesh: &MeshSet) -> Result<(Measures, Vec<R
             sampa: sampa.clone(),
             derived: target.derived,
             params: a,
-            measures: measure(mesh, rig, &a),
+            measures: measure(mesh, contacts, &a),
         });
     }
     Ok((neutral, rows))

@@ -520,7 +520,7 @@ impl ParamSource for Trajectory {
         if let Some(c) = &self.contacts {
             let rest = self.contact_weight(Contact::Rest, t);
             if rest > 0.0 && c.neutral_gap <= OPEN_NEUTRAL_MM {
-                x = c.close_lips(&x, rest, Some(0.0));
+                x = c.close_lips(&x, rest);
             }
             x = c.close_lips_uncrossed(&x, self.contact_weight(Contact::Lips, t));
             x = c.labiodental_uncrossed(&x, self.contact_weight(Contact::LabioDental, t));

@@ -422,28 +422,20 @@ fn record(
     let mut truth_configs = Vec::new();
     let mut frames = Vec::new();
     for (c, label) in corpus.iter().enumerate() {
-        let deg: [f64; 3] = std::array::from_fn(|_| spec.head_motion.degrees * rng.gauss());
-        let t: [f64; 3] = std::array::from_fn(|_| spec.head_motion.mm * rng.gauss());
-        let r = crate::session::truth::head_rotation(deg);
-        frames.push(
-            markers.positions[c]
-                .iter()
-                .map(|p| {
-                    std::array::from_fn(|i| {
-                        (0..3).map(|k| r[i][k] * p[k]).sum::<f64>()
-                            + t[i]
-                            + spec.noise_mm * rng.gauss()
-                    })
-                })
-                .collect(),
-        );
-        truth_configs.push(TruthConfiguration {
+        let pose = TruthConfiguration {
             label: label.clone(),
             frame: c,
             params: true_a[c],
-            head_rotation_deg: deg,
-            head_translation_mm: t,
-        });
+            head_rotation_deg: std::array::from_fn(|_| spec.head_motion.degrees * rng.gauss()),
+            head_translation_mm: std::array::from_fn(|_| spec.head_motion.mm * rng.gauss()),
+        };
+        frames.push(
+            markers.positions[c]
+                .iter()
+                .map(|&p| pose.to_lab(p).map(|x| x + spec.noise_mm * rng.gauss()))
+                .collect(),
+        );
+        truth_configs.push(pose);
     }
     let data = MarkerData {
         labels: markers.labels.clone(),

@@ -5,6 +5,11 @@
 /// colour of the unseen ones.
 pub const SEED_LUMINANCE: (f32, f32) = (0.5, 1.5);
 
+/// Rec. 709 luminance of an RGB texel (the channels' scale, here 0–255).
+pub fn luminance(v: &[f32; 3]) -> f32 {
+    0.2126 * v[0] + 0.7152 * v[1] + 0.0722 * v[2]
+}
+
 /// Gives every texel inside the UV islands that `known` lacks the colour of the seen skin
 /// nearest to its point on the surface: seen texels are binned into 4 mm cells of 3D space, the
 /// cell colours spread to all cells (breadth-first, then smoothed), and each unseen texel takes
@@ -47,15 +52,14 @@ pub fn fill_on_surface(
         |p: [f64; 3]| [0, 1, 2].map(|d| (((p[d] - lo[d]) / CELL) as usize).min(dims[d] - 1));
     // Seeds are the seen texels of ordinary skin brightness: a shadowed fold or a background
     // pixel at a silhouette, spread over everything no photo saw, would paint a dark band.
-    let lum = |v: &[f32; 3]| 0.2126 * v[0] + 0.7152 * v[1] + 0.0722 * v[2];
     let mut seen_lum: Vec<f32> = (0..values.len())
         .filter(|&k| known[k])
-        .map(|k| lum(&values[k]))
+        .map(|k| luminance(&values[k]))
         .collect();
     seen_lum.sort_by(f32::total_cmp);
     let median = seen_lum.get(seen_lum.len() / 2).copied().unwrap_or(0.0);
     let ordinary = |v: &[f32; 3]| {
-        let l = lum(v);
+        let l = luminance(v);
         l >= SEED_LUMINANCE.0 * median && l <= SEED_LUMINANCE.1 * median
     };
     let mut sum = vec![[0.0f64; 3]; n];

@@ -45,7 +45,7 @@ mod fill;
 mod project;
 
 use blend::*;
-pub use fill::{fill_on_surface, push_pull, SEED_LUMINANCE};
+pub use fill::{fill_on_surface, luminance, push_pull, SEED_LUMINANCE};
 pub use project::shape_free_texture;
 use project::*;
 
@@ -460,7 +460,6 @@ pub fn build_appearance(
         &input.skin.indices,
     );
     push_pull(&mut neutral, &neutral_seen, size);
-    let lum = |v: &[f32; 3]| 0.2126 * v[0] + 0.7152 * v[1] + 0.0722 * v[2];
     for t in textures.iter_mut() {
         for k in 0..size * size {
             if !inside[k] {
@@ -469,7 +468,8 @@ pub fn build_appearance(
             // Far brighter than the neutral skin at the same texel is a tooth seen past a lip
             // whose matched edge is a little off the true one (or a highlight), not the skin:
             // such a texel is treated as unseen.
-            if t.visible[k] && lum(&t.rgb[k]) > lum(&neutral[k]) + BRIGHTER_THAN_NEUTRAL {
+            if t.visible[k] && luminance(&t.rgb[k]) > luminance(&neutral[k]) + BRIGHTER_THAN_NEUTRAL
+            {
                 t.visible[k] = false;
             }
             if !t.visible[k] {

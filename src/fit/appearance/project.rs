@@ -293,16 +293,15 @@ pub fn shape_free_texture(
     // holds it: the neck, behind the jaw) projects onto the photo's background or onto a
     // shadowed fold beside it: such texels, far darker or brighter than the skin seen, are left
     // to the fill like those no photo saw.
-    let lum = |v: &[f32; 3]| 0.2126 * v[0] + 0.7152 * v[1] + 0.0722 * v[2];
     let mut seen: Vec<f32> = (0..rgb.len())
         .filter(|&k| visible[k])
-        .map(|k| lum(&rgb[k]))
+        .map(|k| luminance(&rgb[k]))
         .collect();
     if !seen.is_empty() {
         seen.sort_by(f32::total_cmp);
         let median = seen[seen.len() / 2];
         for k in oblique {
-            let l = lum(&rgb[k]);
+            let l = luminance(&rgb[k]);
             if l < SEED_LUMINANCE.0 * median || l > SEED_LUMINANCE.1 * median {
                 visible[k] = false;
                 rgb[k] = [0.0; 3];
