@@ -71,6 +71,11 @@ fn the_lip_seal_matches_on_gpu_and_cpu_and_closes_the_mouth() {
         .lip_seal
         .as_ref()
         .expect("the default speaker has a lip seal");
+    // A mesh that does not articulate (no targets: a synthetic photo's true configuration) is
+    // drawn as it is.
+    let mut fixed = mesh.clone();
+    fixed.parts.iter_mut().for_each(|p| p.targets.clear());
+    assert!(DeformData::from_mesh(&fixed).lip_seal.is_none());
     let model = SpeakerModel::load(&dir).unwrap();
     let (p, a) = (realise(&model, "p").unwrap(), realise(&model, "a").unwrap());
     assert!(seal.strength(&p) > 0.99, "{}", seal.strength(&p));

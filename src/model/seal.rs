@@ -56,7 +56,12 @@ impl LipSeal {
     /// head), since a clone's own neutral may rest with them closed.
     pub fn new(mesh: &MeshSet, rig: &MouthRig, open: &[[f32; 3]]) -> Option<LipSeal> {
         let skin = mesh.part("skin")?;
-        if !rig.fits(mesh) || open.len() != skin.vertex_count() {
+        // A mesh without the six targets does not articulate (a true configuration's mesh, as
+        // the synthetic photos show it): its lips stay where they are.
+        let articulates = crate::params::NAMES
+            .iter()
+            .any(|n| skin.target(n).is_some());
+        if !articulates || !rig.fits(mesh) || open.len() != skin.vertex_count() {
             return None;
         }
         let n = skin.vertex_count();
