@@ -349,7 +349,7 @@ fn said_sentences_close_at_bilabials_in_the_rendered_frames() {
         let widest = open.iter().map(|o| o.2).max().unwrap_or(0);
         let narrowest = open.iter().map(|o| o.2).min().unwrap_or(0);
         // Closed lips still leave a few dark pixels: the lip line and the shaded corners.
-        // Measured at most 16 against the narrowest open vowel's 96 (English [p] of "pay"); 20
+        // Measured at most 14 against the narrowest open vowel's 96 (English [p] of "pay"); 20
         // before the lip seal closed the sides of the mouth.
         for (ph, t, n) in &closed {
             if 5 * n > narrowest {
