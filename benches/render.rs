@@ -1,5 +1,6 @@
 //! Rendering speed: frames per second offscreen (render + readback) at 640×480, 512² and
-//! 1280×720, one frame at a time and pipelined, each with its time per stage; the
+//! 1280×720, one frame at a time and pipelined, each with its time per stage (FXAA, the default;
+//! `TH_BENCH_AA=msaa4,off` adds those cases); the
 //! deformation pass alone for the clone and for the clone subdivided on the CPU (4× and 16× the
 //! triangles), and the time from process start to the first frame of `talkinghead frame`.
 //!
@@ -13,7 +14,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use talkinghead::model::test_clone::write_test_clone;
 use talkinghead::model::{default_speaker_dir, MeshSet, Part, SpeakerClone};
 use talkinghead::render::offscreen::StageTimes;
-use talkinghead::render::{DeformData, FrameRenderer, GpuContext, GpuDeform, View};
+use talkinghead::render::{Antialias, DeformData, FrameRenderer, GpuContext, GpuDeform, View};
 
 fn clone() -> SpeakerClone {
     let dir = default_speaker_dir();
@@ -101,6 +102,20 @@ fn sizes() -> Vec<(u32, u32)> {
         .collect()
 }
 
+/// The antialiasing of the offscreen cases: the default (FXAA), and the others named in
+/// `TH_BENCH_AA` (`TH_BENCH_AA=msaa4,off`), each a case of its own at every size.
+fn antialiasing() -> Vec<Antialias> {
+    let mut list = vec![Antialias::Fxaa];
+    for name in std::env::var("TH_BENCH_AA").unwrap_or_default().split(',') {
+        if let Ok(aa) = <Antialias as clap::ValueEnum>::from_str(name.trim(), true) {
+            if !list.contains(&aa) {
+                list.push(aa);
+            }
+        }
+    }
+    list
+}
+
 /// Prints where a case's time went, per frame.
 fn report_stages(label: &str, r: &FrameRenderer, since: StageTimes) {
     println!(
@@ -115,31 +130,41 @@ fn bench_frames(c: &mut Criterion) {
     group
         .sample_size(20)
         .measurement_time(Duration::from_secs(4));
-    for (w, h) in sizes() {
+    for ((w, h), aa) in sizes()
+        .into_iter()
+        .flat_map(|s| antialiasing().into_iter().map(move |aa| (s, aa)))
+    {
         let mut r =
             FrameRenderer::new(&clone, View::Front, (w, h), [0.05, 0.05, 0.06, 1.0]).unwrap();
+        r.set_antialias(aa);
         eprintln!("adapter: {}", r.ctx.adapter_description());
+        // The default keeps the plain size as its name.
+        let name = match aa {
+            Antialias::Fxaa => format!("{w}x{h}"),
+            Antialias::Msaa4 => format!("{w}x{h} msaa4"),
+            Antialias::Off => format!("{w}x{h} no antialiasing"),
+        };
         let mut i = 0;
         // One frame at a time: draw, wait, read back.
         let since = r.stage_times();
-        group.bench_function(format!("{w}x{h}"), |b| {
+        group.bench_function(name.clone(), |b| {
             b.iter(|| {
                 i += 1;
                 r.frame(&params_at(i))
             })
         });
-        report_stages(&format!("{w}x{h}"), &r, since);
+        report_stages(&name, &r, since);
         // Pipelined: frame k+1 is drawn while frame k is read back (each iteration pushes one
         // frame and takes the oldest one out).
         let since = r.stage_times();
-        group.bench_function(format!("{w}x{h} pipelined"), |b| {
+        group.bench_function(format!("{name} pipelined"), |b| {
             b.iter(|| {
                 i += 1;
                 r.push(&params_at(i))
             })
         });
         while r.pop().is_some() {}
-        report_stages(&format!("{w}x{h} pipelined"), &r, since);
+        report_stages(&format!("{name} pipelined"), &r, since);
     }
     group.finish();
 }

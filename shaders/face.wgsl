@@ -8,13 +8,14 @@ struct Scene {
     key_dir: vec4<f32>,
     fill_dir: vec4<f32>,
     rim_dir: vec4<f32>,
-    // Weights of the [u], [a] and [i] textures, w = B [1, a]; w unused.
+    // Weights of the [u], [a] and [i] textures, w = B [1, a] (blended before the pass); w unused.
     tex_weights: vec4<f32>,
 }
 
 @group(0) @binding(0) var<uniform> scene: Scene;
-// Layers: 0 neutral, 1 [u], 2 [a], 3 [i].
-@group(0) @binding(1) var textures: texture_2d_array<f32>;
+// The frame's skin texture: the neutral, [u], [a] and [i] textures blended with the frame's
+// weights (blend.wgsl).
+@group(0) @binding(1) var skin_texture: texture_2d<f32>;
 @group(0) @binding(2) var tex_sampler: sampler;
 
 // Material kinds, as scene.rs assigns them per part.
@@ -84,12 +85,7 @@ fn fs_cavity(in: CavityOut) -> @location(0) vec4<f32> {
 }
 
 fn skin_albedo(uv: vec2<f32>) -> vec3<f32> {
-    let n = textureSample(textures, tex_sampler, uv, 0).rgb;
-    let u = textureSample(textures, tex_sampler, uv, 1).rgb;
-    let a = textureSample(textures, tex_sampler, uv, 2).rgb;
-    let i = textureSample(textures, tex_sampler, uv, 3).rgb;
-    let w = scene.tex_weights;
-    return clamp(n + w.x * (u - n) + w.y * (a - n) + w.z * (i - n), vec3<f32>(0.0), vec3<f32>(1.0));
+    return textureSample(skin_texture, tex_sampler, uv).rgb;
 }
 
 // Lambert with a little wrap (skin scatters light past the terminator) plus a soft Blinn lobe.
@@ -101,7 +97,8 @@ fn shade(albedo: vec3<f32>, n: vec3<f32>, v: vec3<f32>, shininess: f32, spec: f3
     let diffuse_fill = max((dot(n, fill) + wrap) / (1.0 + wrap), 0.0);
     let h = normalize(key + v);
     let specular = spec * pow(max(dot(n, h), 0.0), shininess) * step(0.0, dot(n, key));
-    let rim_term = pow(1.0 - max(dot(n, v), 0.0), 3.0) * max(dot(n, rim), 0.0);
+    let facing = 1.0 - max(dot(n, v), 0.0);
+    let rim_term = facing * facing * facing * max(dot(n, rim), 0.0);
     let light = vec3<f32>(1.0, 0.97, 0.93) * 0.95 * diffuse_key
         + vec3<f32>(0.75, 0.82, 1.0) * 0.35 * diffuse_fill
         + vec3<f32>(0.16, 0.16, 0.18);
@@ -110,34 +107,42 @@ fn shade(albedo: vec3<f32>, n: vec3<f32>, v: vec3<f32>, shininess: f32, spec: f3
 
 @fragment
 fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
-    let v = normalize(scene.eye.xyz - in.world);
     if (!front) {
         // Only where this pipeline draws back faces too.
         return cavity_color(in.world);
     }
+    let v = normalize(scene.eye.xyz - in.world);
     let n = normalize(in.normal);
-    var color: vec3<f32>;
-    let occlusion = mix(1.0, 0.04, in.cavity);
+    // Each material sets the inputs of one shading call. (A software rasteriser runs every
+    // branch of a fragment shader for all fragments, so one call is much cheaper than a call per
+    // branch.)
+    var albedo = in.color.rgb;
+    var shininess = 20.0;
+    var spec = 0.05;
+    var wrap = 0.2;
+    var scale = 1.0;
     if (in.kind == SKIN) {
         // The inside of the mouth is wet mucosa: redder than the skin texture there.
-        let albedo = mix(skin_albedo(in.uv), vec3<f32>(0.35, 0.08, 0.08), in.cavity);
-        color = shade(albedo, n, v, 20.0, 0.07 * (1.0 - in.cavity), 0.35) * occlusion;
+        albedo = mix(skin_albedo(in.uv), vec3<f32>(0.35, 0.08, 0.08), in.cavity);
+        spec = 0.07 * (1.0 - in.cavity);
+        wrap = 0.35;
+        scale = mix(1.0, 0.04, in.cavity);
     } else if (in.kind == TEETH || in.kind == TONGUE) {
-        let shiny = select(0.1, 0.3, in.kind == TEETH);
+        shininess = 40.0;
+        spec = select(0.1, 0.3, in.kind == TEETH);
         // Even the incisors sit in the lips' shade.
-        color = shade(in.color.rgb, n, v, 40.0, shiny, 0.2) * 0.8 * mix(1.0, 0.1, in.cavity);
+        scale = 0.8 * mix(1.0, 0.1, in.cavity);
     } else if (in.kind == EYES) {
         // Sclera, with an iris and pupil where the eyeball faces forward.
         let forward = n.z;
-        var albedo = in.color.rgb;
         if (forward > 0.985) {
             albedo = vec3<f32>(0.03, 0.02, 0.02);
         } else if (forward > 0.94) {
             albedo = vec3<f32>(0.25, 0.16, 0.09);
         }
-        color = shade(albedo, n, v, 80.0, 0.5, 0.0);
-    } else {
-        color = shade(in.color.rgb, n, v, 20.0, 0.05, 0.2);
+        shininess = 80.0;
+        spec = 0.5;
+        wrap = 0.0;
     }
-    return vec4<f32>(color, 1.0);
+    return vec4<f32>(shade(albedo, n, v, shininess, spec, wrap) * scale, 1.0);
 }

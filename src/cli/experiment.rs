@@ -15,7 +15,7 @@ use talkinghead::experiment::manifest::Manifest;
 use talkinghead::experiment::merge::merge;
 use talkinghead::experiment::stimuli::{read_list, Defaults, DEFAULT_BACKGROUND};
 use talkinghead::experiment::Fps;
-use talkinghead::render::{parse_color, parse_size};
+use talkinghead::render::{parse_color, parse_size, Antialias};
 
 use super::channels::ChannelArgs;
 
@@ -115,6 +115,10 @@ pub struct Args {
     /// of failing.
     #[arg(long)]
     pub lenient: bool,
+    /// Antialiasing: fxaa (one sample and a post-process pass, fast on a software GPU),
+    /// msaa4 (four samples: smoother edges, about twice the cost on lavapipe) or off.
+    #[arg(long, value_enum, default_value_t = Antialias::Fxaa)]
+    pub antialias: Antialias,
     /// Channels for rows with empty `blink`, `gaze`, `head_motion` or `seed` cells (all off
     /// unless turned on here).
     #[command(flatten)]
@@ -180,6 +184,7 @@ pub fn run(args: Args) -> Result<()> {
     let list = read_list(list_path, &defaults)?;
     let backend = GpuBackend {
         lenient: args.lenient,
+        antialias: args.antialias,
     };
     let summary = run_batch(
         &list,

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
+use talkinghead::render::Antialias;
 
 use super::channels::ChannelArgs;
 use super::playback::{self, RunOptions};
@@ -51,6 +52,10 @@ pub struct Args {
     /// and the whole run's frame-interval distribution at the end.
     #[arg(long)]
     pub stats: bool,
+    /// Antialiasing: fxaa (one sample and a post-process pass, fast on a software GPU),
+    /// msaa4 (four samples: smoother edges, about twice the cost on lavapipe) or off.
+    #[arg(long, value_enum, default_value_t = Antialias::Fxaa)]
+    pub antialias: Antialias,
     /// Window size in pixels, WIDTHxHEIGHT.
     #[arg(long, default_value = "640x480", value_parser = talkinghead::render::parse_size)]
     pub size: (u32, u32),
@@ -80,6 +85,7 @@ pub fn run(args: Args) -> Result<()> {
             screenshot: args.screenshot,
             looping: args.looping,
             stats: args.stats,
+            antialias: args.antialias,
             pcm: None,
             clone,
             channels,

@@ -14,7 +14,7 @@ use talkinghead::player::audio;
 use talkinghead::player::clock::{Clock, MonotonicClock, SystemWall};
 use talkinghead::player::scene::HeadScene;
 use talkinghead::player::window::{self, Show, WindowOptions};
-use talkinghead::render::FaceUnits;
+use talkinghead::render::{Antialias, FaceUnits};
 use talkinghead::sound::Sound;
 use talkinghead::utterance::{self, Speaker, Utterance};
 
@@ -83,6 +83,7 @@ pub struct RunOptions {
     pub looping: bool,
     /// Print frame times once a second, and their distribution at the end.
     pub stats: bool,
+    pub antialias: Antialias,
     /// Sound already in memory (say); else the utterance's `audio` is loaded.
     pub pcm: Option<Sound>,
     pub clone: SpeakerClone,
@@ -144,7 +145,7 @@ pub fn play_in_window(input: Utterance, opts: RunOptions) -> Result<()> {
         phones: input.phones,
         audio: audio_out,
     };
-    let scene = HeadScene::factory(opts.clone, opts.units);
+    let scene = HeadScene::factory(opts.clone, opts.units, opts.antialias);
     let report = window::run(
         show,
         scene,

@@ -9,7 +9,7 @@ use talkinghead::experiment::batch::Backend;
 use talkinghead::experiment::stimuli::{Modality, DEFAULT_BACKGROUND};
 use talkinghead::experiment::stimulus::{render_stimulus, Conditions, Output, StimulusTimes};
 use talkinghead::experiment::{Fps, Mask, NoiseKind, Sound};
-use talkinghead::render::{parse_color, parse_size};
+use talkinghead::render::{parse_color, parse_size, Antialias};
 
 use super::channels::ChannelArgs;
 
@@ -87,6 +87,10 @@ pub struct Args {
     /// of failing.
     #[arg(long)]
     pub lenient: bool,
+    /// Antialiasing: fxaa (one sample and a post-process pass, fast on a software GPU),
+    /// msaa4 (four samples: smoother edges, about twice the cost on lavapipe) or off.
+    #[arg(long, value_enum, default_value_t = Antialias::Fxaa)]
+    pub antialias: Antialias,
     #[command(flatten)]
     pub channels: ChannelArgs,
 }
@@ -104,6 +108,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     let backend = GpuBackend {
         lenient: args.lenient,
+        antialias: args.antialias,
     };
     let speaker = backend
         .speaker(args.speaker.as_deref())

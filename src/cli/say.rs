@@ -88,6 +88,7 @@ pub fn run(args: Args) -> Result<()> {
                 screenshot: args.screenshot,
                 looping: args.looping,
                 stats: false,
+                antialias: Default::default(),
                 pcm: Some(speech.pcm),
                 clone,
                 channels,

@@ -55,6 +55,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     let backend = GpuBackend {
         lenient: args.lenient,
+        ..Default::default()
     };
     let speaker = backend
         .speaker(args.speaker.as_deref())

@@ -16,7 +16,7 @@ use crate::channels::{ChannelOptions, Pose};
 use crate::model::clone::SpeakerClone;
 use crate::params::{Params, N_PARAMS};
 use crate::render::offscreen::srgb_to_linear;
-use crate::render::{FaceUnits, FrameRenderer, GpuContext, View};
+use crate::render::{Antialias, FaceUnits, FrameRenderer, GpuContext, View};
 use crate::utterance::{self, Utterance};
 
 /// Speakers, scripts and renderers of the program itself.
@@ -25,6 +25,8 @@ pub struct GpuBackend {
     /// Phonemes the speaker has no target for take one of the same class (with a warning)
     /// instead of failing the stimulus.
     pub lenient: bool,
+    /// How frames are antialiased.
+    pub antialias: Antialias,
 }
 
 impl Backend for GpuBackend {
@@ -59,8 +61,12 @@ impl Backend for GpuBackend {
         let view = parse_view(view)?;
         let clone = SpeakerClone::load(&speaker.dir).map_err(|e| e.to_string())?;
         // A GPU that fails (a lost device) gives an error for this stimulus, never a panic.
-        let source = super::guard::guarded(|| GpuSource::new(clone, view, size, background))
-            .map_err(|e| e.to_string())?;
+        let source = super::guard::guarded(|| {
+            let mut source = GpuSource::new(clone, view, size, background)?;
+            source.renderer.set_antialias(self.antialias);
+            Ok(source)
+        })
+        .map_err(|e| e.to_string())?;
         Ok(Box::new(super::guard::Guarded::new(source)))
     }
 }

@@ -3,7 +3,7 @@
 //! views.
 
 use crate::model::clone::SpeakerClone;
-use crate::render::{Camera, FaceUnits, FrameParams, HeadRenderer};
+use crate::render::{Antialias, Camera, FaceUnits, FrameParams, HeadRenderer};
 
 use super::window::{CameraControl, FrameState, Scene, SceneFactory};
 
@@ -24,8 +24,10 @@ impl HeadScene {
         clone: &SpeakerClone,
         units: Option<&FaceUnits>,
         format: wgpu::TextureFormat,
+        antialias: Antialias,
     ) -> Self {
         let mut renderer = HeadRenderer::with_units(device, queue, clone, units, format);
+        renderer.set_antialias(device, antialias);
         renderer.set_texture_blend(clone.file.texture_blend);
         HeadScene {
             renderer,
@@ -36,7 +38,11 @@ impl HeadScene {
 
     /// A factory for the window, which knows the surface format only once it is open; `units`
     /// are the Face Units the poses' blinks and gaze move.
-    pub fn factory(clone: SpeakerClone, units: Option<FaceUnits>) -> SceneFactory {
+    pub fn factory(
+        clone: SpeakerClone,
+        units: Option<FaceUnits>,
+        antialias: Antialias,
+    ) -> SceneFactory {
         Box::new(move |device, queue, format| {
             Ok(Box::new(HeadScene::new(
                 device,
@@ -44,6 +50,7 @@ impl HeadScene {
                 &clone,
                 units.as_ref(),
                 format,
+                antialias,
             )) as Box<dyn Scene>)
         })
     }

@@ -356,9 +356,38 @@ pub fn deform_cpu_posed(
     out
 }
 
+/// How far the lip seal and the channel units can take the vertices: for each unit the largest
+/// length of its deltas (mm).
+#[derive(Clone, Debug, Default)]
+struct Reach {
+    units: [f32; 12],
+    seal: [f32; 20],
+}
+
+impl Reach {
+    fn of(data: &DeformData) -> Reach {
+        let n = data.vertex_count();
+        let longest = |deltas: &[[f32; 4]], out: &mut [f32]| {
+            for (k, o) in out.iter_mut().enumerate() {
+                *o = deltas
+                    .get(k * n..(k + 1) * n)
+                    .unwrap_or(&[])
+                    .iter()
+                    .map(|d| Vec3::new(d[0], d[1], d[2]).length())
+                    .fold(0.0, f32::max);
+            }
+        };
+        let mut r = Reach::default();
+        longest(&data.units, &mut r.units[..N_UNITS]);
+        longest(&data.seal, &mut r.seal[..N_SEAL]);
+        r
+    }
+}
+
 /// The compute pass and its buffers; only the weights uniform changes from frame to frame.
 pub struct GpuDeform {
     vertex_count: usize,
+    reach: Reach,
     units: Option<FaceUnits>,
     seal: Option<LipSeal>,
     /// The point the head turns about (mm).
@@ -484,6 +513,7 @@ impl GpuDeform {
         };
         GpuDeform {
             vertex_count: n,
+            reach: Reach::of(data),
             units: data.face_units.clone(),
             seal: data.lip_seal.clone(),
             pivot,
@@ -514,6 +544,22 @@ impl GpuDeform {
                 self.vertex_count,
             )),
         );
+    }
+
+    /// How far (mm) the lip seal and the channel units can move any vertex in the frame for
+    /// `params` and `pose`: Σ |weight| × the longest delta of each seal and channel unit.
+    pub fn unit_reach(&self, params: &Params, pose: &Pose) -> f32 {
+        let w = weights_uniform(
+            params,
+            pose,
+            self.units.as_ref(),
+            self.seal.as_ref(),
+            self.pivot,
+            self.vertex_count,
+        );
+        let r = &self.reach;
+        let dot = |w: &[f32], l: &[f32]| w.iter().zip(l).map(|(w, l)| w.abs() * l).sum::<f32>();
+        dot(&w.u, &r.units) + dot(&w.s, &r.seal)
     }
 
     /// Whether the pass has the channel units (blinks and gaze can be drawn).

@@ -5,6 +5,7 @@
 //! [`HeadRenderer::render`] draws one frame into any texture view: a window's surface or an
 //! offscreen texture; only the frame loop around it differs.
 
+pub mod blend;
 pub mod camera;
 pub mod cavity;
 pub mod context;
@@ -19,7 +20,7 @@ pub use camera::{Camera, View};
 pub use context::{AdapterChoice, ContextError, GpuContext};
 pub use deform::{deform_cpu, deform_cpu_posed, DeformData, GpuDeform, GpuVertex};
 pub use offscreen::{render_image, FrameRenderer, Offscreen, RenderError, StageTimes};
-pub use scene::{head_pivot, FrameParams, HeadRenderer};
+pub use scene::{head_pivot, Antialias, FrameParams, HeadRenderer};
 pub use text::{format_color, parse_color, parse_size, MAX_SIDE};
 pub use units::FaceUnits;
 

@@ -6,7 +6,7 @@ use image::RgbaImage;
 
 use super::camera::{Camera, View};
 use super::context::{ContextError, GpuContext};
-use super::scene::{FrameParams, HeadRenderer};
+use super::scene::{Antialias, FrameParams, HeadRenderer};
 use super::units::FaceUnits;
 use crate::channels::Pose;
 use crate::model::SpeakerClone;
@@ -371,6 +371,11 @@ impl FrameRenderer {
             timestamps,
             times: StageTimes::default(),
         })
+    }
+
+    /// Switches the antialiasing of the next frames (default [`Antialias::Fxaa`]).
+    pub fn set_antialias(&mut self, antialias: Antialias) {
+        self.renderer.set_antialias(&self.ctx.device, antialias);
     }
 
     /// Replaces the texture-blend matrix B of `speaker.ron` for the next frames.

@@ -1,20 +1,43 @@
 //! The face pass: one [`HeadRenderer`] per clone owns the GPU copy of the clone (deformation
 //! buffers, static vertex attributes, textures) and draws a frame into any texture view with
-//! depth test and 4× MSAA, resolving into the (sRGB) target.
+//! depth test, antialiased by FXAA (default) or 4× MSAA ([`Antialias`]).
 
-use glam::Vec3;
+use glam::{Mat4, Vec3};
 use wgpu::util::DeviceExt;
 
+use super::blend::TextureBlend;
 use super::camera::Camera;
-use super::deform::{DeformData, GpuDeform, GpuVertex};
+use super::deform::{head_matrix, DeformData, GpuDeform, GpuVertex};
 use super::units::FaceUnits;
 use crate::channels::Pose;
 use crate::model::clone::{texture_weights, SpeakerClone, SKIN};
 use crate::model::Part;
 use crate::params::Params;
 
-/// MSAA sample count of the face pass.
-pub const SAMPLES: u32 = 4;
+/// How the face pass smooths its edges (`--antialias`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Antialias {
+    /// One sample per pixel, then a post-process pass (FXAA) that blends across edges. Three to
+    /// four times cheaper than MSAA on a software rasteriser (lavapipe).
+    #[default]
+    Fxaa,
+    /// Four samples per pixel, resolved into the target: the reference look, and what `synth`
+    /// photographs with.
+    #[value(name = "msaa4")]
+    Msaa4,
+    /// One sample per pixel, no smoothing: the fastest, with stair-stepped edges.
+    Off,
+}
+
+impl Antialias {
+    /// Samples per pixel of the face pass.
+    pub fn samples(self) -> u32 {
+        match self {
+            Antialias::Fxaa | Antialias::Off => 1,
+            Antialias::Msaa4 => 4,
+        }
+    }
+}
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 /// What changes from frame to frame.
@@ -62,39 +85,116 @@ fn material_kind(part: &Part) -> u32 {
     }
 }
 
-/// Halves an image (box filter) down to 1×1: the mip chain of a texture.
-fn mip_chain(img: &image::RgbaImage) -> Vec<image::RgbaImage> {
-    let mut chain = vec![img.clone()];
-    loop {
-        let prev = chain.last().expect("the chain starts with the image");
-        let (w, h) = prev.dimensions();
-        if w == 1 && h == 1 {
-            break;
-        }
-        let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
-        let next = image::RgbaImage::from_fn(nw, nh, |x, y| {
-            let mut acc = [0u32; 4];
-            let mut count = 0;
-            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                let (sx, sy) = ((2 * x + dx).min(w - 1), (2 * y + dy).min(h - 1));
-                let p = prev.get_pixel(sx, sy).0;
-                for k in 0..4 {
-                    acc[k] += p[k] as u32;
-                }
-                count += 1;
-            }
-            image::Rgba(acc.map(|a| ((a + count / 2) / count) as u8))
-        });
-        chain.push(next);
-    }
-    chain
-}
-
 /// The targets the pass renders into, recreated when the output size changes.
 struct Attachments {
     size: (u32, u32),
-    msaa: wgpu::TextureView,
+    antialias: Antialias,
+    /// The face pass's colour: 4 samples to resolve (MSAA), or 1 for the FXAA pass to read;
+    /// None when the face pass draws straight into the target.
+    color: Option<wgpu::TextureView>,
     depth: wgpu::TextureView,
+    /// The FXAA pass's input (the colour above); None with MSAA.
+    fxaa: Option<wgpu::BindGroup>,
+}
+
+/// The six-parameter model on the CPU, positions only, to find where a frame's head lies on
+/// screen (the FXAA pass runs there only).
+struct Outline {
+    neutral: Vec<Vec3>,
+    /// `targets[k * n + v]`.
+    targets: Vec<Vec3>,
+    triangles: Vec<[u32; 3]>,
+}
+
+/// Rows per band of the FXAA pass's coverage.
+const BAND: u32 = 16;
+
+impl Outline {
+    fn of(data: &DeformData) -> Outline {
+        let v3 = |p: &[f32; 4]| Vec3::new(p[0], p[1], p[2]);
+        Outline {
+            neutral: data.neutral.iter().map(|v| v3(&v.position)).collect(),
+            targets: data.targets.iter().map(v3).collect(),
+            triangles: data
+                .indices
+                .chunks_exact(3)
+                .map(|t| [t[0], t[1], t[2]])
+                .collect(),
+        }
+    }
+
+    /// For each band of [`BAND`] rows, the pixels (x, y, width, height) that the frame's
+    /// triangles can touch in it, widened by `margin` millimetres (what the seal and channel
+    /// units may add) and two pixels, cut to the target of `size`. The positions are the six
+    /// parameters' `M + A·a`, turned by `head`.
+    fn bands(
+        &self,
+        params: &Params,
+        head: Mat4,
+        view_proj: Mat4,
+        margin: f32,
+        (w, h): (u32, u32),
+    ) -> Vec<[u32; 4]> {
+        let n = self.neutral.len();
+        let to_screen = |p: Vec3| {
+            let clip = view_proj * p.extend(1.0);
+            (clip.w > 1e-3).then(|| {
+                glam::Vec2::new(
+                    (clip.x / clip.w + 1.0) * 0.5 * w as f32,
+                    (1.0 - clip.y / clip.w) * 0.5 * h as f32,
+                )
+            })
+        };
+        let mut screen = Vec::with_capacity(n);
+        for v in 0..n {
+            let mut p = self.neutral[v];
+            for (k, a) in params.iter().enumerate() {
+                p += *a as f32 * self.targets[k * n + v];
+            }
+            let Some(s) = to_screen(head.transform_point3(p)) else {
+                // Behind the camera: the whole target.
+                return vec![[0, 0, w, h]];
+            };
+            screen.push(s);
+        }
+        // Pixels per millimetre near the head: the largest of the three axes' steps.
+        let centre = self.neutral[0];
+        let ppm = to_screen(centre).map_or(0.0, |c| {
+            [Vec3::X, Vec3::Y, Vec3::Z]
+                .iter()
+                .filter_map(|&e| to_screen(centre + e))
+                .map(|s| (s - c).length())
+                .fold(0.0, f32::max)
+        });
+        let pad = 2.0 + 1.5 * margin * ppm;
+        let bands = h.div_ceil(BAND) as usize;
+        let mut span = vec![(f32::INFINITY, f32::NEG_INFINITY); bands];
+        for t in &self.triangles {
+            let [a, b, c] = t.map(|i| screen[i as usize]);
+            let lo = a.min(b).min(c) - glam::Vec2::splat(pad);
+            let hi = a.max(b).max(c) + glam::Vec2::splat(pad);
+            if hi.y < 0.0 || lo.y >= h as f32 || hi.x < 0.0 || lo.x >= w as f32 {
+                continue;
+            }
+            let first = (lo.y.max(0.0) as u32 / BAND) as usize;
+            let last = ((hi.y.min(h as f32 - 1.0)) as u32 / BAND) as usize;
+            for s in &mut span[first..=last] {
+                s.0 = s.0.min(lo.x);
+                s.1 = s.1.max(hi.x);
+            }
+        }
+        span.iter()
+            .enumerate()
+            .filter(|(_, s)| s.1 >= s.0)
+            .map(|(band, &(x0, x1))| {
+                let y = band as u32 * BAND;
+                let x0 = x0.floor().clamp(0.0, w as f32) as u32;
+                let x1 = x1.ceil().clamp(0.0, w as f32) as u32;
+                [x0, y, x1 - x0, BAND.min(h - y)]
+            })
+            .filter(|r| r[2] > 0)
+            .collect()
+    }
 }
 
 /// Draws one clone. Create once; call [`HeadRenderer::render`] every frame.
@@ -105,11 +205,19 @@ pub struct HeadRenderer {
     index_count: u32,
     scene: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
+    bind_group_layout: wgpu::BindGroupLayout,
+    /// The frame's skin texture.
+    blend: TextureBlend,
     /// Front faces, fully shaded.
     pipeline: wgpu::RenderPipeline,
     /// Back faces (seen through the open mouth), in the cavity colour. Drawing them apart keeps
     /// the full shading off the many back faces a software rasteriser would otherwise shade.
     cavity_pipeline: wgpu::RenderPipeline,
+    fxaa: Fxaa,
+    outline: Outline,
+    /// Run FXAA over the whole target instead of the head's bands (a check of the bands).
+    fxaa_whole_target: bool,
+    antialias: Antialias,
     format: wgpu::TextureFormat,
     attachments: Option<Attachments>,
     texture_blend: [[f64; 7]; 3],
@@ -168,7 +276,7 @@ impl HeadRenderer {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let texture_view = upload_textures(device, queue, clone);
+        let blend = TextureBlend::new(device, queue, &clone.textures);
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("shape-free textures"),
             address_mode_u: wgpu::AddressMode::Repeat,
@@ -196,7 +304,7 @@ impl HeadRenderer {
                     visibility: wgpu::ShaderStages::FRAGMENT,
                     ty: wgpu::BindingType::Texture {
                         sample_type: wgpu::TextureSampleType::Float { filterable: true },
-                        view_dimension: wgpu::TextureViewDimension::D2Array,
+                        view_dimension: wgpu::TextureViewDimension::D2,
                         multisampled: false,
                     },
                     count: None,
@@ -219,7 +327,7 @@ impl HeadRenderer {
                 },
                 wgpu::BindGroupEntry {
                     binding: 1,
-                    resource: wgpu::BindingResource::TextureView(&texture_view),
+                    resource: wgpu::BindingResource::TextureView(blend.view()),
                 },
                 wgpu::BindGroupEntry {
                     binding: 2,
@@ -227,7 +335,9 @@ impl HeadRenderer {
                 },
             ],
         });
-        let (pipeline, cavity_pipeline) = face_pipelines(device, &layout, format);
+        let antialias = Antialias::default();
+        let (pipeline, cavity_pipeline) =
+            face_pipelines(device, &layout, format, antialias.samples());
         HeadRenderer {
             deform,
             static_vertices,
@@ -235,8 +345,14 @@ impl HeadRenderer {
             index_count: data.indices.len() as u32,
             scene,
             bind_group,
+            bind_group_layout: layout,
+            blend,
             pipeline,
             cavity_pipeline,
+            fxaa: Fxaa::new(device, format),
+            outline: Outline::of(&data),
+            fxaa_whole_target: false,
+            antialias,
             format,
             attachments: None,
             texture_blend: clone.file.texture_blend,
@@ -246,6 +362,37 @@ impl HeadRenderer {
     /// The colour format this renderer draws into.
     pub fn format(&self) -> wgpu::TextureFormat {
         self.format
+    }
+
+    /// How the face pass antialiases (default [`Antialias::Fxaa`]).
+    pub fn antialias(&self) -> Antialias {
+        self.antialias
+    }
+
+    /// Switches the antialiasing for the next frames (rebuilds the pipelines).
+    pub fn set_antialias(&mut self, device: &wgpu::Device, antialias: Antialias) {
+        if antialias == self.antialias {
+            return;
+        }
+        self.antialias = antialias;
+        (self.pipeline, self.cavity_pipeline) = face_pipelines(
+            device,
+            &self.bind_group_layout,
+            self.format,
+            antialias.samples(),
+        );
+        self.attachments = None;
+    }
+
+    /// Runs FXAA over the whole target (`true`) instead of only the rows and columns the head
+    /// can reach: the same image, slower; tests compare the two.
+    pub fn set_fxaa_whole_target(&mut self, whole: bool) {
+        self.fxaa_whole_target = whole;
+    }
+
+    /// How many tiles and texels (over all mip levels) the per-frame texture blend updates.
+    pub fn blend_extent(&self) -> (usize, usize) {
+        self.blend.extent()
     }
 
     /// Replaces the texture-blend matrix B (tests show one texture at a time with it).
@@ -259,7 +406,8 @@ impl HeadRenderer {
     }
 
     /// Deforms the clone for `frame.params` and draws it into `target` (a view of a texture of
-    /// this renderer's format, single-sampled: the MSAA image is resolved into it).
+    /// this renderer's format, single-sampled: the MSAA image is resolved into it, or the FXAA
+    /// pass writes it).
     pub fn render(
         &mut self,
         target: &wgpu::TextureView,
@@ -290,19 +438,26 @@ impl HeadRenderer {
     ) {
         let size = target.texture().size();
         let (w, h) = (size.width, size.height);
-        if self.attachments.as_ref().map(|a| a.size) != Some((w, h)) {
-            self.attachments = Some(make_attachments(device, self.format, w, h));
+        if self.attachments.as_ref().map(|a| (a.size, a.antialias))
+            != Some(((w, h), self.antialias))
+        {
+            self.attachments = Some(make_attachments(
+                device,
+                self.format,
+                (w, h),
+                self.antialias,
+                &self.fxaa,
+            ));
         }
         let att = self
             .attachments
             .as_ref()
             .expect("attachments were just made");
         self.deform.set_frame(queue, &frame.params, &frame.pose);
-        queue.write_buffer(
-            &self.scene,
-            0,
-            bytemuck::bytes_of(&self.scene_uniform(frame, w as f32 / h as f32)),
-        );
+        let uniform = self.scene_uniform(frame, w as f32 / h as f32);
+        queue.write_buffer(&self.scene, 0, bytemuck::bytes_of(&uniform));
+        let [wu, wa, wi, _] = uniform.tex_weights;
+        self.blend.encode(encoder, queue, [wu, wa, wi]);
         self.deform.encode_timed(
             encoder,
             timestamps.map(|(set, first)| wgpu::ComputePassTimestampWrites {
@@ -312,15 +467,20 @@ impl HeadRenderer {
             }),
         );
         let [r, g, b, a] = frame.background.map(f64::from);
+        let msaa = self.antialias == Antialias::Msaa4;
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("face"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: &att.msaa,
+                view: att.color.as_ref().unwrap_or(target),
                 depth_slice: None,
-                resolve_target: Some(target),
+                resolve_target: msaa.then_some(target),
                 ops: wgpu::Operations {
                     load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a }),
-                    store: wgpu::StoreOp::Discard,
+                    store: if msaa {
+                        wgpu::StoreOp::Discard
+                    } else {
+                        wgpu::StoreOp::Store
+                    },
                 },
             })],
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
@@ -349,6 +509,22 @@ impl HeadRenderer {
         // test, elsewhere (the inside of the mouth) they are the cheap cavity colour.
         pass.set_pipeline(&self.cavity_pipeline);
         pass.draw_indexed(0..self.index_count, 0, 0..1);
+        drop(pass);
+        if let Some(input) = &att.fxaa {
+            let head = head_matrix(frame.pose.head_deg, self.deform.pivot());
+            let margin = self.deform.unit_reach(&frame.params, &frame.pose);
+            let view_proj = Mat4::from_cols_array_2d(&uniform.view_proj);
+            let bands = self
+                .outline
+                .bands(&frame.params, head, view_proj, margin, (w, h));
+            let bands = if self.fxaa_whole_target {
+                vec![[0, 0, w, h]]
+            } else {
+                bands
+            };
+            self.fxaa
+                .encode(encoder, target, input, frame.background, &bands);
+        }
     }
 
     fn scene_uniform(&self, frame: &FrameParams, aspect: f32) -> SceneUniform {
@@ -382,10 +558,12 @@ pub fn head_pivot(clone: &SpeakerClone) -> [f32; 3] {
 fn make_attachments(
     device: &wgpu::Device,
     format: wgpu::TextureFormat,
-    w: u32,
-    h: u32,
+    (w, h): (u32, u32),
+    antialias: Antialias,
+    fxaa: &Fxaa,
 ) -> Attachments {
-    let make = |label: &str, format: wgpu::TextureFormat| {
+    let samples = antialias.samples();
+    let make = |label: &str, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
         device
             .create_texture(&wgpu::TextureDescriptor {
                 label: Some(label),
@@ -395,77 +573,167 @@ fn make_attachments(
                     depth_or_array_layers: 1,
                 },
                 mip_level_count: 1,
-                sample_count: SAMPLES,
+                sample_count: samples,
                 dimension: wgpu::TextureDimension::D2,
                 format,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+                usage,
                 view_formats: &[],
             })
             .create_view(&Default::default())
     };
+    let target = wgpu::TextureUsages::RENDER_ATTACHMENT;
+    let (color, fxaa) = match antialias {
+        Antialias::Off => (None, None),
+        Antialias::Msaa4 => (Some(make("msaa colour", format, target)), None),
+        Antialias::Fxaa => {
+            let color = make(
+                "face colour",
+                format,
+                target | wgpu::TextureUsages::TEXTURE_BINDING,
+            );
+            let input = fxaa.bind(device, &color);
+            (Some(color), Some(input))
+        }
+    };
     Attachments {
         size: (w, h),
-        msaa: make("msaa colour", format),
-        depth: make("depth", DEPTH_FORMAT),
+        antialias,
+        color,
+        depth: make("depth", DEPTH_FORMAT, target),
+        fxaa,
     }
 }
 
-/// The four textures as one 2D array (layers neutral, u, a, i) with mipmaps, sRGB.
-fn upload_textures(
-    device: &wgpu::Device,
-    queue: &wgpu::Queue,
-    clone: &SpeakerClone,
-) -> wgpu::TextureView {
-    let (w, h) = clone.textures.neutral.dimensions();
-    let chains: Vec<Vec<image::RgbaImage>> =
-        clone.textures.all().iter().map(|t| mip_chain(t)).collect();
-    let levels = chains[0].len() as u32;
-    let texture = device.create_texture(&wgpu::TextureDescriptor {
-        label: Some("shape-free textures"),
-        size: wgpu::Extent3d {
-            width: w,
-            height: h,
-            depth_or_array_layers: 4,
-        },
-        mip_level_count: levels,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D2,
-        format: wgpu::TextureFormat::Rgba8UnormSrgb,
-        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-        view_formats: &[],
-    });
-    for (layer, chain) in chains.iter().enumerate() {
-        for (level, img) in chain.iter().enumerate() {
-            let (lw, lh) = img.dimensions();
-            queue.write_texture(
-                wgpu::TexelCopyTextureInfo {
-                    texture: &texture,
-                    mip_level: level as u32,
-                    origin: wgpu::Origin3d {
-                        x: 0,
-                        y: 0,
-                        z: layer as u32,
+/// The FXAA pass (`shaders/fxaa.wgsl`): reads the face pass's colour and writes the target.
+struct Fxaa {
+    layout: wgpu::BindGroupLayout,
+    sampler: wgpu::Sampler,
+    pipeline: wgpu::RenderPipeline,
+}
+
+impl Fxaa {
+    fn new(device: &wgpu::Device, format: wgpu::TextureFormat) -> Fxaa {
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("fxaa"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
                     },
-                    aspect: wgpu::TextureAspect::All,
+                    count: None,
                 },
-                img.as_raw(),
-                wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(4 * lw),
-                    rows_per_image: Some(lh),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
                 },
-                wgpu::Extent3d {
-                    width: lw,
-                    height: lh,
-                    depth_or_array_layers: 1,
-                },
-            );
+            ],
+        });
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("fxaa"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("fxaa.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/fxaa.wgsl").into()),
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("fxaa"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("fxaa"),
+            layout: Some(&pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_fullscreen"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            primitive: Default::default(),
+            depth_stencil: None,
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs_fxaa"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        Fxaa {
+            layout,
+            sampler,
+            pipeline,
         }
     }
-    texture.create_view(&wgpu::TextureViewDescriptor {
-        dimension: Some(wgpu::TextureViewDimension::D2Array),
-        ..Default::default()
-    })
+
+    fn bind(&self, device: &wgpu::Device, color: &wgpu::TextureView) -> wgpu::BindGroup {
+        device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("fxaa input"),
+            layout: &self.layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: wgpu::BindingResource::TextureView(color),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::Sampler(&self.sampler),
+                },
+            ],
+        })
+    }
+
+    /// Writes `target`: the background, and the antialiased face pass inside the `bands`
+    /// (x, y, width, height in pixels). Outside them the face pass drew nothing within two
+    /// pixels, so FXAA, which reads a pixel's neighbours, would find no edge there and return
+    /// the background.
+    fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        target: &wgpu::TextureView,
+        input: &wgpu::BindGroup,
+        background: [f32; 4],
+        bands: &[[u32; 4]],
+    ) {
+        let [r, g, b, a] = background.map(f64::from);
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("fxaa"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: target,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a }),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, input, &[]);
+        for &[x, y, bw, bh] in bands {
+            pass.set_scissor_rect(x, y, bw, bh);
+            pass.draw(0..3, 0..1);
+        }
+    }
 }
 
 /// The face pipeline (front faces) and the cavity pipeline (back faces), both depth-tested
@@ -474,6 +742,7 @@ fn face_pipelines(
     device: &wgpu::Device,
     layout: &wgpu::BindGroupLayout,
     format: wgpu::TextureFormat,
+    samples: u32,
 ) -> (wgpu::RenderPipeline, wgpu::RenderPipeline) {
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some("face.wgsl"),
@@ -532,7 +801,7 @@ fn face_pipelines(
         bias: Default::default(),
     };
     let multisample = wgpu::MultisampleState {
-        count: SAMPLES,
+        count: samples,
         mask: !0,
         alpha_to_coverage_enabled: false,
     };

@@ -12,6 +12,7 @@ use crate::model::mesh::MeshSet;
 use crate::model::speaker::SpeakerFile;
 use crate::model::SpeakerClone;
 use crate::render::offscreen::{srgb_to_linear, FORMAT};
+use crate::render::scene::Antialias;
 use crate::render::{Camera, FrameRenderer, GpuContext, HeadRenderer, RenderError, View};
 use crate::session::CameraCalibration;
 
@@ -83,6 +84,8 @@ impl PhotoRenderer {
         };
         let f = &mut self.frame;
         f.renderer = HeadRenderer::new(&f.ctx.device, &f.ctx.queue, &clone, FORMAT);
+        // A camera's photo has no post-process look: the reference antialiasing.
+        f.renderer.set_antialias(&f.ctx.device, Antialias::Msaa4);
         let mut b = [[0.0; 7]; 3];
         for k in 0..3 {
             b[k][0] = w[k];

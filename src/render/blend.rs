@@ -1,0 +1,358 @@
+//! The frame's skin texture: the neutral and the \[u\], \[a\], \[i\] viseme textures blended with
+//! the frame's weights, `n + Σ wᵢ (tᵢ − n)`, once per texel into one texture (with its mip chain)
+//! that the face pass samples once per fragment.
+//!
+//! On a software rasteriser four filtered samples per fragment cost more than the rest of the
+//! shading. Blending per texel is cheap because the viseme textures differ from the neutral only
+//! around the mouth: the blend runs over the 8×8 tiles of each mip level where some viseme
+//! texel differs from the neutral by more than [`VISEME_TOLERANCE`], and only when the weights
+//! change. Every other tile holds the neutral, which equals the blend there to within that
+//! tolerance.
+
+use crate::model::CloneTextures;
+
+/// Viseme texels within this many 8-bit levels of the neutral count as equal to it. One level
+/// is the rounding of nearly equal photos to 8 bits: on the default speaker 46 % of the texels
+/// differ from the neutral by exactly one level and 4.5 % by more.
+pub const VISEME_TOLERANCE: u8 = 1;
+
+/// The side of a tile of the blend (texels; blend.wgsl's `TILE`): one invocation of the compute
+/// shader blends one tile.
+pub const TILE: u32 = 8;
+
+/// Halves an image (box filter) down to 1×1: the mip chain of a texture.
+pub fn mip_chain(img: &image::RgbaImage) -> Vec<image::RgbaImage> {
+    let mut chain = vec![img.clone()];
+    loop {
+        let prev = chain.last().expect("the chain starts with the image");
+        let (w, h) = prev.dimensions();
+        if w == 1 && h == 1 {
+            break;
+        }
+        let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+        let next = image::RgbaImage::from_fn(nw, nh, |x, y| {
+            let mut acc = [0u32; 4];
+            let mut count = 0;
+            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                let (sx, sy) = ((2 * x + dx).min(w - 1), (2 * y + dy).min(h - 1));
+                let p = prev.get_pixel(sx, sy).0;
+                for k in 0..4 {
+                    acc[k] += p[k] as u32;
+                }
+                count += 1;
+            }
+            image::Rgba(acc.map(|a| ((a + count / 2) / count) as u8))
+        });
+        chain.push(next);
+    }
+    chain
+}
+
+/// The origins (texels) of the tiles of one mip level where a viseme texture differs from the
+/// neutral by more than [`VISEME_TOLERANCE`] in some channel.
+pub fn differing_tiles(neutral: &image::RgbaImage, visemes: &[&image::RgbaImage]) -> Vec<[u32; 2]> {
+    let (w, h) = neutral.dimensions();
+    let mut tiles = Vec::new();
+    for ty in (0..h).step_by(TILE as usize) {
+        for tx in (0..w).step_by(TILE as usize) {
+            let differs = (ty..(ty + TILE).min(h)).any(|y| {
+                (tx..(tx + TILE).min(w)).any(|x| {
+                    let n = neutral.get_pixel(x, y).0;
+                    visemes.iter().any(|t| {
+                        let p = t.get_pixel(x, y).0;
+                        (0..3).any(|c| p[c].abs_diff(n[c]) > VISEME_TOLERANCE)
+                    })
+                })
+            });
+            if differs {
+                tiles.push([tx, ty]);
+            }
+        }
+    }
+    tiles
+}
+
+/// Workgroups per row of a dispatch (blend.wgsl's `ROW`).
+const ROW: u32 = 65535;
+
+/// One mip level's dispatch.
+struct Level {
+    bind_group: wgpu::BindGroup,
+    tiles: u32,
+}
+
+/// The blended skin texture of one clone and the compute pass that updates it.
+pub struct TextureBlend {
+    /// sRGB view of the blended texture, all mip levels: what the face pass samples.
+    view: wgpu::TextureView,
+    weights: wgpu::Buffer,
+    pipeline: wgpu::ComputePipeline,
+    levels: Vec<Level>,
+    /// The weights the texture holds now (None: the neutral).
+    current: Option<[f32; 3]>,
+    tiles: usize,
+    texels: usize,
+}
+
+impl TextureBlend {
+    /// Uploads the four textures (with mip chains) and prepares the blend; the texture starts as
+    /// the neutral.
+    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, textures: &CloneTextures) -> Self {
+        let (w, h) = textures.neutral.dimensions();
+        let chains: Vec<Vec<image::RgbaImage>> =
+            textures.all().iter().map(|t| mip_chain(t)).collect();
+        let level_count = chains[0].len() as u32;
+        let size = |layers| wgpu::Extent3d {
+            width: w,
+            height: h,
+            depth_or_array_layers: layers,
+        };
+        let sources = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("shape-free textures"),
+            size: size(4),
+            mip_level_count: level_count,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba8UnormSrgb,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        // The bytes are sRGB; the storage view writes them as plain unorm (encoded by the
+        // shader) and the face pass samples them through an sRGB view.
+        let blended = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("blended skin texture"),
+            size: size(1),
+            mip_level_count: level_count,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba8Unorm,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING
+                | wgpu::TextureUsages::STORAGE_BINDING
+                | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[wgpu::TextureFormat::Rgba8UnormSrgb],
+        });
+        let write = |texture: &wgpu::Texture, layer: u32, level: u32, img: &image::RgbaImage| {
+            let (lw, lh) = img.dimensions();
+            queue.write_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture,
+                    mip_level: level,
+                    origin: wgpu::Origin3d {
+                        x: 0,
+                        y: 0,
+                        z: layer,
+                    },
+                    aspect: wgpu::TextureAspect::All,
+                },
+                img.as_raw(),
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(4 * lw),
+                    rows_per_image: Some(lh),
+                },
+                wgpu::Extent3d {
+                    width: lw,
+                    height: lh,
+                    depth_or_array_layers: 1,
+                },
+            );
+        };
+        for (layer, chain) in chains.iter().enumerate() {
+            for (level, img) in chain.iter().enumerate() {
+                write(&sources, layer as u32, level as u32, img);
+            }
+        }
+        for (level, img) in chains[0].iter().enumerate() {
+            write(&blended, 0, level as u32, img);
+        }
+        let weights = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("blend weights"),
+            size: 16,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("texture blend"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                        view_dimension: wgpu::TextureViewDimension::D2Array,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::StorageTexture {
+                        access: wgpu::StorageTextureAccess::WriteOnly,
+                        format: wgpu::TextureFormat::Rgba8Unorm,
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 3,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: true },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+            ],
+        });
+        let mut levels = Vec::new();
+        let (mut tile_total, mut texels) = (0, 0);
+        for level in 0..level_count {
+            let visemes: Vec<&image::RgbaImage> =
+                chains[1..].iter().map(|c| &c[level as usize]).collect();
+            let tiles = differing_tiles(&chains[0][level as usize], &visemes);
+            if tiles.is_empty() {
+                continue;
+            }
+            let (lw, lh) = chains[0][level as usize].dimensions();
+            tile_total += tiles.len();
+            texels += tiles
+                .iter()
+                .map(|&[x, y]| (TILE.min(lw - x) * TILE.min(lh - y)) as usize)
+                .sum::<usize>();
+            use wgpu::util::DeviceExt;
+            let tile_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("blend tiles"),
+                contents: bytemuck::cast_slice(&tiles),
+                usage: wgpu::BufferUsages::STORAGE,
+            });
+            let one_level = |format, dimension| wgpu::TextureViewDescriptor {
+                format: Some(format),
+                dimension: Some(dimension),
+                base_mip_level: level,
+                mip_level_count: Some(1),
+                ..Default::default()
+            };
+            let source_view = sources.create_view(&one_level(
+                wgpu::TextureFormat::Rgba8UnormSrgb,
+                wgpu::TextureViewDimension::D2Array,
+            ));
+            let target_view = blended.create_view(&one_level(
+                wgpu::TextureFormat::Rgba8Unorm,
+                wgpu::TextureViewDimension::D2,
+            ));
+            let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("texture blend level"),
+                layout: &layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: weights.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::TextureView(&source_view),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: wgpu::BindingResource::TextureView(&target_view),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: tile_buffer.as_entire_binding(),
+                    },
+                ],
+            });
+            levels.push(Level {
+                bind_group,
+                tiles: tiles.len() as u32,
+            });
+        }
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("blend.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/blend.wgsl").into()),
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("texture blend"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("texture blend"),
+            layout: Some(&pipeline_layout),
+            module: &module,
+            entry_point: Some("main"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        let view = blended.create_view(&wgpu::TextureViewDescriptor {
+            format: Some(wgpu::TextureFormat::Rgba8UnormSrgb),
+            usage: Some(wgpu::TextureUsages::TEXTURE_BINDING),
+            ..Default::default()
+        });
+        TextureBlend {
+            view,
+            weights,
+            pipeline,
+            levels,
+            current: None,
+            tiles: tile_total,
+            texels,
+        }
+    }
+
+    /// The blended texture (sRGB, all mip levels) for the face pass to sample.
+    pub fn view(&self) -> &wgpu::TextureView {
+        &self.view
+    }
+
+    /// How many tiles and texels (over all mip levels) a blend updates.
+    pub fn extent(&self) -> (usize, usize) {
+        (self.tiles, self.texels)
+    }
+
+    /// Records the blend for `weights` into `encoder` (the weights are written to `queue` now),
+    /// unless the texture already holds those weights.
+    pub fn encode(
+        &mut self,
+        encoder: &mut wgpu::CommandEncoder,
+        queue: &wgpu::Queue,
+        weights: [f32; 3],
+    ) {
+        let neutral = weights == [0.0; 3];
+        let holds = match self.current {
+            Some(w) => w == weights,
+            None => neutral,
+        };
+        if holds {
+            return;
+        }
+        self.current = Some(weights);
+        queue.write_buffer(
+            &self.weights,
+            0,
+            bytemuck::cast_slice(&[weights[0], weights[1], weights[2], 0.0]),
+        );
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("texture blend"),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(&self.pipeline);
+        for level in &self.levels {
+            pass.set_bind_group(0, &level.bind_group, &[]);
+            let groups = level.tiles.div_ceil(64);
+            pass.dispatch_workgroups(groups.min(ROW), groups.div_ceil(ROW), 1);
+        }
+    }
+}
