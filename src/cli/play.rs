@@ -52,8 +52,7 @@ pub struct Args {
     /// and the whole run's frame-interval distribution at the end.
     #[arg(long)]
     pub stats: bool,
-    /// Antialiasing: fxaa (one sample and a post-process pass, fast on a software GPU),
-    /// msaa4 (four samples: smoother edges, about twice the cost on lavapipe) or off.
+    /// How edges are smoothed.
     #[arg(long, value_enum, default_value_t = Antialias::Fxaa)]
     pub antialias: Antialias,
     /// Window size in pixels, WIDTHxHEIGHT.

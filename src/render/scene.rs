@@ -17,12 +17,11 @@ use crate::params::Params;
 /// How the face pass smooths its edges (`--antialias`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
 pub enum Antialias {
-    /// One sample per pixel, then a post-process pass (FXAA) that blends across edges. Three to
-    /// four times cheaper than MSAA on a software rasteriser (lavapipe).
+    /// One sample per pixel, then FXAA, a post-process pass that blends across edges (the
+    /// default; on lavapipe about 1.3× the frame time of `off` and 0.7× that of `msaa4`).
     #[default]
     Fxaa,
-    /// Four samples per pixel, resolved into the target: the reference look, and what `synth`
-    /// photographs with.
+    /// Four samples per pixel: the smoothest edges, the reference look.
     #[value(name = "msaa4")]
     Msaa4,
     /// One sample per pixel, no smoothing: the fastest, with stair-stepped edges.
@@ -38,7 +37,7 @@ impl Antialias {
         }
     }
 }
-const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth16Unorm;
 
 /// What changes from frame to frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
