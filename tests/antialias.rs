@@ -11,6 +11,7 @@ use image::RgbaImage;
 use talkinghead::channels::Pose;
 use talkinghead::model::{default_speaker_dir, SpeakerClone};
 use talkinghead::params::Params;
+use talkinghead::render::offscreen::srgb_to_linear;
 use talkinghead::render::{AdapterChoice, Antialias, FrameRenderer, GpuContext, View};
 
 const SIZE: (u32, u32) = (640, 480);
@@ -31,14 +32,6 @@ fn renderer(clone: &SpeakerClone, view: View, size: (u32, u32), aa: Antialias) -
 
 /// The mean of each 2×2 block of pixels, in linear light.
 fn downsample(img: &RgbaImage) -> RgbaImage {
-    let to_linear = |c: u8| {
-        let c = c as f32 / 255.0;
-        if c <= 0.04045 {
-            c / 12.92
-        } else {
-            ((c + 0.055) / 1.055).powf(2.4)
-        }
-    };
     let to_srgb = |c: f32| {
         let c = if c <= 0.0031308 {
             12.92 * c
@@ -51,8 +44,9 @@ fn downsample(img: &RgbaImage) -> RgbaImage {
         let mut acc = [0.0f32; 3];
         for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
             let p = img.get_pixel(2 * x + dx, 2 * y + dy).0;
+            let linear = srgb_to_linear([p[0], p[1], p[2]]);
             for c in 0..3 {
-                acc[c] += to_linear(p[c]) / 4.0;
+                acc[c] += linear[c] / 4.0;
             }
         }
         image::Rgba([to_srgb(acc[0]), to_srgb(acc[1]), to_srgb(acc[2]), 255])

@@ -9,6 +9,7 @@
 //! change. Every other tile holds the neutral, which equals the blend there to within that
 //! tolerance.
 
+use super::layout;
 use crate::model::CloneTextures;
 
 /// Viseme texels within this many 8-bit levels of the neutral count as equal to it. One level
@@ -174,26 +175,13 @@ impl TextureBlend {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("texture blend"),
             entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
-                        view_dimension: wgpu::TextureViewDimension::D2Array,
-                        multisampled: false,
-                    },
-                    count: None,
-                },
+                layout::uniform(0, wgpu::ShaderStages::COMPUTE),
+                layout::texture(
+                    1,
+                    wgpu::ShaderStages::COMPUTE,
+                    wgpu::TextureViewDimension::D2Array,
+                    false,
+                ),
                 wgpu::BindGroupLayoutEntry {
                     binding: 2,
                     visibility: wgpu::ShaderStages::COMPUTE,
@@ -204,16 +192,7 @@ impl TextureBlend {
                     },
                     count: None,
                 },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 3,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Storage { read_only: true },
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
+                layout::storage(3, wgpu::ShaderStages::COMPUTE),
             ],
         });
         let mut levels = Vec::new();

@@ -535,28 +535,25 @@ impl GpuDeform {
         queue.write_buffer(
             &self.weights,
             0,
-            bytemuck::bytes_of(&weights_uniform(
-                params,
-                pose,
-                self.units.as_ref(),
-                self.seal.as_ref(),
-                self.pivot,
-                self.vertex_count,
-            )),
+            bytemuck::bytes_of(&self.uniform(params, pose)),
         );
     }
 
-    /// How far (mm) the lip seal and the channel units can move any vertex in the frame for
-    /// `params` and `pose`: Σ |weight| × the longest delta of each seal and channel unit.
-    pub fn unit_reach(&self, params: &Params, pose: &Pose) -> f32 {
-        let w = weights_uniform(
+    fn uniform(&self, params: &Params, pose: &Pose) -> WeightsUniform {
+        weights_uniform(
             params,
             pose,
             self.units.as_ref(),
             self.seal.as_ref(),
             self.pivot,
             self.vertex_count,
-        );
+        )
+    }
+
+    /// How far (mm) the lip seal and the channel units can move any vertex in the frame for
+    /// `params` and `pose`: Σ |weight| × the longest delta of each seal and channel unit.
+    pub fn unit_reach(&self, params: &Params, pose: &Pose) -> f32 {
+        let w = self.uniform(params, pose);
         let r = &self.reach;
         let dot = |w: &[f32], l: &[f32]| w.iter().zip(l).map(|(w, l)| w.abs() * l).sum::<f32>();
         dot(&w.u, &r.units) + dot(&w.s, &r.seal)
