@@ -8,7 +8,7 @@ use talkinghead::params::{parse_assignments, NEUTRAL};
 use talkinghead::phonetics::articulation::realise;
 use talkinghead::phonetics::SpeakerModel;
 use talkinghead::render::offscreen::srgb_to_linear;
-use talkinghead::render::{parse_color, parse_size, FrameRenderer, View};
+use talkinghead::render::{parse_color, parse_size, Antialias, FrameRenderer, View};
 
 /// Render one frame of a speaker clone to a PNG file.
 ///
@@ -39,6 +39,9 @@ pub struct Args {
     /// Refuse parameter values outside the ranges speaker.ron declares.
     #[arg(long)]
     pub check_range: bool,
+    /// How edges are smoothed.
+    #[arg(long, value_enum, default_value_t = Antialias::Fxaa)]
+    pub antialias: Antialias,
     /// Output PNG file.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -76,6 +79,7 @@ pub fn run(args: Args) -> Result<()> {
         args.size,
         srgb_to_linear(args.background),
     )?;
+    renderer.set_antialias(args.antialias);
     let image = renderer.frame(&params);
     image
         .save(&args.output)
