@@ -501,3 +501,85 @@ fn the_skin_lies_one_bead_radius_behind_the_centres() {
         with.neutral_skin
     );
 }
+
+/// A harder setting held out from the stock specs and from tuning: m1's anatomy with another
+/// seed, sparser beads (160 instead of 245) of 1.5 mm radius, feature-point markers 1–2 mm off
+/// their landmarks, larger individual shape fields (10 bumps of 2–5 mm instead of 7 of 1–3) and
+/// more head motion (3 mm, 2.5° per axis). Its figures are printed; the bounds are regression
+/// bounds at about 1.3 times what it measures, since some of them miss the accuracy targets
+/// (measured on 2026-12-15: neutral skin near beads 0.558 / 2.93 mm mean / max against the
+/// targets 0.5 / 3.0; paired feature points 2.17 mm and all feature points 2.30 mm mean against
+/// 1.5, with the markers stuck 1–2 mm off their landmarks; articulated skin 0.601 mm mean; R²
+/// jaw_open 0.999, jaw_advance 0.943 against 0.95, lip_protrusion 0.998, lip_opening 0.990,
+/// lip_raise 0.991, larynx 0.996; correlation jaw_open 0.997, lip_protrusion 0.981).
+#[test]
+fn a_held_out_harder_session_stays_near_its_measured_accuracy() {
+    let dir = common::synth_session("m1", "held-out", |spec| {
+        spec.name = "held-out".into();
+        spec.seed = 7;
+        spec.markers.beads = 160;
+        spec.markers.radius_mm = 1.5;
+        spec.markers.landmark_offset_mm = (1.0, 2.0);
+        spec.bumps.count = 10;
+        spec.bumps.amplitude_mm = (2.0, 5.0);
+        spec.bumps.radius_mm = (10.0, 25.0);
+        spec.head_motion.mm = 3.0;
+        spec.head_motion.degrees = 2.5;
+        spec.appearance.photos = false;
+    });
+    let opts = FitOptions {
+        truth: Some(dir.join("truth")),
+        texture_size: 64,
+        ..FitOptions::default()
+    };
+    let fitted = fit(&dir, &dir.join("fitted"), &opts, &mut |_| {}).expect("fit");
+    let t = fitted.report.truth.expect("truth scores");
+    let p = &t.parameters;
+    eprintln!(
+        "held-out: neutral skin {:.3} / {:.2} mm, feature points {:.2} (all {:.2}) mm, articulated skin {:.3} mm; R² {:?}; correlation {:?}",
+        t.neutral_skin.mean_mm,
+        t.neutral_skin.max_mm,
+        t.neutral_feature_points.mean_mm,
+        t.neutral_all_feature_points.mean_mm,
+        t.articulated_skin.mean_mm,
+        p.r2,
+        p.correlation
+    );
+    assert!(
+        t.neutral_skin.mean_mm <= 1.3 * 0.558,
+        "{:?}",
+        t.neutral_skin
+    );
+    assert!(t.neutral_skin.max_mm <= 1.3 * 2.93, "{:?}", t.neutral_skin);
+    assert!(
+        t.neutral_all_feature_points.mean_mm <= 1.3 * 2.30,
+        "{:?}",
+        t.neutral_all_feature_points
+    );
+    assert!(
+        t.articulated_skin.mean_mm <= 1.3 * 0.601,
+        "{:?}",
+        t.articulated_skin
+    );
+    for (name, measured) in [
+        ("jaw_open", 0.999),
+        ("jaw_advance", 0.943),
+        ("lip_protrusion", 0.998),
+        ("lip_opening", 0.990),
+        ("lip_raise", 0.991),
+        ("larynx", 0.996),
+    ] {
+        assert!(
+            1.0 - p.r2[name] <= 1.3 * (1.0 - measured),
+            "{name}: R² {} (measured {measured})",
+            p.r2[name]
+        );
+    }
+    for (name, measured) in [("jaw_open", 0.997), ("lip_protrusion", 0.981)] {
+        assert!(
+            1.0 - p.correlation[name] <= 1.3 * (1.0 - measured),
+            "{name}: correlation {} (measured {measured})",
+            p.correlation[name]
+        );
+    }
+}
