@@ -339,3 +339,38 @@ fn a_lost_gpu_device_is_an_error_of_the_stimulus_not_a_panic() {
     eprintln!("after device.destroy(): {e}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// The antialiasing is part of what makes a stimulus up to date: a second run with another
+/// `--antialias` renders again and records it, the same one keeps the file.
+#[test]
+fn another_antialiasing_renders_the_stimulus_again() {
+    let d = workdir("antialias");
+    std::fs::write(
+        d.join("list.csv"),
+        "id,script,speaker,size,fps\ns0,traj.csv,clone,64x48,25\n",
+    )
+    .unwrap();
+    let run = |aa: &str| {
+        let o = talkinghead(
+            &d,
+            &["experiment", "list.csv", "-o", "out", "--antialias", aa],
+        );
+        ok(&o);
+        let m = Manifest::read(&d.join("out")).unwrap().unwrap();
+        (String::from_utf8_lossy(&o.stdout).into_owned(), m)
+    };
+    let (said, first) = run("fxaa");
+    assert!(said.contains("1 rendered"), "{said}");
+    assert_eq!(first.entries[0].antialias, "fxaa");
+    let (said, same) = run("fxaa");
+    assert!(said.contains("1 already up to date"), "{said}");
+    assert_eq!(same.entries[0], first.entries[0]);
+    let (said, msaa) = run("msaa4");
+    assert!(said.contains("1 rendered"), "{said}");
+    assert_eq!(msaa.entries[0].antialias, "msaa4");
+    assert_ne!(
+        msaa.entries[0].frames_sha256,
+        first.entries[0].frames_sha256
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}

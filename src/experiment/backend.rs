@@ -30,6 +30,10 @@ pub struct GpuBackend {
 }
 
 impl Backend for GpuBackend {
+    fn antialias(&self) -> &'static str {
+        self.antialias.name()
+    }
+
     fn speaker(&self, name: Option<&str>) -> Result<Speaker, String> {
         let dir = utterance::speaker_dir(name).map_err(|e| e.to_string())?;
         Ok(Speaker { dir })

@@ -53,6 +53,11 @@ pub trait Backend: Sync {
         size: (u32, u32),
         background: [u8; 3],
     ) -> Result<Box<dyn FrameSource>, String>;
+    /// How the renderers antialias, as the manifest records it (part of what makes a file up
+    /// to date); "" for a backend without the choice.
+    fn antialias(&self) -> &'static str {
+        ""
+    }
 }
 
 /// How to run a list.
@@ -361,6 +366,7 @@ fn one(
         audio_rate: 0,
         audio_channels: 0,
         encoder: encoder_settings(),
+        antialias: backend.antialias().into(),
         tool_version: TOOL_VERSION.into(),
         file_sha256: String::new(),
         frames_sha256: String::new(),

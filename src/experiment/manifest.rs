@@ -59,6 +59,10 @@ pub struct Entry {
     pub audio_rate: u32,
     pub audio_channels: u16,
     pub encoder: String,
+    /// How the frames were antialiased (`fxaa`, `msaa4`, `off`); "" in manifests written
+    /// before the choice existed (4× MSAA).
+    #[serde(default)]
+    pub antialias: String,
     pub tool_version: String,
     pub file_sha256: String,
     /// The RGBA frames as rendered (after masks and blur), before encoding.
@@ -137,6 +141,7 @@ impl Entry {
             ("audio_rate", self.audio_rate.to_string()),
             ("audio_channels", self.audio_channels.to_string()),
             ("encoder", self.encoder.clone()),
+            ("antialias", self.antialias.clone()),
             ("tool_version", self.tool_version.clone()),
             ("file_sha256", self.file_sha256.clone()),
             ("frames_sha256", self.frames_sha256.clone()),
@@ -341,6 +346,7 @@ fn blank_header() -> Vec<&'static str> {
         audio_rate: 0,
         audio_channels: 0,
         encoder: String::new(),
+        antialias: String::new(),
         tool_version: String::new(),
         file_sha256: String::new(),
         frames_sha256: String::new(),

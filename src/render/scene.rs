@@ -30,6 +30,15 @@ pub enum Antialias {
 }
 
 impl Antialias {
+    /// The name on the command line and in manifests.
+    pub fn name(self) -> &'static str {
+        match self {
+            Antialias::Fxaa => "fxaa",
+            Antialias::Msaa4 => "msaa4",
+            Antialias::Off => "off",
+        }
+    }
+
     /// Samples per pixel of the face pass.
     pub fn samples(self) -> u32 {
         match self {
