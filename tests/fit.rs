@@ -9,8 +9,10 @@ use std::sync::OnceLock;
 
 use talkinghead::fit::align::align;
 use talkinghead::fit::pipeline::{fit, FitOptions};
+use talkinghead::fit::report::ParameterRecovery;
 use talkinghead::fit::truth::parameter_recovery;
 use talkinghead::model::{assets_dir, SpeakerClone};
+use talkinghead::params::NAMES;
 use talkinghead::session::c3d::{c3d_bytes_as, Layout, Processor};
 use talkinghead::session::TruthFile;
 use talkinghead::session::{read_c3d, write_trc, Session};
@@ -125,27 +127,11 @@ fn fits_the_stock_session_within_the_issue_bounds() {
         "{:?}",
         t.articulated_skin
     );
-    for (name, measured) in [
-        ("jaw_open", 0.9986),
-        ("jaw_advance", 0.9845),
-        ("lip_protrusion", 0.9985),
-        ("lip_opening", 0.9807),
-        ("lip_raise", 0.9904),
-        ("larynx", 0.9651),
-    ] {
-        assert!(
-            1.0 - p.r2[name] <= 1.3 * (1.0 - measured),
-            "{name}: R² {} (measured {measured})",
-            p.r2[name]
-        );
-    }
-    for (name, measured) in [("jaw_open", 0.9860), ("lip_protrusion", 0.9907)] {
-        assert!(
-            1.0 - p.correlation[name] <= 1.3 * (1.0 - measured),
-            "{name}: correlation {} (measured {measured})",
-            p.correlation[name]
-        );
-    }
+    recovers_as_measured(
+        p,
+        [0.9986, 0.9845, 0.9985, 0.9807, 0.9904, 0.9651],
+        [0.9860, 0.9907],
+    );
     // The same scores catch a pipeline that swapped jaw_open and lip_protrusion.
     let truth: TruthFile =
         ron::from_str(&std::fs::read_to_string(s.join("truth/truth.ron")).unwrap()).unwrap();
@@ -561,25 +547,29 @@ fn a_held_out_harder_session_stays_near_its_measured_accuracy() {
         "{:?}",
         t.articulated_skin
     );
-    for (name, measured) in [
-        ("jaw_open", 0.999),
-        ("jaw_advance", 0.943),
-        ("lip_protrusion", 0.998),
-        ("lip_opening", 0.990),
-        ("lip_raise", 0.991),
-        ("larynx", 0.996),
-    ] {
+    recovers_as_measured(
+        p,
+        [0.999, 0.943, 0.998, 0.990, 0.991, 0.996],
+        [0.997, 0.981],
+    );
+}
+
+/// Regression bounds on parameter recovery: each R² of the best linear map (in the order of
+/// `params::NAMES`) and the correlations of jaw_open and lip_protrusion fall short of 1 by at
+/// most 1.3 times what was measured.
+fn recovers_as_measured(p: &ParameterRecovery, r2: [f64; 6], correlation: [f64; 2]) {
+    for (name, measured) in NAMES.iter().zip(r2) {
         assert!(
-            1.0 - p.r2[name] <= 1.3 * (1.0 - measured),
+            1.0 - p.r2[*name] <= 1.3 * (1.0 - measured),
             "{name}: R² {} (measured {measured})",
-            p.r2[name]
+            p.r2[*name]
         );
     }
-    for (name, measured) in [("jaw_open", 0.997), ("lip_protrusion", 0.981)] {
+    for (name, measured) in ["jaw_open", "lip_protrusion"].iter().zip(correlation) {
         assert!(
-            1.0 - p.correlation[name] <= 1.3 * (1.0 - measured),
+            1.0 - p.correlation[*name] <= 1.3 * (1.0 - measured),
             "{name}: correlation {} (measured {measured})",
-            p.correlation[name]
+            p.correlation[*name]
         );
     }
 }
