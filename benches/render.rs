@@ -138,6 +138,8 @@ fn bench_frames(c: &mut Criterion) {
             FrameRenderer::new(&clone, View::Front, (w, h), [0.05, 0.05, 0.06, 1.0]).unwrap();
         r.set_antialias(aa);
         eprintln!("adapter: {}", r.ctx.adapter_description());
+        let (tiles, texels) = r.renderer.blend_extent();
+        eprintln!("texture blend: {tiles} tiles, {texels} texels over all mip levels");
         // The default keeps the plain size as its name.
         let name = match aa {
             Antialias::Fxaa => format!("{w}x{h}"),

@@ -26,8 +26,7 @@ impl HeadScene {
         format: wgpu::TextureFormat,
         antialias: Antialias,
     ) -> Self {
-        let mut renderer = HeadRenderer::with_units(device, queue, clone, units, format);
-        renderer.set_antialias(device, antialias);
+        let mut renderer = HeadRenderer::with_units(device, queue, clone, units, format, antialias);
         renderer.set_texture_blend(clone.file.texture_blend);
         HeadScene {
             renderer,

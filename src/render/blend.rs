@@ -89,8 +89,8 @@ pub struct TextureBlend {
     weights: wgpu::Buffer,
     pipeline: wgpu::ComputePipeline,
     levels: Vec<Level>,
-    /// The weights the texture holds now (None: the neutral).
-    current: Option<[f32; 3]>,
+    /// The weights the texture holds now (all zero: the neutral it starts as).
+    current: [f32; 3],
     tiles: usize,
     texels: usize,
 }
@@ -286,7 +286,7 @@ impl TextureBlend {
             weights,
             pipeline,
             levels,
-            current: None,
+            current: [0.0; 3],
             tiles: tile_total,
             texels,
         }
@@ -310,15 +310,10 @@ impl TextureBlend {
         queue: &wgpu::Queue,
         weights: [f32; 3],
     ) {
-        let neutral = weights == [0.0; 3];
-        let holds = match self.current {
-            Some(w) => w == weights,
-            None => neutral,
-        };
-        if holds {
+        if self.current == weights {
             return;
         }
-        self.current = Some(weights);
+        self.current = weights;
         queue.write_buffer(
             &self.weights,
             0,

@@ -384,6 +384,16 @@ impl Reach {
     }
 }
 
+/// What [`GpuDeform::set_frame`] tells about the frame it uploaded.
+#[derive(Clone, Copy, Debug)]
+pub struct FrameMotion {
+    /// The head's rotation about the pivot (identity with the head still).
+    pub head: Mat4,
+    /// Σ |weight| × the longest delta of each lip-seal and channel unit (mm): at most how far
+    /// they move a vertex beyond the six parameters.
+    pub unit_reach_mm: f32,
+}
+
 /// The compute pass and its buffers; only the weights uniform changes from frame to frame.
 pub struct GpuDeform {
     vertex_count: usize,
@@ -530,33 +540,24 @@ impl GpuDeform {
         self.set_frame(queue, params, &Pose::REST);
     }
 
-    /// Uploads this frame's parameters and the channels' pose.
-    pub fn set_frame(&self, queue: &wgpu::Queue, params: &Params, pose: &Pose) {
-        queue.write_buffer(
-            &self.weights,
-            0,
-            bytemuck::bytes_of(&self.uniform(params, pose)),
-        );
-    }
-
-    fn uniform(&self, params: &Params, pose: &Pose) -> WeightsUniform {
-        weights_uniform(
+    /// Uploads this frame's parameters and the channels' pose, and returns the frame's head
+    /// rotation and how far the lip seal and the channel units move its vertices at most.
+    pub fn set_frame(&self, queue: &wgpu::Queue, params: &Params, pose: &Pose) -> FrameMotion {
+        let w = weights_uniform(
             params,
             pose,
             self.units.as_ref(),
             self.seal.as_ref(),
             self.pivot,
             self.vertex_count,
-        )
-    }
-
-    /// How far (mm) the lip seal and the channel units can move any vertex in the frame for
-    /// `params` and `pose`: Σ |weight| × the longest delta of each seal and channel unit.
-    pub fn unit_reach(&self, params: &Params, pose: &Pose) -> f32 {
-        let w = self.uniform(params, pose);
+        );
+        queue.write_buffer(&self.weights, 0, bytemuck::bytes_of(&w));
         let r = &self.reach;
         let dot = |w: &[f32], l: &[f32]| w.iter().zip(l).map(|(w, l)| w.abs() * l).sum::<f32>();
-        dot(&w.u, &r.units) + dot(&w.s, &r.seal)
+        FrameMotion {
+            head: Mat4::from_cols_array_2d(&w.head),
+            unit_reach_mm: dot(&w.u, &r.units) + dot(&w.s, &r.seal),
+        }
     }
 
     /// Whether the pass has the channel units (blinks and gaze can be drawn).

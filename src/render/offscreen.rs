@@ -337,7 +337,14 @@ impl FrameRenderer {
         background: [f32; 4],
     ) -> Result<FrameRenderer, RenderError> {
         let offscreen = Offscreen::new(&ctx, width, height)?;
-        let renderer = HeadRenderer::with_units(&ctx.device, &ctx.queue, clone, units, FORMAT);
+        let renderer = HeadRenderer::with_units(
+            &ctx.device,
+            &ctx.queue,
+            clone,
+            units,
+            FORMAT,
+            Antialias::default(),
+        );
         let bounds = clone.framing_bounds();
         let timestamps = ctx
             .device

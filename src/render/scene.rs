@@ -7,7 +7,7 @@ use wgpu::util::DeviceExt;
 
 use super::blend::TextureBlend;
 use super::camera::Camera;
-use super::deform::{head_matrix, DeformData, GpuDeform, GpuVertex};
+use super::deform::{DeformData, GpuDeform, GpuVertex};
 use super::layout;
 use super::units::FaceUnits;
 use crate::channels::Pose;
@@ -97,7 +97,6 @@ fn material_kind(part: &Part) -> u32 {
 /// The targets the pass renders into, recreated when the output size changes.
 struct Attachments {
     size: (u32, u32),
-    antialias: Antialias,
     /// The face pass's colour: 4 samples to resolve (MSAA), or 1 for the FXAA pass to read;
     /// None when the face pass draws straight into the target.
     color: Option<wgpu::TextureView>,
@@ -113,6 +112,11 @@ struct Outline {
     /// `targets[k * n + v]`.
     targets: Vec<Vec3>,
     triangles: Vec<[u32; 3]>,
+    /// Scratch space kept across frames: the vertices on screen, each band's columns, and the
+    /// bands' rectangles.
+    screen: Vec<glam::Vec2>,
+    span: Vec<(f32, f32)>,
+    bands: Vec<[u32; 4]>,
 }
 
 /// Rows per band of the FXAA pass's coverage.
@@ -129,6 +133,9 @@ impl Outline {
                 .chunks_exact(3)
                 .map(|t| [t[0], t[1], t[2]])
                 .collect(),
+            screen: Vec::new(),
+            span: Vec::new(),
+            bands: Vec::new(),
         }
     }
 
@@ -137,13 +144,13 @@ impl Outline {
     /// units may add) and two pixels, cut to the target of `size`. The positions are the six
     /// parameters' `M + A·a`, turned by `head`.
     fn bands(
-        &self,
+        &mut self,
         params: &Params,
         head: Mat4,
         view_proj: Mat4,
         margin: f32,
         (w, h): (u32, u32),
-    ) -> Vec<[u32; 4]> {
+    ) -> &[[u32; 4]] {
         let n = self.neutral.len();
         let to_screen = |p: Vec3| {
             let clip = view_proj * p.extend(1.0);
@@ -154,7 +161,9 @@ impl Outline {
                 )
             })
         };
-        let mut screen = Vec::with_capacity(n);
+        let screen = &mut self.screen;
+        screen.clear();
+        self.bands.clear();
         for v in 0..n {
             let mut p = self.neutral[v];
             for (k, a) in params.iter().enumerate() {
@@ -162,7 +171,8 @@ impl Outline {
             }
             let Some(s) = to_screen(head.transform_point3(p)) else {
                 // Behind the camera: the whole target.
-                return vec![[0, 0, w, h]];
+                self.bands.push([0, 0, w, h]);
+                return &self.bands;
             };
             screen.push(s);
         }
@@ -176,8 +186,12 @@ impl Outline {
                 .fold(0.0, f32::max)
         });
         let pad = 2.0 + 1.5 * margin * ppm;
-        let bands = h.div_ceil(BAND) as usize;
-        let mut span = vec![(f32::INFINITY, f32::NEG_INFINITY); bands];
+        let span = &mut self.span;
+        span.clear();
+        span.resize(
+            h.div_ceil(BAND) as usize,
+            (f32::INFINITY, f32::NEG_INFINITY),
+        );
         for t in &self.triangles {
             let [a, b, c] = t.map(|i| screen[i as usize]);
             let lo = a.min(b).min(c) - glam::Vec2::splat(pad);
@@ -192,17 +206,19 @@ impl Outline {
                 s.1 = s.1.max(hi.x);
             }
         }
-        span.iter()
-            .enumerate()
-            .filter(|(_, s)| s.1 >= s.0)
-            .map(|(band, &(x0, x1))| {
-                let y = band as u32 * BAND;
-                let x0 = x0.floor().clamp(0.0, w as f32) as u32;
-                let x1 = x1.ceil().clamp(0.0, w as f32) as u32;
-                [x0, y, x1 - x0, BAND.min(h - y)]
-            })
-            .filter(|r| r[2] > 0)
-            .collect()
+        self.bands.extend(
+            span.iter()
+                .enumerate()
+                .filter(|(_, s)| s.1 >= s.0)
+                .map(|(band, &(x0, x1))| {
+                    let y = band as u32 * BAND;
+                    let x0 = x0.floor().clamp(0.0, w as f32) as u32;
+                    let x1 = x1.ceil().clamp(0.0, w as f32) as u32;
+                    [x0, y, x1 - x0, BAND.min(h - y)]
+                })
+                .filter(|r| r[2] > 0),
+        );
+        &self.bands
     }
 }
 
@@ -240,16 +256,18 @@ impl HeadRenderer {
         clone: &SpeakerClone,
         format: wgpu::TextureFormat,
     ) -> HeadRenderer {
-        HeadRenderer::with_units(device, queue, clone, None, format)
+        HeadRenderer::with_units(device, queue, clone, None, format, Antialias::default())
     }
 
-    /// As [`HeadRenderer::new`], with the channel Face Units the poses' blinks and gaze move.
+    /// As [`HeadRenderer::new`], with the channel Face Units the poses' blinks and gaze move,
+    /// antialiased by `antialias`.
     pub fn with_units(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
         clone: &SpeakerClone,
         units: Option<&FaceUnits>,
         format: wgpu::TextureFormat,
+        antialias: Antialias,
     ) -> HeadRenderer {
         let data = DeformData::with_units(&clone.mesh, units);
         let deform = GpuDeform::with_pivot(device, &data, head_pivot(clone));
@@ -326,7 +344,6 @@ impl HeadRenderer {
                 },
             ],
         });
-        let antialias = Antialias::default();
         let (pipeline, cavity_pipeline) =
             face_pipelines(device, &layout, format, antialias.samples());
         HeadRenderer {
@@ -353,11 +370,6 @@ impl HeadRenderer {
     /// The colour format this renderer draws into.
     pub fn format(&self) -> wgpu::TextureFormat {
         self.format
-    }
-
-    /// How the face pass antialiases (default [`Antialias::Fxaa`]).
-    pub fn antialias(&self) -> Antialias {
-        self.antialias
     }
 
     /// Switches the antialiasing for the next frames (rebuilds the pipelines).
@@ -429,9 +441,8 @@ impl HeadRenderer {
     ) {
         let size = target.texture().size();
         let (w, h) = (size.width, size.height);
-        if self.attachments.as_ref().map(|a| (a.size, a.antialias))
-            != Some(((w, h), self.antialias))
-        {
+        // set_antialias drops the attachments, so only the size is checked here.
+        if self.attachments.as_ref().map(|a| a.size) != Some((w, h)) {
             self.attachments = Some(make_attachments(
                 device,
                 self.format,
@@ -444,7 +455,7 @@ impl HeadRenderer {
             .attachments
             .as_ref()
             .expect("attachments were just made");
-        self.deform.set_frame(queue, &frame.params, &frame.pose);
+        let motion = self.deform.set_frame(queue, &frame.params, &frame.pose);
         let uniform = self.scene_uniform(frame, w as f32 / h as f32);
         queue.write_buffer(&self.scene, 0, bytemuck::bytes_of(&uniform));
         let [wu, wa, wi, _] = uniform.tex_weights;
@@ -502,19 +513,21 @@ impl HeadRenderer {
         pass.draw_indexed(0..self.index_count, 0, 0..1);
         drop(pass);
         if let Some(input) = &att.fxaa {
-            let head = head_matrix(frame.pose.head_deg, self.deform.pivot());
-            let margin = self.deform.unit_reach(&frame.params, &frame.pose);
-            let view_proj = Mat4::from_cols_array_2d(&uniform.view_proj);
-            let bands = self
-                .outline
-                .bands(&frame.params, head, view_proj, margin, (w, h));
+            let whole = [[0, 0, w, h]];
             let bands = if self.fxaa_whole_target {
-                vec![[0, 0, w, h]]
+                &whole[..]
             } else {
-                bands
+                let view_proj = Mat4::from_cols_array_2d(&uniform.view_proj);
+                self.outline.bands(
+                    &frame.params,
+                    motion.head,
+                    view_proj,
+                    motion.unit_reach_mm,
+                    (w, h),
+                )
             };
             self.fxaa
-                .encode(encoder, target, input, frame.background, &bands);
+                .encode(encoder, target, input, frame.background, bands);
         }
     }
 
@@ -588,7 +601,6 @@ fn make_attachments(
     };
     Attachments {
         size: (w, h),
-        antialias,
         color,
         depth: make("depth", DEPTH_FORMAT, target),
         fxaa,

@@ -83,9 +83,15 @@ impl PhotoRenderer {
             textures: textures.clone(),
         };
         let f = &mut self.frame;
-        f.renderer = HeadRenderer::new(&f.ctx.device, &f.ctx.queue, &clone, FORMAT);
         // A camera's photo has no post-process look: the reference antialiasing.
-        f.renderer.set_antialias(&f.ctx.device, Antialias::Msaa4);
+        f.renderer = HeadRenderer::with_units(
+            &f.ctx.device,
+            &f.ctx.queue,
+            &clone,
+            None,
+            FORMAT,
+            Antialias::Msaa4,
+        );
         let mut b = [[0.0; 7]; 3];
         for k in 0..3 {
             b[k][0] = w[k];
