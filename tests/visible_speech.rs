@@ -460,13 +460,26 @@ fn textures_match_their_truth() {
         // under the lab's light, f2 and m2 come out darker than they did from still photos (f2
         // at most 8,245 and m2 80 far darker then), the default speaker and m1 lighter. These
         // bounds, about 1.2× today's figures, keep them from growing.
-        let (mean_bound, darker_bound, brighter_bound) = match name {
-            "default" => (31.0, 5_700, 35),
-            "f2" => (37.0, 12_800, 40),
-            "m1" => (28.0, 2_600, 185),
-            _ => (25.0, 830, 16),
+        //
+        // The [a] texture has a bound of its own for the far brighter texels. The true skin
+        // darkens in a crease beside the open mouth's corners that the front camera sees at
+        // more than 73° (9,636 of the 14,227 texels around it are left out as grazing), so no
+        // photo shows it and the fit gives those texels the neutral's colour. With the photos'
+        // lighting taken out of the textures, that colour is 60 levels brighter than the crease:
+        // 1,275 texels on the default speaker, 388 on f2, 1,505 on m1, 568 on m2 (27, 1, 147 and
+        // 0 while the textures kept the photos' shading, which darkened everything).
+        let (mean_bound, darker_bound, brighter_bound, a_brighter_bound) = match name {
+            "default" => (31.0, 5_700, 35, 1_550),
+            "f2" => (37.0, 12_800, 40, 470),
+            "m1" => (28.0, 2_600, 185, 1_800),
+            _ => (25.0, 830, 16, 690),
         };
         for s in &scores {
+            let brighter_bound = if s.texture == "a" {
+                a_brighter_bound
+            } else {
+                brighter_bound
+            };
             println!(
                 "{name} {}: {} texels, mean |Δ| {:.2}, 99th percentile {:.1}, {} far darker, {} far brighter",
                 s.texture, s.texels, s.mean_abs, s.p99_abs, s.far_darker, s.far_brighter
