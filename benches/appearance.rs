@@ -81,6 +81,7 @@ fn bench(c: &mut Criterion) {
         camera: Some(&camera),
         texture_size: size,
         lip_mask: Some(&lips),
+        remove_lighting: true,
     };
     let mut g = c.benchmark_group("appearance");
     g.sample_size(10);

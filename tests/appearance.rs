@@ -377,6 +377,7 @@ fn photos_warped_through_the_true_meshes_give_the_true_textures() {
             camera: Some(&camera),
             texture_size: size as u32,
             lip_mask: Some(&lips),
+            remove_lighting: true,
         },
         &mut |_, _| {},
     )

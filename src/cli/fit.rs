@@ -48,6 +48,12 @@ pub struct Args {
     /// Side of the shape-free textures, texels.
     #[arg(long, default_value_t = 1024)]
     pub texture_size: u32,
+    /// Keep the lab's lighting in the textures. By default it is taken out: a shading fitted on
+    /// the neutral photo (nine spherical harmonics of the normal per channel) divides every
+    /// photo, so that the textures hold the skin's own colour and the renderer's light is not
+    /// added to the photo's.
+    #[arg(long)]
+    pub keep_shading: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -78,6 +84,7 @@ pub fn run(args: Args) -> Result<()> {
         generic,
         rw: args.rw,
         texture_size: args.texture_size,
+        keep_shading: args.keep_shading,
         truth: args.truth,
         report_path: args.report.clone(),
         ..FitOptions::default()

@@ -40,6 +40,8 @@ pub struct FitOptions {
     /// μ of the configurations' skin field.
     pub smooth: f64,
     pub texture_size: u32,
+    /// Keep the photos' lighting in the textures instead of taking it out.
+    pub keep_shading: bool,
     pub truth: Option<PathBuf>,
     /// Where the report will be written (recorded in `speaker.ron`).
     pub report_path: Option<PathBuf>,
@@ -52,6 +54,7 @@ impl Default for FitOptions {
             rw: vec![0.0, 10.0, 1.0],
             smooth: 1.0,
             texture_size: 1024,
+            keep_shading: false,
             truth: None,
             report_path: None,
         }
@@ -565,6 +568,7 @@ fn appearance_of(
             configurations: configs,
             camera: session.camera.as_ref(),
             texture_size: opts.texture_size,
+            remove_lighting: !opts.keep_shading,
         };
         let model = build_appearance(&input, &mut |i, n| progress(Progress::Image(i, n)))
             .map_err(|e| FitError::Appearance(e.to_string()))?;

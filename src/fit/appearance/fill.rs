@@ -249,3 +249,27 @@ fn sample_coarse(coarse: &[[f32; 3]], cs: usize, c: usize, r: usize) -> [f32; 3]
             + (p(x0, y1)[ch] * (1.0 - fx) + p(x1, y1)[ch] * fx) * fy
     })
 }
+
+/// How much the skin around each vertex is stretched or compressed in `positions` against
+/// `neutral` (the same mesh): the largest relative change of length of its edges. Rigid motion,
+/// of the head or of the jaw's skin carried along, changes no length.
+pub fn vertex_strain(neutral: &[[f64; 3]], positions: &[[f64; 3]], indices: &[u32]) -> Vec<f64> {
+    let mut strain = vec![0.0f64; neutral.len()];
+    let len = |p: &[[f64; 3]], a: usize, b: usize| {
+        ((p[a][0] - p[b][0]).powi(2) + (p[a][1] - p[b][1]).powi(2) + (p[a][2] - p[b][2]).powi(2))
+            .sqrt()
+    };
+    for t in indices.chunks_exact(3) {
+        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+            let (a, b) = (a as usize, b as usize);
+            let rest = len(neutral, a, b);
+            if rest <= 1e-9 {
+                continue;
+            }
+            let s = (len(positions, a, b) / rest - 1.0).abs();
+            strain[a] = strain[a].max(s);
+            strain[b] = strain[b].max(s);
+        }
+    }
+    strain
+}

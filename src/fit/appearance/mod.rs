@@ -11,7 +11,11 @@
 //!    pixel's size on the surface at grazing angles). Hidden texels of the neutral are filled by
 //!    push-pull from visible neighbours; those of the other configurations from the neutral.
 //!    Texels outside the UV islands of the output textures are filled by push-pull as well, so
-//!    bilinear filtering on the GPU never bleeds background.
+//!    bilinear filtering on the GPU never bleeds background. Before the fill, the lab's
+//!    lighting is taken out of the seen texels ([`delight`]: a shading of the normal fitted on
+//!    the neutral photo divides each photo at its own matched skin's normals), and a
+//!    configuration keeps its own colour only where its skin is stretched or compressed against
+//!    the neutral's ([`STRAIN_GATE`]); elsewhere it takes the neutral's.
 //! 2. **Linear model.** Per texel, RGB (8-bit sRGB values, as the textures are stored and as the
 //!    synthetic truth blends them) is regressed on `[1, a]` — seven textures `T₀ + Σ a_k G_k` —
 //!    by weighted least squares: weight 1 where the configuration saw the texel, 10⁻³ where it was
@@ -41,11 +45,13 @@ use crate::params::Params;
 use crate::session::CameraCalibration;
 
 mod blend;
+mod delight;
 mod fill;
 mod project;
 
 use blend::*;
-pub use fill::{fill_on_surface, luminance, push_pull, SEED_LUMINANCE};
+pub use delight::{fit_lighting, remove_shading, texel_normals, Lighting, SHADOW_FLOOR};
+pub use fill::{fill_on_surface, luminance, push_pull, vertex_strain, SEED_LUMINANCE};
 pub use project::shape_free_texture;
 use project::*;
 
@@ -87,6 +93,8 @@ pub struct AppearanceInput<'a> {
     /// A UV-space lip mask (`assets/generic/masks/lips.png`, any size; > 127 is lip) for the
     /// report's lip-region errors; `None` leaves them out.
     pub lip_mask: Option<&'a GrayImage>,
+    /// Take the photos' lighting out of the textures (see [`delight`]); only with a camera.
+    pub remove_lighting: bool,
 }
 
 /// One configuration: its label, parameters, matched meshes and image.
@@ -127,7 +135,31 @@ pub struct AppearanceReport {
     pub linear_lips_rms: Option<f64>,
     pub blend_lips_rms: Option<f64>,
     pub configurations: Vec<ConfigurationAppearance>,
+    /// The lighting taken out of the photos, when it was.
+    pub lighting: Option<LightingReport>,
     pub seconds: f64,
+}
+
+/// The fit report's `appearance.lighting`: the shading fitted on the neutral photo.
+#[derive(Clone, Debug, Serialize)]
+pub struct LightingReport {
+    /// Degree of the spherical harmonics, and their coefficients per channel (R, G, B) in the
+    /// basis of `delight`, linear light, lab frame.
+    pub degree: usize,
+    pub coefficients: Vec<Vec<f64>>,
+    /// Seen texels of the neutral the fit kept, and those it left out as not skin-coloured.
+    pub texels: usize,
+    pub outliers: usize,
+    /// RMS of the fit over the kept texels, relative to the mean shading.
+    pub relative_rms: f64,
+    /// Median and robust standard deviation of the seen skin's luminance over its modelled
+    /// shading (its albedo relative to the fit's).
+    pub ratio_median: f64,
+    pub ratio_sigma: f64,
+    /// Per configuration, seen texels in too deep a shadow to divide, and highlights (left to
+    /// the fill).
+    pub shadowed: Vec<usize>,
+    pub highlights: Vec<usize>,
 }
 
 /// One configuration's line of the appearance report.
@@ -376,6 +408,68 @@ fn linear_model_errors(
     linear_err
 }
 
+/// Strain (relative change of an edge's length against the neutral) below which a
+/// configuration's texels keep the neutral's colour, and above which they keep their own; a
+/// smooth step between.
+pub const STRAIN_GATE: (f64, f64) = (0.05, 0.15);
+
+/// Per texel, how much of a configuration's own colour (rather than the neutral's) its texture
+/// keeps: the smooth step of [`STRAIN_GATE`] over the strain of its skin (`positions`) against
+/// the neutral's, interpolated from the vertices.
+fn change_gate(
+    neutral: &[[f64; 3]],
+    positions: &[[f64; 3]],
+    indices: &[u32],
+    map: &[Option<(u32, [f32; 3])>],
+) -> Vec<f32> {
+    let strain = vertex_strain(neutral, positions, indices);
+    let (lo, hi) = STRAIN_GATE;
+    map.iter()
+        .map(|m| {
+            let Some((tri, w)) = *m else { return 0.0 };
+            let s: f64 = (0..3)
+                .map(|j| w[j] as f64 * strain[indices[3 * tri as usize + j] as usize])
+                .sum();
+            let x = ((s - lo) / (hi - lo)).clamp(0.0, 1.0);
+            (x * x * (3.0 - 2.0 * x)) as f32
+        })
+        .collect()
+}
+
+/// Fits the lighting on the first neutral photo and divides every configuration's seen texels
+/// by it, each at its own matched skin's normals (see [`delight`]). `None` when the neutral saw too little to fit it.
+fn remove_lighting(
+    input: &AppearanceInput,
+    map: &[Option<(u32, [f32; 3])>],
+    neutral_ids: &[usize],
+    textures: &mut [ShapeFree],
+) -> Option<LightingReport> {
+    let configs = &input.configurations;
+    let indices = &input.skin.indices;
+    let first = neutral_ids[0];
+    let neutral_normals = texel_normals(configs[first].skin_positions, indices, map);
+    let light = fit_lighting(&textures[first], &neutral_normals)?;
+    let unseen: Vec<[usize; 2]> = textures
+        .iter_mut()
+        .zip(configs)
+        .map(|(t, c)| {
+            let normals = texel_normals(c.skin_positions, indices, map);
+            remove_shading(t, &normals, &light)
+        })
+        .collect();
+    Some(LightingReport {
+        degree: delight::DEGREE,
+        coefficients: light.coefficients.iter().map(|c| c.to_vec()).collect(),
+        texels: light.texels,
+        outliers: light.outliers,
+        relative_rms: light.relative_rms,
+        ratio_median: light.ratio_median,
+        ratio_sigma: light.ratio_sigma,
+        shadowed: unseen.iter().map(|u| u[0]).collect(),
+        highlights: unseen.iter().map(|u| u[1]).collect(),
+    })
+}
+
 /// Builds the appearance model; `progress(done, total)` after each configuration and stage.
 pub fn build_appearance(
     input: &AppearanceInput,
@@ -434,6 +528,11 @@ pub fn build_appearance(
         )?);
         progress(c + 1, total);
     }
+    let lighting = if input.remove_lighting && input.camera.is_some() {
+        remove_lighting(input, &map, &neutral_ids, &mut textures)
+    } else {
+        None
+    };
     // The neutral: mean of the neutral configurations where seen, push-pull elsewhere.
     let mut neutral = vec![[0.0f32; 3]; size * size];
     let mut neutral_seen = vec![false; size * size];
@@ -460,10 +559,25 @@ pub fn build_appearance(
         &input.skin.indices,
     );
     push_pull(&mut neutral, &neutral_seen, size);
-    for t in textures.iter_mut() {
+    for (c, t) in textures.iter_mut().enumerate() {
+        // A configuration's colour differs from the neutral's only where its skin is stretched
+        // or compressed (creases, thinning lips); elsewhere a difference is the photo's light or
+        // a misregistration at a grazing angle, and it would blot the face as the weights move.
+        let gate = (input.camera.is_some() && configs[c].label != "neutral").then(|| {
+            change_gate(
+                configs[neutral_ids[0]].skin_positions,
+                configs[c].skin_positions,
+                &skin.indices,
+                &map,
+            )
+        });
         for k in 0..size * size {
             if !inside[k] {
                 continue;
+            }
+            if let (Some(g), true) = (&gate, t.visible[k]) {
+                t.rgb[k] =
+                    [0, 1, 2].map(|ch| neutral[k][ch] + g[k] * (t.rgb[k][ch] - neutral[k][ch]));
             }
             // Far brighter than the neutral skin at the same texel is a tooth seen past a lip
             // whose matched edge is a little off the true one (or a highlight), not the skin:
@@ -605,6 +719,7 @@ pub fn build_appearance(
         linear_lips_rms: opt(sum(&linear_err, 1), cnt(1)),
         blend_lips_rms: opt(sum(&blend_err, 1), cnt(1)),
         configurations: lines,
+        lighting,
         seconds: start.elapsed().as_secs_f64(),
     };
     Ok(AppearanceModel {

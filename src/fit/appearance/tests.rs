@@ -307,6 +307,7 @@ fn model_of_textures(
             camera: None,
             texture_size,
             lip_mask: None,
+            remove_lighting: false,
         },
         &mut |_, _| {},
     )
@@ -411,6 +412,7 @@ fn bad_inputs_are_clear_errors() {
                 camera,
                 texture_size: 16,
                 lip_mask: None,
+                remove_lighting: false,
             },
             &mut |_, _| {},
         )
