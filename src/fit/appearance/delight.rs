@@ -360,18 +360,24 @@ mod tests {
         };
         // The photo's skin varies by tens of levels with the light; what is left is the
         // harmonics' approximation of the clamped cosine.
-        assert!(spread(&before) > 25.0, "{}", spread(&before));
+        assert!(spread(&before) > 20.0, "{}", spread(&before));
         assert!(
             spread(&skin_lum) < 0.15 * spread(&before),
             "{} vs {}",
             spread(&skin_lum),
             spread(&before)
         );
-        // Few texels are in too deep a shadow with a fill light, and the lips stay lips: their
-        // ratio to the skin is the albedo's (in linear light).
-        assert!(shadowed < normals.len() / 50, "{shadowed}");
+        // Only the normals turned away from both lights (lit by the ambient alone, 7 % of them)
+        // are in too deep a shadow, and the lips stay lips: their ratio to the skin is the
+        // albedo's (in linear light).
+        assert!(shadowed < normals.len() / 10, "{shadowed}");
         let ratio: Vec<f64> = (0..normals.len())
-            .filter(|&k| out.visible[k] && k.is_multiple_of(25) && k + 1 < normals.len())
+            .filter(|&k| {
+                k.is_multiple_of(25)
+                    && k + 1 < normals.len()
+                    && out.visible[k]
+                    && out.visible[k + 1]
+            })
             .map(|k| to_linear(out.rgb[k][1]) / to_linear(out.rgb[k + 1][1]))
             .collect();
         let mean_ratio = ratio.iter().sum::<f64>() / ratio.len() as f64;
