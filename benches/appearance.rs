@@ -82,6 +82,7 @@ fn bench(c: &mut Criterion) {
         texture_size: size,
         lip_mask: Some(&lips),
         remove_lighting: true,
+        inside_mouth: None,
     };
     let mut g = c.benchmark_group("appearance");
     g.sample_size(10);

@@ -378,6 +378,7 @@ fn photos_warped_through_the_true_meshes_give_the_true_textures() {
             texture_size: size as u32,
             lip_mask: Some(&lips),
             remove_lighting: true,
+            inside_mouth: None,
         },
         &mut |_, _| {},
     )

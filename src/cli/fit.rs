@@ -48,12 +48,14 @@ pub struct Args {
     /// Side of the shape-free textures, texels.
     #[arg(long, default_value_t = 1024)]
     pub texture_size: u32,
-    /// Keep the lab's lighting in the textures. By default it is taken out: a shading fitted on
-    /// the neutral photo (nine spherical harmonics of the normal per channel) divides every
-    /// photo, so that the textures hold the skin's own colour and the renderer's light is not
-    /// added to the photo's.
+    /// Take the lab's lighting out of the textures: a shading fitted on the neutral photo
+    /// (spherical harmonics of the normal up to degree 3, per channel) divides every photo, so
+    /// that the textures hold the skin's own colour and the renderer's light is not added to the
+    /// photo's; a configuration keeps its own colour only where its skin stretches or
+    /// compresses. Not yet the default: the unseen inside of the mouth is then filled with skin
+    /// colour, which viewers without a cavity term (three.js) show at open vowels.
     #[arg(long)]
-    pub keep_shading: bool,
+    pub remove_lighting: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -84,7 +86,7 @@ pub fn run(args: Args) -> Result<()> {
         generic,
         rw: args.rw,
         texture_size: args.texture_size,
-        keep_shading: args.keep_shading,
+        remove_lighting: args.remove_lighting,
         truth: args.truth,
         report_path: args.report.clone(),
         ..FitOptions::default()

@@ -40,8 +40,9 @@ pub struct FitOptions {
     /// μ of the configurations' skin field.
     pub smooth: f64,
     pub texture_size: u32,
-    /// Keep the photos' lighting in the textures instead of taking it out.
-    pub keep_shading: bool,
+    /// Take the photos' lighting out of the textures (and keep a configuration's own colour only
+    /// where its skin strains).
+    pub remove_lighting: bool,
     pub truth: Option<PathBuf>,
     /// Where the report will be written (recorded in `speaker.ron`).
     pub report_path: Option<PathBuf>,
@@ -54,7 +55,7 @@ impl Default for FitOptions {
             rw: vec![0.0, 10.0, 1.0],
             smooth: 1.0,
             texture_size: 1024,
-            keep_shading: false,
+            remove_lighting: false,
             truth: None,
             report_path: None,
         }
@@ -561,14 +562,19 @@ fn appearance_of(
         let lip_mask = image::open(opts.generic.join("masks/lips.png"))
             .ok()
             .map(|m| m.to_luma8());
+        // How deep inside the mouth each skin vertex lies, from the neutral's own geometry.
+        let inside_mouth = crate::render::cavity::cavity_factors(&crate::model::MeshSet {
+            parts: vec![neutral_skin.clone()],
+        });
         let input = AppearanceInput {
+            inside_mouth: Some(&inside_mouth),
             lip_mask: lip_mask.as_ref(),
             skin: &neutral_skin,
             occluders: occluders.clone(),
             configurations: configs,
             camera: session.camera.as_ref(),
             texture_size: opts.texture_size,
-            remove_lighting: !opts.keep_shading,
+            remove_lighting: opts.remove_lighting,
         };
         let model = build_appearance(&input, &mut |i, n| progress(Progress::Image(i, n)))
             .map_err(|e| FitError::Appearance(e.to_string()))?;

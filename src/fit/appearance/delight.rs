@@ -4,8 +4,10 @@
 //!
 //! Skin is close to Lambertian and the lab's lights are distant, so a photo's linear colour is
 //! about `albedo · S(n)`, where `S` is a smooth function of the surface normal in the lab's frame
-//! (Ramamoorthi & Hanrahan 2001: nine spherical harmonics hold over 98 % of such an irradiance).
-//! The lights are the same for every photo of a session, so one `S` per channel is fitted on the
+//! (Ramamoorthi & Hanrahan 2001: the nine spherical harmonics of degree ≤ 2 hold over 98 % of such
+//! an irradiance; the sixteen of degree ≤ 3 used here also follow a wrapped terminator and a
+//! soft highlight closer: on a key, fill and ambient light they leave 11 % of the shading's spread
+//! where degree 2 left 26 %, see the tests). The lights are the same for every photo of a session, so one `S` per channel is fitted on the
 //! neutral photo's seen texels, the skin taken to be one colour there: a robust least squares
 //! that leaves out, round after round, the texels whose colour is far from that of the skin as
 //! lit (lips, brows, nostrils, shadows the model has no term for). Each photo's texels are then
@@ -33,6 +35,11 @@ const OUTLIER_SIGMAS: f64 = 2.5;
 /// of the fit is a highlight, or light from a side the harmonics do not see (a rim light at the
 /// silhouette): its colour is not the skin's, and it is treated as unseen.
 pub const HIGHLIGHT_SIGMAS: f64 = 4.0;
+
+/// A seen texel towards the silhouette darker than the skin as lit by more than this many robust
+/// standard deviations is the photo's pixel mixing the skin with the background or a fold beside
+/// it (a matched surface a millimetre off the true one): it is treated as unseen.
+pub const EDGE_SIGMAS: f64 = 3.0;
 
 /// Degree of the harmonics the shading is expanded in.
 pub const DEGREE: usize = 3;
@@ -259,18 +266,20 @@ pub fn fit_lighting(texture: &ShapeFree, normals: &[[f64; 3]]) -> Option<Lightin
 }
 
 /// Divides a configuration's seen texels by their relative shading under `lighting` at
-/// `normals`; texels in deep shadow and highlights become unseen. Returns how many became
-/// unseen: [in shadow, highlights].
+/// `normals`; texels in deep shadow, highlights, and dark pixels towards the silhouette become
+/// unseen; texels marked `as_photographed` are left as they are. Returns how many became unseen: [in shadow, highlights and dark edges].
 pub fn remove_shading(
     texture: &mut ShapeFree,
     normals: &[[f64; 3]],
     lighting: &Lighting,
+    as_photographed: &[bool],
 ) -> [usize; 2] {
     let mut shadowed = 0;
     let mut highlights = 0;
     let brightest = lighting.ratio_median + HIGHLIGHT_SIGMAS * lighting.ratio_sigma;
+    let darkest_at_edge = lighting.ratio_median - EDGE_SIGMAS * lighting.ratio_sigma;
     for (k, &normal) in normals.iter().enumerate().take(texture.rgb.len()) {
-        if !texture.visible[k] {
+        if !texture.visible[k] || as_photographed.get(k).copied().unwrap_or(false) {
             continue;
         }
         let s = lighting.relative(normal);
@@ -282,7 +291,8 @@ pub fn remove_shading(
         }
         let rgb = texture.rgb[k].map(to_linear);
         let shading = lighting.shading(normal);
-        if lum(rgb) / lum(shading).max(1e-6) > brightest {
+        let ratio = lum(rgb) / lum(shading).max(1e-6);
+        if ratio > brightest || (texture.oblique[k] && ratio < darkest_at_edge) {
             texture.visible[k] = false;
             texture.rgb[k] = [0.0; 3];
             highlights += 1;
@@ -340,12 +350,13 @@ mod tests {
                 })
                 .collect(),
             visible: vec![true; normals.len()],
+            oblique: vec![false; normals.len()],
         };
         let light = fit_lighting(&texture, &normals).expect("enough texels");
         // The lip texels are left out of the fit.
         assert!(light.outliers >= normals.len() / 25, "{light:?}");
         let mut out = texture.clone();
-        let [shadowed, _] = remove_shading(&mut out, &normals, &light);
+        let [shadowed, _] = remove_shading(&mut out, &normals, &light, &[]);
         let skin_lum: Vec<f32> = (0..normals.len())
             .filter(|&k| out.visible[k] && !k.is_multiple_of(25))
             .map(|k| luminance(&out.rgb[k]))
@@ -397,10 +408,11 @@ mod tests {
                 })
                 .collect(),
             visible: vec![true; normals.len()],
+            oblique: vec![false; normals.len()],
         };
         let light = fit_lighting(&texture, &normals).unwrap();
         let mut out = texture.clone();
-        let [shadowed, _] = remove_shading(&mut out, &normals, &light);
+        let [shadowed, _] = remove_shading(&mut out, &normals, &light, &[]);
         assert!(shadowed > 0);
         for (n, &seen) in normals.iter().zip(&out.visible) {
             if !seen {

@@ -11,8 +11,8 @@
 //!    pixel's size on the surface at grazing angles). Hidden texels of the neutral are filled by
 //!    push-pull from visible neighbours; those of the other configurations from the neutral.
 //!    Texels outside the UV islands of the output textures are filled by push-pull as well, so
-//!    bilinear filtering on the GPU never bleeds background. Before the fill, the lab's
-//!    lighting is taken out of the seen texels ([`delight`]: a shading of the normal fitted on
+//!    bilinear filtering on the GPU never bleeds background. When asked, before the fill, the
+//!    lab's lighting is taken out of the seen texels ([`delight`]: a shading of the normal fitted on
 //!    the neutral photo divides each photo at its own matched skin's normals), and a
 //!    configuration keeps its own colour only where its skin is stretched or compressed against
 //!    the neutral's ([`STRAIN_GATE`]); elsewhere it takes the neutral's.
@@ -45,7 +45,7 @@ use crate::params::Params;
 use crate::session::CameraCalibration;
 
 mod blend;
-mod delight;
+pub mod delight;
 mod fill;
 mod project;
 
@@ -95,6 +95,9 @@ pub struct AppearanceInput<'a> {
     pub lip_mask: Option<&'a GrayImage>,
     /// Take the photos' lighting out of the textures (see [`delight`]); only with a camera.
     pub remove_lighting: bool,
+    /// Per skin vertex, how far inside the mouth it lies (0 in open air): texels inside keep
+    /// their colour as photographed, since their darkness is the cavity's, not the lab light's.
+    pub inside_mouth: Option<&'a [f32]>,
 }
 
 /// One configuration: its label, parameters, matched meshes and image.
@@ -156,8 +159,8 @@ pub struct LightingReport {
     /// shading (its albedo relative to the fit's).
     pub ratio_median: f64,
     pub ratio_sigma: f64,
-    /// Per configuration, seen texels in too deep a shadow to divide, and highlights (left to
-    /// the fill).
+    /// Per configuration, seen texels in too deep a shadow to divide, and highlights or dark
+    /// pixels towards the silhouette (left to the fill).
     pub shadowed: Vec<usize>,
     pub highlights: Vec<usize>,
 }
@@ -226,6 +229,9 @@ pub enum AppearanceError {
 pub struct ShapeFree {
     pub rgb: Vec<[f32; 3]>,
     pub visible: Vec<bool>,
+    /// Seen towards the silhouette (below [`SILHOUETTE_COS`]), where a photo's pixel may mix
+    /// the skin with what lies beside it.
+    pub oblique: Vec<bool>,
 }
 
 /// Ridge of the appearance model's normal equations, relative to their mean diagonal: it keeps
@@ -408,6 +414,10 @@ fn linear_model_errors(
     linear_err
 }
 
+/// Texels deeper inside the mouth than this (see [`AppearanceInput::inside_mouth`]) keep their
+/// colour as photographed.
+pub const INSIDE_MOUTH: f32 = 0.05;
+
 /// Strain (relative change of an edge's length against the neutral) below which a
 /// configuration's texels keep the neutral's colour, and above which they keep their own; a
 /// smooth step between.
@@ -449,12 +459,31 @@ fn remove_lighting(
     let first = neutral_ids[0];
     let neutral_normals = texel_normals(configs[first].skin_positions, indices, map);
     let light = fit_lighting(&textures[first], &neutral_normals)?;
+    let as_photographed: Vec<bool> = match input.inside_mouth {
+        Some(depth) => map
+            .iter()
+            .map(|m| {
+                m.is_some_and(|(t, w)| {
+                    (0..3)
+                        .map(|j| {
+                            w[j] * depth
+                                .get(indices[3 * t as usize + j] as usize)
+                                .copied()
+                                .unwrap_or(0.0)
+                        })
+                        .sum::<f32>()
+                        > INSIDE_MOUTH
+                })
+            })
+            .collect(),
+        None => vec![false; map.len()],
+    };
     let unseen: Vec<[usize; 2]> = textures
         .iter_mut()
         .zip(configs)
         .map(|(t, c)| {
             let normals = texel_normals(c.skin_positions, indices, map);
-            remove_shading(t, &normals, &light)
+            remove_shading(t, &normals, &light, &as_photographed)
         })
         .collect();
     Some(LightingReport {
@@ -563,14 +592,16 @@ pub fn build_appearance(
         // A configuration's colour differs from the neutral's only where its skin is stretched
         // or compressed (creases, thinning lips); elsewhere a difference is the photo's light or
         // a misregistration at a grazing angle, and it would blot the face as the weights move.
-        let gate = (input.camera.is_some() && configs[c].label != "neutral").then(|| {
-            change_gate(
-                configs[neutral_ids[0]].skin_positions,
-                configs[c].skin_positions,
-                &skin.indices,
-                &map,
-            )
-        });
+        let gate =
+            (input.remove_lighting && input.camera.is_some() && configs[c].label != "neutral")
+                .then(|| {
+                    change_gate(
+                        configs[neutral_ids[0]].skin_positions,
+                        configs[c].skin_positions,
+                        &skin.indices,
+                        &map,
+                    )
+                });
         for k in 0..size * size {
             if !inside[k] {
                 continue;

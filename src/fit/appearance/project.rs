@@ -211,7 +211,12 @@ pub fn shape_free_texture(
                 visible[k] = true;
             }
         }
-        return Ok(ShapeFree { rgb, visible });
+        let oblique = vec![false; visible.len()];
+        return Ok(ShapeFree {
+            rgb,
+            visible,
+            oblique,
+        });
     };
     let cam = Pinhole::of(camera)?;
     if img.dimensions() != cam.size {
@@ -300,7 +305,7 @@ pub fn shape_free_texture(
     if !seen.is_empty() {
         seen.sort_by(f32::total_cmp);
         let median = seen[seen.len() / 2];
-        for k in oblique {
+        for &k in &oblique {
             let l = luminance(&rgb[k]);
             if l < SEED_LUMINANCE.0 * median || l > SEED_LUMINANCE.1 * median {
                 visible[k] = false;
@@ -308,5 +313,13 @@ pub fn shape_free_texture(
             }
         }
     }
-    Ok(ShapeFree { rgb, visible })
+    let mut is_oblique = vec![false; visible.len()];
+    for &k in &oblique {
+        is_oblique[k] = visible[k];
+    }
+    Ok(ShapeFree {
+        rgb,
+        visible,
+        oblique: is_oblique,
+    })
 }

@@ -308,6 +308,7 @@ fn model_of_textures(
             texture_size,
             lip_mask: None,
             remove_lighting: false,
+            inside_mouth: None,
         },
         &mut |_, _| {},
     )
@@ -413,6 +414,7 @@ fn bad_inputs_are_clear_errors() {
                 texture_size: 16,
                 lip_mask: None,
                 remove_lighting: false,
+                inside_mouth: None,
             },
             &mut |_, _| {},
         )
