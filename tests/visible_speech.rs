@@ -439,7 +439,8 @@ fn inspect_articulation_reports_and_draws_the_visemes() {
 
 /// Every shipped speaker's textures against the true ones of the synthetic session it was fitted
 /// from (made again here by `synth`): no dark band or mark and no bright speck that the true skin
-/// does not have, over the seen and the filled-in texels alike.
+/// does not have, over the seen and the filled-in texels alike (outside the mouth, whose inside
+/// no photo sees and the fit paints as mucosa).
 #[test]
 fn textures_match_their_truth() {
     use talkinghead::fit::truth::texture_scores;
@@ -452,27 +453,26 @@ fn textures_match_their_truth() {
         let dir = assets_dir().join("speakers").join(name);
         let ours = talkinghead::model::clone::load_textures(&dir.join("textures")).unwrap();
         let scores = texture_scores(&ours, &session.join("truth"), skin).unwrap();
-        // Measured on the shipped speakers, fitted from photos of the moving head: mean |Δ|
-        // 19.7–30.8 levels; far darker 284–10,606 texels of 56,056 (default 3,342–4,734, f2
-        // 8,123–10,606, m1 1,368–2,163, m2 284–688); far brighter 0–153 (m1's [a] 153). The
-        // fitted textures keep the shading of the photos they come from (the truth is the bare
-        // skin), which is most of the darker texels: the goal is none. With the head turned
-        // under the lab's light, f2 and m2 come out darker than they did from still photos (f2
-        // at most 8,245 and m2 80 far darker then), the default speaker and m1 lighter. These
-        // bounds, about 1.2× today's figures, keep them from growing.
+        // Measured on the shipped speakers, fitted from photos of the moving head with the
+        // photos' lighting taken out, over the 52,397 texels outside the mouth: mean |Δ|
+        // 9.0–16.0 levels (default 9.2–11.9, f2 9.0–11.0, m1 13.4–16.0, m2 12.0–14.3); far
+        // darker 0–332 texels (default 41–60, f2 0–2, m1 312–332, m2 19–54); far brighter, [a]
+        // aside, 0–39. While the textures kept the photos' shading (the truth is the bare skin)
+        // the means were 19.7–30.8 and up to 10,606 texels were far darker. These bounds, about
+        // 1.2× today's figures (at least 10 texels), keep them from growing.
         //
         // The [a] texture has a bound of its own for the far brighter texels. The true skin
         // darkens in a crease beside the open mouth's corners that the front camera sees at
         // more than 73° (9,636 of the 14,227 texels around it are left out as grazing), so no
         // photo shows it and the fit gives those texels the neutral's colour. With the photos'
         // lighting taken out of the textures, that colour is 60 levels brighter than the crease:
-        // 1,275 texels on the default speaker, 388 on f2, 1,505 on m1, 568 on m2 (27, 1, 147 and
+        // 1,291 texels on the default speaker, 386 on f2, 1,505 on m1, 548 on m2 (27, 1, 147 and
         // 0 while the textures kept the photos' shading, which darkened everything).
         let (mean_bound, darker_bound, brighter_bound, a_brighter_bound) = match name {
-            "default" => (31.0, 5_700, 35, 1_550),
-            "f2" => (37.0, 12_800, 40, 470),
-            "m1" => (28.0, 2_600, 185, 1_800),
-            _ => (25.0, 830, 16, 690),
+            "default" => (14.5, 75, 27, 1_550),
+            "f2" => (13.5, 10, 47, 470),
+            "m1" => (19.5, 400, 32, 1_800),
+            _ => (17.5, 65, 14, 690),
         };
         for s in &scores {
             let brighter_bound = if s.texture == "a" {

@@ -48,14 +48,13 @@ pub struct Args {
     /// Side of the shape-free textures, texels.
     #[arg(long, default_value_t = 1024)]
     pub texture_size: u32,
-    /// Take the lab's lighting out of the textures: a shading fitted on the neutral photo
-    /// (spherical harmonics of the normal up to degree 3, per channel) divides every photo, so
-    /// that the textures hold the skin's own colour and the renderer's light is not added to the
-    /// photo's; a configuration keeps its own colour only where its skin stretches or
-    /// compresses. Not yet the default: the unseen inside of the mouth is then filled with skin
-    /// colour, which viewers without a cavity term (three.js) show at open vowels.
+    /// Keep the lab's lighting in the textures. By default it is taken out: a shading fitted on
+    /// the neutral photo (spherical harmonics of the normal up to degree 3, per channel) divides
+    /// every photo, so that the textures hold the skin's own colour and the renderer's light is
+    /// not added to the photo's; a configuration keeps its own colour only where its skin
+    /// stretches or compresses, and the unseen inside of the mouth takes the mucosa's colour.
     #[arg(long)]
-    pub remove_lighting: bool,
+    pub keep_shading: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -86,7 +85,7 @@ pub fn run(args: Args) -> Result<()> {
         generic,
         rw: args.rw,
         texture_size: args.texture_size,
-        remove_lighting: args.remove_lighting,
+        remove_lighting: !args.keep_shading,
         truth: args.truth,
         report_path: args.report.clone(),
         ..FitOptions::default()

@@ -55,7 +55,7 @@ impl Default for FitOptions {
             rw: vec![0.0, 10.0, 1.0],
             smooth: 1.0,
             texture_size: 1024,
-            remove_lighting: false,
+            remove_lighting: true,
             truth: None,
             report_path: None,
         }

@@ -126,6 +126,8 @@ pub struct TextureScore {
     /// as a tooth seen through a lip) than the truth.
     pub far_darker: usize,
     pub far_brighter: usize,
+    /// Texels inside the mouth, left out of the figures above.
+    pub inside_mouth: usize,
 }
 
 /// How far from the truth a texel is "far": a quarter of the range.

@@ -47,8 +47,15 @@ pub struct Fitted<'a> {
 }
 
 /// The clone's textures against the true ones in `dir` (`clone/textures/*.png`), compared at
-/// the truth's size over the texels of `skin`'s UV islands. A clone texture of a larger size is
-/// box-averaged onto the truth's texels when the sizes divide, else sampled at their centres.
+/// the truth's size over the texels of `skin`'s UV islands (`skin` in the bite-plane frame). A
+/// clone texture of a larger size is box-averaged onto the truth's texels when the sizes divide,
+/// else sampled at their centres.
+///
+/// Texels inside the mouth (the renderer's cavity factor of `skin` above
+/// [`INSIDE_MOUTH`](crate::fit::appearance::INSIDE_MOUTH)) are left out and counted apart: no
+/// photo sees them, the renderer draws them as the mouth's dark inside whatever their colour,
+/// and the fit paints them as mucosa for other viewers, while a synthetic truth keeps its skin
+/// colour there.
 pub fn texture_scores(
     ours: &CloneTextures,
     dir: &Path,
@@ -64,6 +71,11 @@ pub fn texture_scores(
     // one before (the four textures of a clone share one size).
     let mut map = (0usize, Vec::new());
     let mut out = Vec::new();
+    let mut as_skin = skin.clone();
+    as_skin.name = "skin".into();
+    let cavity = crate::render::cavity::cavity_factors(&crate::model::MeshSet {
+        parts: vec![as_skin],
+    });
     for ((name, mine), theirs) in CloneTextures::NAMES.iter().zip(ours.all()).zip(truth.all()) {
         let (w, h) = theirs.dimensions();
         if w != h {
@@ -97,8 +109,16 @@ pub fn texture_scores(
             );
         }
         let mut diffs = Vec::new();
+        let mut inside_mouth = 0;
         for (k, hit) in map.1.iter().enumerate() {
-            if hit.is_none() {
+            let Some((t, bary)) = *hit else {
+                continue;
+            };
+            let depth: f32 = (0..3)
+                .map(|j| bary[j] * cavity[skin.indices[3 * t as usize + j] as usize])
+                .sum();
+            if depth > crate::fit::appearance::INSIDE_MOUTH {
+                inside_mouth += 1;
                 continue;
             }
             let (x, y) = ((k % w as usize) as u32, (k / w as usize) as u32);
@@ -118,6 +138,7 @@ pub fn texture_scores(
             p99_abs: if n > 0 { abs[(n - 1) * 99 / 100] } else { 0.0 },
             far_darker: diffs.iter().filter(|&&d| d < -FAR_LEVELS).count(),
             far_brighter: diffs.iter().filter(|&&d| d > FAR_LEVELS).count(),
+            inside_mouth,
         });
     }
     Ok(out)

@@ -11,11 +11,12 @@
 //!    pixel's size on the surface at grazing angles). Hidden texels of the neutral are filled by
 //!    push-pull from visible neighbours; those of the other configurations from the neutral.
 //!    Texels outside the UV islands of the output textures are filled by push-pull as well, so
-//!    bilinear filtering on the GPU never bleeds background. When asked, before the fill, the
-//!    lab's lighting is taken out of the seen texels ([`delight`]: a shading of the normal fitted on
+//!    bilinear filtering on the GPU never bleeds background. Unless asked not to, before the
+//!    fill, the lab's lighting is taken out of the seen texels ([`delight`]: a shading of the normal fitted on
 //!    the neutral photo divides each photo at its own matched skin's normals), and a
 //!    configuration keeps its own colour only where its skin is stretched or compressed against
-//!    the neutral's ([`STRAIN_GATE`]); elsewhere it takes the neutral's.
+//!    the neutral's ([`STRAIN_GATE`]); elsewhere it takes the neutral's. The inside of the mouth
+//!    that no neutral photo saw takes the lips' colour (or [`MUCOSA`]).
 //! 2. **Linear model.** Per texel, RGB (8-bit sRGB values, as the textures are stored and as the
 //!    synthetic truth blends them) is regressed on `[1, a]` — seven textures `T₀ + Σ a_k G_k` —
 //!    by weighted least squares: weight 1 where the configuration saw the texel, 10⁻³ where it was
@@ -446,11 +447,68 @@ fn change_gate(
         .collect()
 }
 
+/// Per texel, how far inside the mouth it lies ([`AppearanceInput::inside_mouth`] interpolated
+/// over the texel's triangle; 0 outside the UV islands).
+fn texel_mouth_depth(depth: &[f32], indices: &[u32], map: &[Option<(u32, [f32; 3])>]) -> Vec<f32> {
+    map.iter()
+        .map(|m| {
+            let Some((t, w)) = *m else { return 0.0 };
+            (0..3)
+                .map(|j| {
+                    w[j] * depth
+                        .get(indices[3 * t as usize + j] as usize)
+                        .copied()
+                        .unwrap_or(0.0)
+                })
+                .sum()
+        })
+        .collect()
+}
+
+/// The colour of the inside of the mouth where no photo saw it: the lips' (the mean of the
+/// texels of the lip mask that the neutral photos saw, out of the mouth), the same wet red
+/// lining carried on inwards; [`MUCOSA`] without a lip mask or when fewer than 50 were seen.
+fn mucosa_colour(
+    textures: &[ShapeFree],
+    neutral_ids: &[usize],
+    lips: Option<&[bool]>,
+    depth: &[f32],
+) -> [f32; 3] {
+    let mut sum = [0.0f64; 3];
+    let mut n = 0usize;
+    if let Some(lips) = lips {
+        for &c in neutral_ids {
+            let t = &textures[c];
+            for k in 0..depth.len() {
+                if lips[k] && depth[k] <= INSIDE_MOUTH && t.visible[k] {
+                    for (s, v) in sum.iter_mut().zip(t.rgb[k]) {
+                        *s += v as f64;
+                    }
+                    n += 1;
+                }
+            }
+        }
+    }
+    if n < 50 {
+        MUCOSA
+    } else {
+        sum.map(|v| (v / n as f64) as f32)
+    }
+}
+
+/// The inside of the mouth, in 8-bit sRGB levels, when nothing better is known: a lip red.
+pub const MUCOSA: [f32; 3] = [175.0, 95.0, 100.0];
+
+/// Depth inside the mouth from which an unseen texel takes the mucosa's colour in full (it
+/// blends in from [`INSIDE_MOUTH`]).
+pub const MUCOSA_DEPTH: f32 = 0.3;
+
 /// Fits the lighting on the first neutral photo and divides every configuration's seen texels
 /// by it, each at its own matched skin's normals (see [`delight`]). `None` when the neutral saw too little to fit it.
 fn remove_lighting(
     input: &AppearanceInput,
     map: &[Option<(u32, [f32; 3])>],
+    mouth_depth: Option<&[f32]>,
     neutral_ids: &[usize],
     textures: &mut [ShapeFree],
 ) -> Option<LightingReport> {
@@ -459,23 +517,8 @@ fn remove_lighting(
     let first = neutral_ids[0];
     let neutral_normals = texel_normals(configs[first].skin_positions, indices, map);
     let light = fit_lighting(&textures[first], &neutral_normals)?;
-    let as_photographed: Vec<bool> = match input.inside_mouth {
-        Some(depth) => map
-            .iter()
-            .map(|m| {
-                m.is_some_and(|(t, w)| {
-                    (0..3)
-                        .map(|j| {
-                            w[j] * depth
-                                .get(indices[3 * t as usize + j] as usize)
-                                .copied()
-                                .unwrap_or(0.0)
-                        })
-                        .sum::<f32>()
-                        > INSIDE_MOUTH
-                })
-            })
-            .collect(),
+    let as_photographed: Vec<bool> = match mouth_depth {
+        Some(depth) => depth.iter().map(|&d| d > INSIDE_MOUTH).collect(),
         None => vec![false; map.len()],
     };
     let unseen: Vec<[usize; 2]> = textures
@@ -557,8 +600,19 @@ pub fn build_appearance(
         )?);
         progress(c + 1, total);
     }
-    let lighting = if input.remove_lighting && input.camera.is_some() {
-        remove_lighting(input, &map, &neutral_ids, &mut textures)
+    let delight = input.remove_lighting && input.camera.is_some();
+    let mouth_depth: Option<Vec<f32>> = input
+        .inside_mouth
+        .filter(|_| delight)
+        .map(|d| texel_mouth_depth(d, &skin.indices, &map));
+    let lighting = if delight {
+        remove_lighting(
+            input,
+            &map,
+            mouth_depth.as_deref(),
+            &neutral_ids,
+            &mut textures,
+        )
     } else {
         None
     };
@@ -587,6 +641,18 @@ pub fn build_appearance(
         configs[neutral_ids[0]].skin_positions,
         &input.skin.indices,
     );
+    // What no photo saw inside the mouth is mucosa, not the skin the fill spreads from outside
+    // (a viewer without a cavity term of its own shows these texels at open vowels).
+    if let Some(depth) = &mouth_depth {
+        let mucosa = mucosa_colour(&textures, &neutral_ids, lips.as_deref(), depth);
+        for (k, &d) in depth.iter().enumerate() {
+            if d > INSIDE_MOUTH && !neutral_ids.iter().any(|&c| textures[c].visible[k]) {
+                let x = ((d - INSIDE_MOUTH) / (MUCOSA_DEPTH - INSIDE_MOUTH)).clamp(0.0, 1.0);
+                let w = x * x * (3.0 - 2.0 * x);
+                neutral[k] = [0, 1, 2].map(|ch| neutral[k][ch] + w * (mucosa[ch] - neutral[k][ch]));
+            }
+        }
+    }
     push_pull(&mut neutral, &neutral_seen, size);
     for (c, t) in textures.iter_mut().enumerate() {
         // A configuration's colour differs from the neutral's only where its skin is stretched
