@@ -22,8 +22,12 @@ fn check(clone: &SpeakerClone, who: &str) {
         counts[0] < counts[1] && counts[1] < counts[2],
         "{who}: {counts:?}"
     );
+    // At 192×192 the default speaker's mouth at jaw_open 1.5 is a slit with dark corners: 21
+    // dark pixels with the textures that kept the photos' shading, 19 once the lighting is taken
+    // out of them (the frames look the same; the face's median luminance, against which dark
+    // is measured, moved). The test clone opens far wider.
     assert!(
-        counts[2] >= counts[0] + 20,
+        counts[2] >= counts[0] + 15,
         "{who}: the mouth hardly darkens: {counts:?}"
     );
 }
