@@ -154,6 +154,25 @@ pub fn texel_normals(
         .collect()
 }
 
+/// A texel's luminance over its modelled shading.
+fn ratio(coefficients: &[[f64; TERMS]; 3], b: &[f64; TERMS], y: &[f64; 3]) -> f64 {
+    let s: [f64; 3] = coefficients.map(|c| c.iter().zip(b).map(|(c, b)| c * b).sum());
+    lum(*y) / lum(s).max(1e-6)
+}
+
+/// The median of `values` and their robust standard deviation (1.4826 × the median absolute
+/// deviation).
+fn median_and_sigma(mut values: Vec<f64>) -> (f64, f64) {
+    if values.is_empty() {
+        return (1.0, 0.0);
+    }
+    values.sort_by(f64::total_cmp);
+    let median = values[values.len() / 2];
+    let mut dev: Vec<f64> = values.iter().map(|r| (r - median).abs()).collect();
+    dev.sort_by(f64::total_cmp);
+    (median, 1.4826 * dev[dev.len() / 2])
+}
+
 /// Fits the lighting on one photo's seen texels (`rgb` in 8-bit sRGB levels) with their
 /// normals. `None` when too few texels were seen to fit nine coefficients robustly.
 pub fn fit_lighting(texture: &ShapeFree, normals: &[[f64; 3]]) -> Option<Lighting> {
@@ -195,41 +214,28 @@ pub fn fit_lighting(texture: &ShapeFree, normals: &[[f64; 3]]) -> Option<Lightin
         // the skin's: 1 for ordinary skin. Leave out the texels far from it.
         let ratios: Vec<f64> = samples
             .iter()
-            .map(|(_, b, y)| {
-                let s: [f64; 3] = coefficients.map(|c| c.iter().zip(b).map(|(c, b)| c * b).sum());
-                lum(*y) / lum(s).max(1e-6)
-            })
+            .map(|(_, b, y)| ratio(&coefficients, b, y))
             .collect();
-        let mut kept: Vec<f64> = ratios
-            .iter()
-            .zip(&keep)
-            .filter(|(_, &k)| k)
-            .map(|(r, _)| *r)
-            .collect();
-        kept.sort_by(f64::total_cmp);
-        let median = kept[kept.len() / 2];
-        let mut dev: Vec<f64> = kept.iter().map(|r| (r - median).abs()).collect();
-        dev.sort_by(f64::total_cmp);
-        let sigma = 1.4826 * dev[dev.len() / 2];
+        let (median, sigma) = median_and_sigma(
+            ratios
+                .iter()
+                .zip(&keep)
+                .filter(|(_, &k)| k)
+                .map(|(r, _)| *r)
+                .collect(),
+        );
         for (k, r) in keep.iter_mut().zip(&ratios) {
             *k = (r - median).abs() <= OUTLIER_SIGMAS * sigma.max(1e-6);
         }
     }
-    let ratio = |b: &[f64; TERMS], y: &[f64; 3]| {
-        let s: [f64; 3] = coefficients.map(|c| c.iter().zip(b).map(|(c, b)| c * b).sum());
-        lum(*y) / lum(s).max(1e-6)
-    };
-    let mut kept: Vec<f64> = samples
-        .iter()
-        .zip(&keep)
-        .filter(|(_, &k)| k)
-        .map(|((_, b, y), _)| ratio(b, y))
-        .collect();
-    kept.sort_by(f64::total_cmp);
-    let ratio_median = kept[kept.len() / 2];
-    let mut dev: Vec<f64> = kept.iter().map(|r| (r - ratio_median).abs()).collect();
-    dev.sort_by(f64::total_cmp);
-    let ratio_sigma = 1.4826 * dev[dev.len() / 2];
+    let (ratio_median, ratio_sigma) = median_and_sigma(
+        samples
+            .iter()
+            .zip(&keep)
+            .filter(|(_, &k)| k)
+            .map(|((_, b, y), _)| ratio(&coefficients, b, y))
+            .collect(),
+    );
     let lighting = Lighting {
         coefficients,
         mean: [1.0; 3],
