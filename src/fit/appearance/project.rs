@@ -177,6 +177,34 @@ pub(super) fn bilinear(img: &RgbaImage, p: [f64; 2]) -> [f32; 3] {
     })
 }
 
+/// How close (8-bit levels, per channel) to the backdrop's colour a texel must be to be taken for
+/// the backdrop.
+pub const BACKDROP_LEVELS: f32 = 12.0;
+
+/// The photo's backdrop: the per-channel median of its border pixels (the head is framed inside
+/// the picture).
+fn backdrop_colour(img: &RgbaImage) -> [f32; 3] {
+    let (w, h) = img.dimensions();
+    let mut border: Vec<[u8; 3]> = Vec::new();
+    for x in 0..w {
+        for y in [0, h - 1] {
+            let p = img.get_pixel(x, y);
+            border.push([p[0], p[1], p[2]]);
+        }
+    }
+    for y in 0..h {
+        for x in [0, w - 1] {
+            let p = img.get_pixel(x, y);
+            border.push([p[0], p[1], p[2]]);
+        }
+    }
+    [0, 1, 2].map(|ch| {
+        let mut v: Vec<u8> = border.iter().map(|p| p[ch]).collect();
+        v.sort_unstable();
+        v[v.len() / 2] as f32
+    })
+}
+
 /// One configuration's shape-free texture, unfilled: hidden texels are black and flagged.
 ///
 /// With a camera, each texel's point on `config.skin_positions` is projected into the photo;
@@ -308,6 +336,18 @@ pub fn shape_free_texture(
         for &k in &oblique {
             let l = luminance(&rgb[k]);
             if l < SEED_LUMINANCE.0 * median || l > SEED_LUMINANCE.1 * median {
+                visible[k] = false;
+                rgb[k] = [0.0; 3];
+            }
+        }
+        // Anywhere, a dark texel of the backdrop's colour is the backdrop seen past an edge of
+        // the skin (the neck's cut, matched a little low), not skin.
+        let backdrop = backdrop_colour(img);
+        for k in 0..rgb.len() {
+            if visible[k]
+                && luminance(&rgb[k]) < SEED_LUMINANCE.0 * median
+                && (0..3).all(|ch| (rgb[k][ch] - backdrop[ch]).abs() <= BACKDROP_LEVELS)
+            {
                 visible[k] = false;
                 rgb[k] = [0.0; 3];
             }
