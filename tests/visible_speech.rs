@@ -455,31 +455,20 @@ fn textures_match_their_truth() {
         let scores = texture_scores(&ours, &session.join("truth"), skin).unwrap();
         // Measured on the shipped speakers, fitted from photos of the moving head with the
         // photos' lighting taken out, over the 52,397 texels outside the mouth: mean |Δ|
-        // 9.0–15.6 levels (default 9.2–11.9, f2 9.0–11.0, m1 13.0–15.6, m2 12.0–14.3); far
-        // darker 0–71 texels (default 41–60, f2 0–1, m1 60–71, m2 19–54); far brighter, [a]
-        // aside, 0–39. While the textures kept the photos' shading (the truth is the bare skin)
-        // the means were 19.7–30.8 and up to 10,606 texels were far darker. These bounds, about
-        // 1.2× today's figures (at least 10 texels), keep them from growing.
-        //
-        // The [a] texture has a bound of its own for the far brighter texels. The true skin
-        // darkens in a crease beside the open mouth's corners that the front camera sees at
-        // more than 73° (9,636 of the 14,227 texels around it are left out as grazing), so no
-        // photo shows it and the fit gives those texels the neutral's colour. With the photos'
-        // lighting taken out of the textures, that colour is 60 levels brighter than the crease:
-        // 1,291 texels on the default speaker, 386 on f2, 1,511 on m1, 548 on m2 (27, 1, 147 and
-        // 0 while the textures kept the photos' shading, which darkened everything).
-        let (mean_bound, darker_bound, brighter_bound, a_brighter_bound) = match name {
-            "default" => (14.5, 75, 27, 1_550),
-            "f2" => (13.5, 10, 47, 470),
-            "m1" => (19.0, 90, 33, 1_800),
-            _ => (17.5, 65, 14, 690),
+        // 9.0–14.5 levels (default 9.4–11.0, f2 9.0–10.3, m1 13.1–14.5, m2 12.2–13.5); far
+        // darker 0–73 texels (default 46–60, f2 0–1, m1 65–73, m2 19–54); far brighter 0–15.
+        // While the textures kept the photos' shading (the truth is the bare skin) the means
+        // were 19.7–30.8 and up to 10,606 texels were far darker. Without the crease model the
+        // [a] textures had 386–1,511 texels far brighter: a crease beside the open mouth's
+        // corners that the front camera sees at more than 73°, given the neutral's colour.
+        // These bounds, about 1.2× today's figures (at least 10 texels), keep them from growing.
+        let (mean_bound, darker_bound, brighter_bound) = match name {
+            "default" => (13.5, 75, 10),
+            "f2" => (12.5, 10, 18),
+            "m1" => (17.5, 90, 15),
+            _ => (16.5, 65, 10),
         };
         for s in &scores {
-            let brighter_bound = if s.texture == "a" {
-                a_brighter_bound
-            } else {
-                brighter_bound
-            };
             println!(
                 "{name} {}: {} texels, mean |Δ| {:.2}, 99th percentile {:.1}, {} far darker, {} far brighter",
                 s.texture, s.texels, s.mean_abs, s.p99_abs, s.far_darker, s.far_brighter

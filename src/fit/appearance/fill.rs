@@ -273,3 +273,40 @@ pub fn vertex_strain(neutral: &[[f64; 3]], positions: &[[f64; 3]], indices: &[u3
     }
     strain
 }
+
+/// How much the skin around each vertex is compressed in `positions` against `neutral` (the same
+/// mesh): one minus the ratio of the areas of its triangles, 0 where it keeps or gains area.
+pub fn vertex_compression(
+    neutral: &[[f64; 3]],
+    positions: &[[f64; 3]],
+    indices: &[u32],
+) -> Vec<f64> {
+    let area = |p: &[[f64; 3]], t: &[u32]| {
+        let [a, b, c] = [t[0], t[1], t[2]].map(|i| p[i as usize]);
+        let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+        let n = [
+            u[1] * v[2] - u[2] * v[1],
+            u[2] * v[0] - u[0] * v[2],
+            u[0] * v[1] - u[1] * v[0],
+        ];
+        (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
+    };
+    let mut sums = vec![[0.0f64; 2]; neutral.len()];
+    for t in indices.chunks_exact(3) {
+        let (a0, a1) = (area(neutral, t), area(positions, t));
+        for &i in t {
+            sums[i as usize][0] += a0;
+            sums[i as usize][1] += a1;
+        }
+    }
+    sums.iter()
+        .map(|[a0, a1]| {
+            if *a0 > 0.0 {
+                (1.0 - a1 / a0).max(0.0)
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}

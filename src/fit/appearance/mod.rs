@@ -15,7 +15,9 @@
 //!    fill, the lab's lighting is taken out of the seen texels ([`delight`]: a shading of the normal fitted on
 //!    the neutral photo divides each photo at its own matched skin's normals), and a
 //!    configuration keeps its own colour only where its skin is stretched or compressed against
-//!    the neutral's ([`STRAIN_GATE`]); elsewhere it takes the neutral's. The inside of the mouth
+//!    the neutral's ([`STRAIN_GATE`]); elsewhere it takes the neutral's. Where a configuration's
+//!    photo did not see a texel, it takes the neutral's colour darkened by the texel's
+//!    compression, at the rate the seen creases show. The inside of the mouth
 //!    that no neutral photo saw takes the lips' colour (or [`MUCOSA`]).
 //! 2. **Linear model.** Per texel, RGB (8-bit sRGB values, as the textures are stored and as the
 //!    synthetic truth blends them) is regressed on `[1, a]` — seven textures `T₀ + Σ a_k G_k` —
@@ -52,7 +54,9 @@ mod project;
 
 use blend::*;
 pub use delight::{fit_lighting, remove_shading, texel_normals, Lighting, SHADOW_FLOOR};
-pub use fill::{fill_on_surface, luminance, push_pull, vertex_strain, SEED_LUMINANCE};
+pub use fill::{
+    fill_on_surface, luminance, push_pull, vertex_compression, vertex_strain, SEED_LUMINANCE,
+};
 pub use project::shape_free_texture;
 use project::*;
 
@@ -164,6 +168,10 @@ pub struct LightingReport {
     /// pixels towards the silhouette (left to the fill).
     pub shadowed: Vec<usize>,
     pub highlights: Vec<usize>,
+    /// Relative darkening of the linear luminance per unit of compression, fitted on the seen
+    /// creases, and how many seen texels it was fitted on (see `Creases`).
+    pub crease_darkening: f64,
+    pub crease_texels: usize,
 }
 
 /// One configuration's line of the appearance report.
@@ -419,6 +427,91 @@ fn linear_model_errors(
 /// colour as photographed.
 pub const INSIDE_MOUTH: f32 = 0.05;
 
+/// Creases: compressed skin darkens. Fitted on the texels a photo saw, as the relative drop of
+/// linear luminance from the neutral's per unit of compression, and used for the texels a
+/// configuration's photo did not see, which would otherwise take the neutral's colour.
+struct Creases {
+    /// Per configuration, per texel: the compression of its skin against the neutral's.
+    compression: Vec<Vec<f32>>,
+    /// Relative darkening per unit of compression (≥ 0).
+    darkening: f64,
+    texels: usize,
+}
+
+impl Creases {
+    fn fit(
+        input: &AppearanceInput,
+        map: &[Option<(u32, [f32; 3])>],
+        neutral_ids: &[usize],
+        textures: &[ShapeFree],
+        neutral: &[[f32; 3]],
+        lips: Option<&[bool]>,
+        mouth_depth: Option<&[f32]>,
+    ) -> Creases {
+        let configs = &input.configurations;
+        let indices = &input.skin.indices;
+        let compression: Vec<Vec<f32>> = configs
+            .iter()
+            .map(|c| {
+                if c.label == "neutral" {
+                    return vec![0.0; map.len()];
+                }
+                let q = vertex_compression(
+                    configs[neutral_ids[0]].skin_positions,
+                    c.skin_positions,
+                    indices,
+                );
+                map.iter()
+                    .map(|m| {
+                        let Some((t, w)) = *m else { return 0.0 };
+                        (0..3)
+                            .map(|j| w[j] * q[indices[3 * t as usize + j] as usize] as f32)
+                            .sum()
+                    })
+                    .collect()
+            })
+            .collect();
+        let (mut sxy, mut sxx, mut n) = (0.0f64, 0.0f64, 0usize);
+        for (c, t) in textures.iter().enumerate() {
+            for k in 0..map.len() {
+                let q = compression[c][k] as f64;
+                if !t.visible[k]
+                    || q < 0.02
+                    || lips.is_some_and(|l| l[k])
+                    || mouth_depth.is_some_and(|d| d[k] > INSIDE_MOUTH)
+                {
+                    continue;
+                }
+                let lin = |v: &[f32; 3]| (luminance(v) as f64 / 255.0).powf(2.2);
+                let base = lin(&neutral[k]);
+                if base <= 1e-4 {
+                    continue;
+                }
+                let y = 1.0 - lin(&t.rgb[k]) / base;
+                sxy += q * y;
+                sxx += q * q;
+                n += 1;
+            }
+        }
+        Creases {
+            compression,
+            darkening: if n >= 100 && sxx > 0.0 {
+                (sxy / sxx).max(0.0)
+            } else {
+                0.0
+            },
+            texels: n,
+        }
+    }
+
+    fn darken(&self, rgb: [f32; 3], compression: f32) -> [f32; 3] {
+        let f = (1.0 - self.darkening * compression as f64).clamp(0.3, 1.0);
+        // Linear light scaled by f is sRGB scaled by about f^(1/2.2).
+        let s = f.powf(1.0 / 2.2) as f32;
+        rgb.map(|v| v * s)
+    }
+}
+
 /// Strain (relative change of an edge's length against the neutral) below which a
 /// configuration's texels keep the neutral's colour, and above which they keep their own; a
 /// smooth step between.
@@ -539,6 +632,8 @@ fn remove_lighting(
         ratio_sigma: light.ratio_sigma,
         shadowed: unseen.iter().map(|u| u[0]).collect(),
         highlights: unseen.iter().map(|u| u[1]).collect(),
+        crease_darkening: 0.0,
+        crease_texels: 0,
     })
 }
 
@@ -605,7 +700,7 @@ pub fn build_appearance(
         .inside_mouth
         .filter(|_| delight)
         .map(|d| texel_mouth_depth(d, &skin.indices, &map));
-    let lighting = if delight {
+    let mut lighting = if delight {
         remove_lighting(
             input,
             &map,
@@ -654,6 +749,23 @@ pub fn build_appearance(
         }
     }
     push_pull(&mut neutral, &neutral_seen, size);
+    // What a configuration's photo did not see takes the neutral's colour, darkened where its
+    // skin is compressed as the seen creases say.
+    let creases = delight.then(|| {
+        Creases::fit(
+            input,
+            &map,
+            &neutral_ids,
+            &textures,
+            &neutral,
+            lips.as_deref(),
+            mouth_depth.as_deref(),
+        )
+    });
+    if let (Some(report), Some(cr)) = (lighting.as_mut(), &creases) {
+        report.crease_darkening = cr.darkening;
+        report.crease_texels = cr.texels;
+    }
     for (c, t) in textures.iter_mut().enumerate() {
         // A configuration's colour differs from the neutral's only where its skin is stretched
         // or compressed (creases, thinning lips); elsewhere a difference is the photo's light or
@@ -684,7 +796,10 @@ pub fn build_appearance(
                 t.visible[k] = false;
             }
             if !t.visible[k] {
-                t.rgb[k] = neutral[k];
+                t.rgb[k] = match &creases {
+                    Some(cr) => cr.darken(neutral[k], cr.compression[c][k]),
+                    None => neutral[k],
+                };
             }
         }
     }
