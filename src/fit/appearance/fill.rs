@@ -281,16 +281,10 @@ pub fn vertex_compression(
     positions: &[[f64; 3]],
     indices: &[u32],
 ) -> Vec<f64> {
+    // Twice the triangle's area.
     let area = |p: &[[f64; 3]], t: &[u32]| {
-        let [a, b, c] = [t[0], t[1], t[2]].map(|i| p[i as usize]);
-        let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-        let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-        let n = [
-            u[1] * v[2] - u[2] * v[1],
-            u[2] * v[0] - u[0] * v[2],
-            u[0] * v[1] - u[1] * v[0],
-        ];
-        (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
+        let [a, b, c] = [t[0], t[1], t[2]].map(|i| glam::DVec3::from(p[i as usize]));
+        (b - a).cross(c - a).length()
     };
     let mut sums = vec![[0.0f64; 2]; neutral.len()];
     for t in indices.chunks_exact(3) {
