@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use glam::DVec3;
 
 use super::align::Aligned;
+use super::appearance::{at_texels, INSIDE_MOUTH};
 use super::matching::project::Surface;
 use super::report::{ParameterRecovery, Stat, TextureScore, TruthScores, FAR_LEVELS};
 use super::rigid::rigid;
@@ -51,11 +52,10 @@ pub struct Fitted<'a> {
 /// clone texture of a larger size is box-averaged onto the truth's texels when the sizes divide,
 /// else sampled at their centres.
 ///
-/// Texels inside the mouth (the renderer's cavity factor of `skin` above
-/// [`INSIDE_MOUTH`](crate::fit::appearance::INSIDE_MOUTH)) are left out and counted apart: no
-/// photo sees them, the renderer draws them as the mouth's dark inside whatever their colour,
-/// and the fit paints them as mucosa for other viewers, while a synthetic truth keeps its skin
-/// colour there.
+/// Texels inside the mouth (the renderer's cavity factor of `skin` above [`INSIDE_MOUTH`]) are
+/// left out and counted apart: no photo sees them, the renderer draws them as the mouth's dark
+/// inside whatever their colour, and the fit paints them as mucosa for other viewers, while a
+/// synthetic truth keeps its skin colour there.
 pub fn texture_scores(
     ours: &CloneTextures,
     dir: &Path,
@@ -69,7 +69,8 @@ pub fn texture_scores(
         |p: &image::Rgba<u8>| 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64;
     // Which texels lie in the UV islands, made again only if a texture's size differs from the
     // one before (the four textures of a clone share one size).
-    let mut map = (0usize, Vec::new());
+    // (size, texel map, each texel's depth inside the mouth).
+    let mut map = (0usize, Vec::new(), Vec::new());
     let mut out = Vec::new();
     let mut as_skin = skin.clone();
     as_skin.name = "skin".into();
@@ -103,21 +104,17 @@ pub fn texture_scores(
             }
         };
         if map.0 != w as usize {
-            map = (
-                w as usize,
-                crate::model::raster::texel_map(skin, w as usize),
-            );
+            let texels = crate::model::raster::texel_map(skin, w as usize);
+            let depth = at_texels(&texels, &skin.indices, |v| cavity[v]);
+            map = (w as usize, texels, depth);
         }
         let mut diffs = Vec::new();
         let mut inside_mouth = 0;
         for (k, hit) in map.1.iter().enumerate() {
-            let Some((t, bary)) = *hit else {
+            if hit.is_none() {
                 continue;
-            };
-            let depth: f32 = (0..3)
-                .map(|j| bary[j] * cavity[skin.indices[3 * t as usize + j] as usize])
-                .sum();
-            if depth > crate::fit::appearance::INSIDE_MOUTH {
+            }
+            if map.2[k] > INSIDE_MOUTH {
                 inside_mouth += 1;
                 continue;
             }

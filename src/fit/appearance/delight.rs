@@ -45,7 +45,7 @@ pub const EDGE_SIGMAS: f64 = 3.0;
 pub const DEGREE: usize = 3;
 
 /// Number of harmonics up to [`DEGREE`]: (DEGREE + 1)².
-const TERMS: usize = (DEGREE + 1) * (DEGREE + 1);
+pub const TERMS: usize = (DEGREE + 1) * (DEGREE + 1);
 
 /// A basis of the spherical harmonics up to [`DEGREE`] on the unit sphere: the monomials
 /// `xᵃ yᵇ zᶜ` with `c ≤ 1` and `a + b + c ≤ DEGREE` (on the sphere, z² = 1 − x² − y², so these
@@ -106,9 +106,7 @@ pub struct Lighting {
 
 impl Lighting {
     pub fn shading(&self, n: [f64; 3]) -> [f64; 3] {
-        let b = basis(n);
-        self.coefficients
-            .map(|c| c.iter().zip(&b).map(|(c, b)| c * b).sum::<f64>())
+        shade(&self.coefficients, &basis(n))
     }
 
     /// The shading relative to the mean, per channel.
@@ -154,10 +152,14 @@ pub fn texel_normals(
         .collect()
 }
 
+/// The shading per channel at a texel whose basis values are `b`.
+fn shade(coefficients: &[[f64; TERMS]; 3], b: &[f64; TERMS]) -> [f64; 3] {
+    coefficients.map(|c| c.iter().zip(b).map(|(c, b)| c * b).sum())
+}
+
 /// A texel's luminance over its modelled shading.
 fn ratio(coefficients: &[[f64; TERMS]; 3], b: &[f64; TERMS], y: &[f64; 3]) -> f64 {
-    let s: [f64; 3] = coefficients.map(|c| c.iter().zip(b).map(|(c, b)| c * b).sum());
-    lum(*y) / lum(s).max(1e-6)
+    lum(*y) / lum(shade(coefficients, b)).max(1e-6)
 }
 
 /// The median of `values` and their robust standard deviation (1.4826 × the median absolute
@@ -174,11 +176,11 @@ fn median_and_sigma(mut values: Vec<f64>) -> (f64, f64) {
 }
 
 /// Fits the lighting on one photo's seen texels (`rgb` in 8-bit sRGB levels) with their
-/// normals. `None` when too few texels were seen to fit nine coefficients robustly.
+/// normals. `None` when too few texels were seen to fit [`TERMS`] coefficients robustly.
 pub fn fit_lighting(texture: &ShapeFree, normals: &[[f64; 3]]) -> Option<Lighting> {
-    let samples: Vec<(usize, [f64; TERMS], [f64; 3])> = (0..texture.rgb.len())
+    let samples: Vec<([f64; TERMS], [f64; 3])> = (0..texture.rgb.len())
         .filter(|&k| texture.visible[k] && normals[k] != [0.0; 3])
-        .map(|k| (k, basis(normals[k]), texture.rgb[k].map(to_linear)))
+        .map(|k| (basis(normals[k]), texture.rgb[k].map(to_linear)))
         .collect();
     if samples.len() < 200 {
         return None;
@@ -188,7 +190,7 @@ pub fn fit_lighting(texture: &ShapeFree, normals: &[[f64; 3]]) -> Option<Lightin
     for round in 0..ROUNDS {
         let mut gram = vec![0.0; TERMS * TERMS];
         let mut rhs = [[0.0f64; 3]; TERMS];
-        for ((_, b, y), &kept) in samples.iter().zip(&keep) {
+        for ((b, y), &kept) in samples.iter().zip(&keep) {
             if !kept {
                 continue;
             }
@@ -214,7 +216,7 @@ pub fn fit_lighting(texture: &ShapeFree, normals: &[[f64; 3]]) -> Option<Lightin
         // the skin's: 1 for ordinary skin. Leave out the texels far from it.
         let ratios: Vec<f64> = samples
             .iter()
-            .map(|(_, b, y)| ratio(&coefficients, b, y))
+            .map(|(b, y)| ratio(&coefficients, b, y))
             .collect();
         let (median, sigma) = median_and_sigma(
             ratios
@@ -233,27 +235,18 @@ pub fn fit_lighting(texture: &ShapeFree, normals: &[[f64; 3]]) -> Option<Lightin
             .iter()
             .zip(&keep)
             .filter(|(_, &k)| k)
-            .map(|((_, b, y), _)| ratio(&coefficients, b, y))
+            .map(|((b, y), _)| ratio(&coefficients, b, y))
             .collect(),
     );
-    let lighting = Lighting {
-        coefficients,
-        mean: [1.0; 3],
-        texels: 0,
-        outliers: 0,
-        relative_rms: 0.0,
-        ratio_median,
-        ratio_sigma,
-    };
     let mut mean = [0.0; 3];
     let mut n = 0usize;
     let mut err = 0.0;
     let mut s_lum = 0.0;
-    for ((_, b, y), &kept) in samples.iter().zip(&keep) {
+    for ((b, y), &kept) in samples.iter().zip(&keep) {
         if !kept {
             continue;
         }
-        let s: [f64; 3] = coefficients.map(|c| c.iter().zip(b).map(|(c, b)| c * b).sum());
+        let s = shade(&coefficients, b);
         for ch in 0..3 {
             mean[ch] += s[ch];
         }
@@ -263,17 +256,20 @@ pub fn fit_lighting(texture: &ShapeFree, normals: &[[f64; 3]]) -> Option<Lightin
     }
     let nf = n.max(1) as f64;
     Some(Lighting {
+        coefficients,
         mean: mean.map(|m| m / nf),
         texels: n,
         outliers: samples.len() - n,
         relative_rms: (err / nf).sqrt() / (s_lum / nf).max(1e-9),
-        ..lighting
+        ratio_median,
+        ratio_sigma,
     })
 }
 
 /// Divides a configuration's seen texels by their relative shading under `lighting` at
 /// `normals`; texels in deep shadow, highlights, and dark pixels towards the silhouette become
-/// unseen; texels marked `as_photographed` are left as they are. Returns how many became unseen: [in shadow, highlights and dark edges].
+/// unseen; texels marked `as_photographed` are left as they are. Returns how many became
+/// unseen: [in shadow, highlights and dark edges].
 pub fn remove_shading(
     texture: &mut ShapeFree,
     normals: &[[f64; 3]],

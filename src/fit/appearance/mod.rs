@@ -12,13 +12,13 @@
 //!    push-pull from visible neighbours; those of the other configurations from the neutral.
 //!    Texels outside the UV islands of the output textures are filled by push-pull as well, so
 //!    bilinear filtering on the GPU never bleeds background. Unless asked not to, before the
-//!    fill, the lab's lighting is taken out of the seen texels ([`delight`]: a shading of the normal fitted on
-//!    the neutral photo divides each photo at its own matched skin's normals), and a
-//!    configuration keeps its own colour only where its skin is stretched or compressed against
-//!    the neutral's ([`STRAIN_GATE`]); elsewhere it takes the neutral's. Where a configuration's
-//!    photo did not see a texel, it takes the neutral's colour darkened by the texel's
-//!    compression, at the rate the seen creases show. The inside of the mouth
-//!    that no neutral photo saw takes the lips' colour (or [`MUCOSA`]).
+//!    fill, the lab's lighting is taken out of the seen texels ([`delight`]: a shading of the
+//!    normal fitted on the neutral photo divides each photo at its own matched skin's normals),
+//!    and a configuration keeps its own colour only where its skin is stretched or compressed
+//!    against the neutral's ([`STRAIN_GATE`]); elsewhere it takes the neutral's. Where a
+//!    configuration's photo did not see a texel, it takes the neutral's colour darkened by the
+//!    texel's compression, at the rate the seen creases show. The inside of the mouth that no
+//!    neutral photo saw takes the lips' colour (or [`MUCOSA`]).
 //! 2. **Linear model.** Per texel, RGB (8-bit sRGB values, as the textures are stored and as the
 //!    synthetic truth blends them) is regressed on `[1, a]` — seven textures `T₀ + Σ a_k G_k` —
 //!    by weighted least squares: weight 1 where the configuration saw the texel, 10⁻³ where it was
@@ -53,10 +53,9 @@ mod fill;
 mod project;
 
 use blend::*;
-pub use delight::{fit_lighting, remove_shading, texel_normals, Lighting, SHADOW_FLOOR};
-pub use fill::{
-    fill_on_surface, luminance, push_pull, vertex_compression, vertex_strain, SEED_LUMINANCE,
-};
+use delight::{fit_lighting, remove_shading, texel_normals};
+pub use fill::{fill_on_surface, luminance, push_pull, SEED_LUMINANCE};
+use fill::{vertex_compression, vertex_strain};
 pub use project::shape_free_texture;
 use project::*;
 
@@ -423,6 +422,54 @@ fn linear_model_errors(
     linear_err
 }
 
+/// The arithmetic [`at_texels`] and [`smoothstep`] need, for `f32` and `f64` alike.
+pub(crate) trait Real:
+    Copy
+    + PartialOrd
+    + From<f32>
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::iter::Sum
+{
+}
+
+impl Real for f32 {}
+impl Real for f64 {}
+
+/// A per-vertex quantity of the skin at each texel, interpolated over the texel's triangle; 0
+/// outside the UV islands.
+pub(crate) fn at_texels<T: Real>(
+    map: &[Option<(u32, [f32; 3])>],
+    indices: &[u32],
+    value: impl Fn(usize) -> T,
+) -> Vec<T> {
+    map.iter()
+        .map(|m| {
+            let Some((t, w)) = *m else {
+                return T::from(0.0);
+            };
+            (0..3)
+                .map(|j| T::from(w[j]) * value(indices[3 * t as usize + j] as usize))
+                .sum()
+        })
+        .collect()
+}
+
+/// The cubic smooth step from `lo` (0) to `hi` (1).
+fn smoothstep<T: Real>(lo: T, hi: T, x: T) -> T {
+    let (zero, one) = (T::from(0.0), T::from(1.0));
+    let mut t = (x - lo) / (hi - lo);
+    if t < zero {
+        t = zero;
+    }
+    if t > one {
+        t = one;
+    }
+    t * t * (T::from(3.0) - T::from(2.0) * t)
+}
+
 /// Texels deeper inside the mouth than this (see [`AppearanceInput::inside_mouth`]) keep their
 /// colour as photographed.
 pub const INSIDE_MOUTH: f32 = 0.05;
@@ -461,14 +508,7 @@ impl Creases {
                     c.skin_positions,
                     indices,
                 );
-                map.iter()
-                    .map(|m| {
-                        let Some((t, w)) = *m else { return 0.0 };
-                        (0..3)
-                            .map(|j| w[j] * q[indices[3 * t as usize + j] as usize] as f32)
-                            .sum()
-                    })
-                    .collect()
+                at_texels(map, indices, |v| q[v] as f32)
             })
             .collect();
         let (mut sxy, mut sxx, mut n) = (0.0f64, 0.0f64, 0usize);
@@ -528,34 +568,21 @@ fn change_gate(
 ) -> Vec<f32> {
     let strain = vertex_strain(neutral, positions, indices);
     let (lo, hi) = STRAIN_GATE;
-    map.iter()
-        .map(|m| {
-            let Some((tri, w)) = *m else { return 0.0 };
-            let s: f64 = (0..3)
-                .map(|j| w[j] as f64 * strain[indices[3 * tri as usize + j] as usize])
-                .sum();
-            let x = ((s - lo) / (hi - lo)).clamp(0.0, 1.0);
-            (x * x * (3.0 - 2.0 * x)) as f32
-        })
+    at_texels(map, indices, |v| strain[v])
+        .into_iter()
+        .map(|s| smoothstep(lo, hi, s) as f32)
         .collect()
 }
 
 /// Per texel, how far inside the mouth it lies ([`AppearanceInput::inside_mouth`] interpolated
 /// over the texel's triangle; 0 outside the UV islands).
 fn texel_mouth_depth(depth: &[f32], indices: &[u32], map: &[Option<(u32, [f32; 3])>]) -> Vec<f32> {
-    map.iter()
-        .map(|m| {
-            let Some((t, w)) = *m else { return 0.0 };
-            (0..3)
-                .map(|j| {
-                    w[j] * depth
-                        .get(indices[3 * t as usize + j] as usize)
-                        .copied()
-                        .unwrap_or(0.0)
-                })
-                .sum()
-        })
-        .collect()
+    at_texels(map, indices, |v| {
+        depth.get(v).copied().unwrap_or(0.0) as f64
+    })
+    .into_iter()
+    .map(|d| d as f32)
+    .collect()
 }
 
 /// The colour of the inside of the mouth where no photo saw it: the lips' (the mean of the
@@ -597,7 +624,8 @@ pub const MUCOSA: [f32; 3] = [175.0, 95.0, 100.0];
 pub const MUCOSA_DEPTH: f32 = 0.3;
 
 /// Fits the lighting on the first neutral photo and divides every configuration's seen texels
-/// by it, each at its own matched skin's normals (see [`delight`]). `None` when the neutral saw too little to fit it.
+/// by it, each at its own matched skin's normals (see [`delight`]). `None` when the neutral saw
+/// too little to fit it.
 fn remove_lighting(
     input: &AppearanceInput,
     map: &[Option<(u32, [f32; 3])>],
@@ -617,9 +645,16 @@ fn remove_lighting(
     let unseen: Vec<[usize; 2]> = textures
         .iter_mut()
         .zip(configs)
-        .map(|(t, c)| {
-            let normals = texel_normals(c.skin_positions, indices, map);
-            remove_shading(t, &normals, &light, &as_photographed)
+        .enumerate()
+        .map(|(i, (t, c))| {
+            let own;
+            let normals = if i == first {
+                &neutral_normals
+            } else {
+                own = texel_normals(c.skin_positions, indices, map);
+                &own
+            };
+            remove_shading(t, normals, &light, &as_photographed)
         })
         .collect();
     Some(LightingReport {
@@ -742,8 +777,7 @@ pub fn build_appearance(
         let mucosa = mucosa_colour(&textures, &neutral_ids, lips.as_deref(), depth);
         for (k, &d) in depth.iter().enumerate() {
             if d > INSIDE_MOUTH && !neutral_ids.iter().any(|&c| textures[c].visible[k]) {
-                let x = ((d - INSIDE_MOUTH) / (MUCOSA_DEPTH - INSIDE_MOUTH)).clamp(0.0, 1.0);
-                let w = x * x * (3.0 - 2.0 * x);
+                let w = smoothstep(INSIDE_MOUTH, MUCOSA_DEPTH, d);
                 neutral[k] = [0, 1, 2].map(|ch| neutral[k][ch] + w * (mucosa[ch] - neutral[k][ch]));
             }
         }
@@ -770,16 +804,14 @@ pub fn build_appearance(
         // A configuration's colour differs from the neutral's only where its skin is stretched
         // or compressed (creases, thinning lips); elsewhere a difference is the photo's light or
         // a misregistration at a grazing angle, and it would blot the face as the weights move.
-        let gate =
-            (input.remove_lighting && input.camera.is_some() && configs[c].label != "neutral")
-                .then(|| {
-                    change_gate(
-                        configs[neutral_ids[0]].skin_positions,
-                        configs[c].skin_positions,
-                        &skin.indices,
-                        &map,
-                    )
-                });
+        let gate = (delight && configs[c].label != "neutral").then(|| {
+            change_gate(
+                configs[neutral_ids[0]].skin_positions,
+                configs[c].skin_positions,
+                &skin.indices,
+                &map,
+            )
+        });
         for k in 0..size * size {
             if !inside[k] {
                 continue;
