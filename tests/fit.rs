@@ -488,6 +488,65 @@ fn the_skin_lies_one_bead_radius_behind_the_centres() {
     );
 }
 
+/// The anatomy prior (`fit --shape-prior`) is what carries the feature points that no marker
+/// names: without it the stock session's FDPs are off about twice as far (measured on
+/// 2026-12-22: 0.87 mm mean with it, 1.78 without; the worst without are the hairline, the eye
+/// corners and the brows), while the skin near the beads stays within the paper's figures.
+#[test]
+fn the_shape_prior_carries_the_unpaired_feature_points() {
+    let s = session();
+    let score = |shape_prior: bool, name: &str| {
+        let opts = FitOptions {
+            truth: Some(s.join("truth")),
+            texture_size: 64,
+            shape_prior,
+            ..FitOptions::default()
+        };
+        let fitted = fit(s, &s.join(name), &opts, &mut |_| {}).expect("fit");
+        let prior = fitted.report.shape_prior.clone();
+        assert_eq!(prior.is_some(), shape_prior);
+        (fitted.report.truth.expect("truth scores"), prior)
+    };
+    let (with, prior) = score(true, "fitted-prior");
+    let (without, _) = score(false, "fitted-no-prior");
+    eprintln!(
+        "all feature points: {:.2} mm with the prior, {:.2} without; neutral skin {:.3} / {:.2} and {:.3} / {:.2}",
+        with.neutral_all_feature_points.mean_mm,
+        without.neutral_all_feature_points.mean_mm,
+        with.neutral_skin.mean_mm,
+        with.neutral_skin.max_mm,
+        without.neutral_skin.mean_mm,
+        without.neutral_skin.max_mm
+    );
+    // The targets, met with the prior on this session (measured 0.87 and 0.375 / 2.58).
+    assert!(
+        with.neutral_all_feature_points.mean_mm <= 1.5,
+        "{:?}",
+        with.neutral_all_feature_points
+    );
+    assert!(
+        with.neutral_skin.mean_mm <= 0.5 && with.neutral_skin.max_mm <= 3.0,
+        "{:?}",
+        with.neutral_skin
+    );
+    assert!(
+        with.neutral_all_feature_points.mean_mm <= 0.6 * without.neutral_all_feature_points.mean_mm,
+        "{:?} vs {:?}",
+        with.neutral_all_feature_points,
+        without.neutral_all_feature_points
+    );
+    // The prior itself: the markers much nearer the shaped head than the generic one, and a
+    // ridge chosen by cross-validation (the smallest held-out error of those tried).
+    let prior = prior.expect("the prior's report");
+    assert!(prior.after_mm < 0.5 * prior.before_mm, "{prior:?}");
+    let best = prior
+        .cross_validation
+        .iter()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .expect("a cross-validation table");
+    assert_eq!(best.0, prior.ridge, "{prior:?}");
+}
+
 /// A harder setting held out from the stock specs and from tuning: m1's anatomy with another
 /// seed, sparser beads (160 instead of 245) of 1.5 mm radius, feature-point markers 1–2 mm off
 /// their landmarks, larger individual shape fields (10 bumps of 2–5 mm instead of 7 of 1–3) and

@@ -318,9 +318,10 @@ fn the_accuracy_table_is_the_committed_fit_reports() {
             .map(|v| v.as_f64().unwrap())
             .fold(f64::INFINITY, f64::min);
         let row = format!(
-            "| {name} ({}) | {} | {} | {} | {:.3} | {:.1} % | {:.1} % |",
+            "| {name} ({}) | {} | {:.2} | {} | {} | {:.3} | {:.1} % | {:.1} % |",
             r["speaker"].as_str().unwrap(),
             mm("neutral_skin"),
+            t["neutral_all_feature_points"]["mean_mm"].as_f64().unwrap(),
             mm("articulated_skin"),
             mm("articulated_fleshpoints"),
             r2,

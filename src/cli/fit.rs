@@ -55,6 +55,13 @@ pub struct Args {
     /// stretches or compresses, and the unseen inside of the mouth takes the mucosa's colour.
     #[arg(long)]
     pub keep_shading: bool,
+    /// Shape the generic head by its anatomy targets before matching it (MakeHuman's chin, jaw,
+    /// neck, lip, nose and head targets in `anatomy.glb`, weighted with the head's pose to meet
+    /// the neutral markers, the lip contour left out). The prior carries shape between sparse
+    /// beads and the places of feature points no marker names (eyes, brows, hairline): on the
+    /// stock sessions their error halves. The report's `shape_prior` gives the weights.
+    #[arg(long)]
+    pub shape_prior: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -86,6 +93,7 @@ pub fn run(args: Args) -> Result<()> {
         rw: args.rw,
         texture_size: args.texture_size,
         remove_lighting: !args.keep_shading,
+        shape_prior: args.shape_prior,
         truth: args.truth,
         report_path: args.report.clone(),
         ..FitOptions::default()

@@ -15,6 +15,7 @@ use super::align::{align, Aligned, Group};
 use super::appearance::{build_appearance, AppearanceInput, ConfigurationImage};
 use super::articulate::{configuration_meshes, regress, regression_operator, Anchor, SkinField};
 use super::gpca::{guided_pca, GuidedPca, Subset};
+use super::matching::prior::{fit_prior, Prior, PriorOptions};
 use super::matching::{
     match_mesh, Fleshpoint, MatchInput, MatchIteration, MatchOptions, MatchResult, Pair, Projection,
 };
@@ -43,6 +44,11 @@ pub struct FitOptions {
     /// Take the photos' lighting out of the textures (and keep a configuration's own colour only
     /// where its skin strains).
     pub remove_lighting: bool,
+    /// Shape the generic head by its anatomy targets (`anatomy.glb` beside `head.glb`) before
+    /// the octree matching. Off by default: it halves the error of the feature points that no
+    /// marker names, but on the stock default speaker the inside of the open mouth then reads
+    /// lighter in running speech.
+    pub shape_prior: bool,
     pub truth: Option<PathBuf>,
     /// Where the report will be written (recorded in `speaker.ron`).
     pub report_path: Option<PathBuf>,
@@ -56,6 +62,7 @@ impl Default for FitOptions {
             smooth: 1.0,
             texture_size: 1024,
             remove_lighting: true,
+            shape_prior: false,
             truth: None,
             report_path: None,
         }
@@ -632,6 +639,42 @@ pub fn fit(
     } else {
         opts.rw.clone()
     };
+    let match_error = |why: String| FitError::Match {
+        path: session_path.clone(),
+        why,
+    };
+    let basis = if opts.shape_prior {
+        let path = opts.generic.join("anatomy.glb");
+        Some(crate::model::read_glb(&path).map_err(|e| {
+            match_error(format!(
+                "{e} (fit without --shape-prior matches without the anatomy targets)"
+            ))
+        })?)
+    } else {
+        None
+    };
+    let prior_options = PriorOptions {
+        rw: rws[rws.len() - 1],
+        // The lip contour's markers say how the lips rest (parted or closed), a posture and not
+        // anatomy: fitted by the targets, the generic head's parted lips would be closed by
+        // reshaping them, and the default speaker's upper lip hung into the open mouth at [a].
+        left_out: al.indices(|g| g == Group::Lip),
+        ..PriorOptions::default()
+    };
+    let shape = |input: &MatchInput,
+                 progress: &mut dyn FnMut(Progress)|
+     -> Result<Option<Prior>, FitError> {
+        let Some(basis) = &basis else {
+            return Ok(None);
+        };
+        progress(Progress::Stage(
+            "shaping the generic head by its anatomy targets",
+        ));
+        fit_prior(input, basis, &prior_options)
+            .map(Some)
+            .map_err(|e| match_error(e.to_string()))
+    };
+    let mut prior = shape(&input, progress)?;
     // The truth is scored against the markers as recorded (bead centres).
     let recorded = al.clone();
     let radii: Vec<f64> = al.labels.iter().map(|l| session.radius_of(l)).collect();
@@ -639,11 +682,12 @@ pub fn fit(
         progress(Progress::Stage(
             "placing the surface behind the bead centres",
         ));
+        let mut through_centres = input.clone();
+        if let Some(p) = &prior {
+            through_centres.mesh = &p.mesh;
+        }
         let shifts =
-            behind_beads(&input, &radii, rws[rws.len() - 1]).map_err(|why| FitError::Match {
-                path: session_path.clone(),
-                why,
-            })?;
+            behind_beads(&through_centres, &radii, rws[rws.len() - 1]).map_err(match_error)?;
         for conf in al.configurations.iter_mut() {
             for (m, d) in conf.markers.iter_mut().zip(&shifts) {
                 for k in 0..3 {
@@ -655,7 +699,13 @@ pub fn fit(
             f.position = *p;
         }
         stage("bead_radius", &mut lap);
+        // Shaped again, on the skin behind the beads.
+        prior = shape(&input, progress)?;
     }
+    if let Some(p) = &prior {
+        input.mesh = &p.mesh;
+    }
+    stage("shape_prior", &mut lap);
     for &rw in &rws {
         progress(Progress::Stage(&format!(
             "matching the generic head (rw = {rw})"
@@ -813,6 +863,7 @@ pub fn fit(
         variance_explained: gp.variance_explained,
         variance_per_component: gp.variance_per_component,
         neutral_match: history,
+        shape_prior: prior.clone(),
         table1,
         configurations,
         appearance,

@@ -25,6 +25,10 @@ pub struct Report {
     /// the match the clone uses. Distances: fleshpoints to the matched surface (`all_*`) and
     /// paired feature points to their vertices (`feature_*`), as in the paper's Table 1.
     pub neutral_match: Vec<MatchIteration>,
+    /// The anatomy targets' weights that shaped the generic head before the octree matching
+    /// (absent when matched without them).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shape_prior: Option<crate::fit::matching::prior::Prior>,
     /// The final entry of each `rw` (Table 1).
     pub table1: Vec<MatchIteration>,
     /// Per configuration label: its parameters and the RMS distance, mm, of its markers to their
@@ -96,6 +100,8 @@ pub struct TruthScores {
     pub neutral_feature_points: Stat,
     /// Neutral: every FDP of the generic head, paired or not (eyes, nose, forehead…).
     pub neutral_all_feature_points: Stat,
+    /// Each FDP's error on the neutral (mm), by name.
+    pub feature_point_errors_mm: BTreeMap<String, f64>,
     /// All configurations, the clone driven by the fitted parameters: true fleshpoints to the
     /// clone's surface.
     pub articulated_fleshpoints: Stat,

@@ -246,6 +246,11 @@ pub fn score(dir: &Path, fit: &Fitted) -> Result<TruthScores, TruthError> {
         .map(|&v| fdp_error(v))
         .collect();
     let all_fdp: Vec<f64> = fit.feature_points.values().map(|&v| fdp_error(v)).collect();
+    let feature_point_errors_mm: BTreeMap<String, f64> = fit
+        .feature_points
+        .iter()
+        .map(|(name, &v)| (name.clone(), fdp_error(v)))
+        .collect();
 
     let mut af = Vec::new();
     let mut ask = Vec::new();
@@ -300,6 +305,7 @@ pub fn score(dir: &Path, fit: &Fitted) -> Result<TruthScores, TruthError> {
         neutral_skin: Stat::of(&ns),
         neutral_feature_points: Stat::of(&fdp),
         neutral_all_feature_points: Stat::of(&all_fdp),
+        feature_point_errors_mm,
         articulated_fleshpoints: Stat::of(&af),
         articulated_skin: Stat::of(&ask),
         per_configuration_skin_mean_mm: per,

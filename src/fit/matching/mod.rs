@@ -29,6 +29,7 @@
 #![allow(clippy::needless_range_loop)]
 
 mod octree;
+pub mod prior;
 pub mod project;
 pub mod score;
 
