@@ -534,6 +534,21 @@ impl Problem<'_> {
     }
 }
 
+/// The similarity (Horn) from the pairs' generic vertices, placed by `vertex`, to their
+/// fleshpoints.
+fn pair_similarity(
+    input: &MatchInput,
+    vertex: impl Fn(&Pair) -> [f64; 3],
+) -> Result<crate::fit::rigid::Similarity, MatchError> {
+    let from: Vec<[f64; 3]> = input.pairs.iter().map(vertex).collect();
+    let to: Vec<[f64; 3]> = input
+        .pairs
+        .iter()
+        .map(|p| input.fleshpoints[p.fleshpoint].position)
+        .collect();
+    Ok(similarity(&from, &to)?)
+}
+
 fn check(input: &MatchInput, options: &MatchOptions) -> Result<(), MatchError> {
     let parts = input.mesh.parts.len();
     if input.pairs.len() < 3 {
@@ -626,17 +641,9 @@ pub fn match_mesh(
     let start = Instant::now();
     check(input, options)?;
     let mesh = input.mesh;
-    let from: Vec<[f64; 3]> = input
-        .pairs
-        .iter()
-        .map(|p| mesh.parts[p.part].positions[p.vertex as usize].map(|x| x as f64))
-        .collect();
-    let to: Vec<[f64; 3]> = input
-        .pairs
-        .iter()
-        .map(|p| input.fleshpoints[p.fleshpoint].position)
-        .collect();
-    let sim = similarity(&from, &to)?;
+    let sim = pair_similarity(input, |p| {
+        mesh.parts[p.part].positions[p.vertex as usize].map(f64::from)
+    })?;
     let y: Vec<Vec<[f64; 3]>> = mesh
         .parts
         .iter()

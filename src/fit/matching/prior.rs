@@ -26,7 +26,7 @@
 //! Fleshpoints can be left out of the prior (the fit leaves out the lip contour's, whose
 //! parted or closed rest is a posture, not anatomy); the octree still matches them.
 
-use crate::fit::rigid::{similarity, Similarity};
+use crate::fit::rigid::Similarity;
 use crate::linalg::solve_spd;
 use crate::model::mesh::MeshSet;
 
@@ -145,21 +145,6 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
 fn unit(a: [f64; 3]) -> Option<[f64; 3]> {
     let l = dot(a, a).sqrt();
     (l > 1e-12).then(|| a.map(|x| x / l))
-}
-
-/// The similarity from the shaped head's paired vertices to their fleshpoints.
-fn placed(input: &MatchInput, positions: &[Vec<[f64; 3]>]) -> Result<Similarity, MatchError> {
-    let from: Vec<[f64; 3]> = input
-        .pairs
-        .iter()
-        .map(|p| positions[p.part][p.vertex as usize])
-        .collect();
-    let to: Vec<[f64; 3]> = input
-        .pairs
-        .iter()
-        .map(|p| input.fleshpoints[p.fleshpoint].position)
-        .collect();
-    Ok(similarity(&from, &to)?)
 }
 
 /// A ridge on the pose's seven unknowns that only keeps the system definite.
@@ -283,7 +268,8 @@ pub fn fit_prior(
         }
         c
     };
-    let mut sim = placed(input, &shaped(mesh, &deltas, &c))?;
+    let start = shaped(mesh, &deltas, &c);
+    let mut sim = super::pair_similarity(input, |p| start[p.part][p.vertex as usize])?;
     let mut ridge = options.ridge;
     let mut cv: Vec<(f64, f64)> = Vec::new();
     for round in 0..=options.rounds {
