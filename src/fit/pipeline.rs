@@ -704,8 +704,8 @@ pub fn fit(
     }
     if let Some(p) = &prior {
         input.mesh = &p.mesh;
+        stage("shape_prior", &mut lap);
     }
-    stage("shape_prior", &mut lap);
     for &rw in &rws {
         progress(Progress::Stage(&format!(
             "matching the generic head (rw = {rw})"
@@ -863,7 +863,7 @@ pub fn fit(
         variance_explained: gp.variance_explained,
         variance_per_component: gp.variance_per_component,
         neutral_match: history,
-        shape_prior: prior.clone(),
+        shape_prior: prior.as_ref().map(|p| p.report.clone()),
         table1,
         configurations,
         appearance,

@@ -28,7 +28,7 @@ pub struct Report {
     /// The anatomy targets' weights that shaped the generic head before the octree matching
     /// (absent when matched without them).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub shape_prior: Option<crate::fit::matching::prior::Prior>,
+    pub shape_prior: Option<crate::fit::matching::prior::PriorReport>,
     /// The final entry of each `rw` (Table 1).
     pub table1: Vec<MatchIteration>,
     /// Per configuration label: its parameters and the RMS distance, mm, of its markers to their

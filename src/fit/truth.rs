@@ -245,12 +245,12 @@ pub fn score(dir: &Path, fit: &Fitted) -> Result<TruthScores, TruthError> {
         .iter()
         .map(|&v| fdp_error(v))
         .collect();
-    let all_fdp: Vec<f64> = fit.feature_points.values().map(|&v| fdp_error(v)).collect();
     let feature_point_errors_mm: BTreeMap<String, f64> = fit
         .feature_points
         .iter()
         .map(|(name, &v)| (name.clone(), fdp_error(v)))
         .collect();
+    let all_fdp: Vec<f64> = feature_point_errors_mm.values().copied().collect();
 
     let mut af = Vec::new();
     let mut ask = Vec::new();

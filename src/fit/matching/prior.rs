@@ -26,6 +26,8 @@
 //! Fleshpoints can be left out of the prior (the fit leaves out the lip contour's, whose
 //! parted or closed rest is a posture, not anatomy); the octree still matches them.
 
+use glam::{DMat3, DQuat, DVec3};
+
 use crate::fit::rigid::Similarity;
 use crate::linalg::solve_spd;
 use crate::model::mesh::MeshSet;
@@ -63,15 +65,21 @@ impl Default for PriorOptions {
     }
 }
 
-/// The generic head shaped by the anatomy targets (the report gives all but the mesh).
-#[derive(Clone, Debug, serde::Serialize)]
+/// The generic head shaped by the anatomy targets.
+#[derive(Clone, Debug)]
 pub struct Prior {
     /// The generic head with every part moved by `D·c` (its own frame; no similarity applied).
-    #[serde(skip)]
     pub mesh: MeshSet,
+    pub report: PriorReport,
+}
+
+/// What the fit report says of the prior.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct PriorReport {
     /// The weights, by target name, largest first (only those above 0.01 in magnitude).
     pub weights: Vec<(String, f64)>,
-    /// Fleshpoints to the surface (mm, mean) after the similarity alone, and after the prior.
+    /// The fitted fleshpoints to the surface (mm, mean) after the similarity alone, and after
+    /// the prior.
     pub before_mm: f64,
     pub after_mm: f64,
     /// Targets in the basis.
@@ -132,19 +140,6 @@ fn shaped(mesh: &MeshSet, deltas: &[Vec<Option<&[[f32; 3]]>>], c: &[f64]) -> Vec
             p
         })
         .collect()
-}
-
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn unit(a: [f64; 3]) -> Option<[f64; 3]> {
-    let l = dot(a, a).sqrt();
-    (l > 1e-12).then(|| a.map(|x| x / l))
 }
 
 /// A ridge on the pose's seven unknowns that only keeps the system definite.
@@ -211,31 +206,18 @@ fn cross_validated_ridge(
     (best, table)
 }
 
-/// The small pose step `p ↦ e^σ·R(ω)·(p − centre) + centre + t` (`R(ω)` by Rodrigues).
-fn about(centre: [f64; 3], omega: [f64; 3], t: [f64; 3], sigma: f64) -> Similarity {
-    let angle = dot(omega, omega).sqrt();
-    let rotation = if angle < 1e-15 {
-        Similarity::IDENTITY.rotation
-    } else {
-        let u = omega.map(|x| x / angle);
-        let (s, c) = angle.sin_cos();
-        let k = [[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]];
-        std::array::from_fn(|i| {
-            std::array::from_fn(|j| {
-                let id = if i == j { 1.0 } else { 0.0 };
-                let kk: f64 = (0..3).map(|l| k[i][l] * k[l][j]).sum();
-                id + s * k[i][j] + (1.0 - c) * kk
-            })
-        })
-    };
+/// The small pose step `p ↦ e^σ·R(ω)·(p − centre) + centre + t`, `R(ω)` the rotation by `|ω|`
+/// about `ω`.
+fn about(centre: DVec3, omega: DVec3, t: DVec3, sigma: f64) -> Similarity {
+    let r = DMat3::from_quat(DQuat::from_scaled_axis(omega));
     let step = Similarity {
-        rotation,
+        rotation: std::array::from_fn(|i| std::array::from_fn(|j| r.col(j)[i])),
         translation: [0.0; 3],
         scale: sigma.exp(),
     };
-    let moved = step.apply(centre);
+    let moved = DVec3::from(step.apply(centre.to_array()));
     Similarity {
-        translation: std::array::from_fn(|a| centre[a] + t[a] - moved[a]),
+        translation: (centre + t - moved).to_array(),
         ..step
     }
 }
@@ -258,16 +240,12 @@ pub fn fit_prior(
     // fleshpoints' centroid, unregularised), so that no target has to make up for a similarity
     // that the pairs alone chose.
     let m = k + 7;
-    let centre: [f64; 3] = {
-        let n = input.fleshpoints.len().max(1) as f64;
-        let mut c = [0.0; 3];
-        for f in &input.fleshpoints {
-            for a in 0..3 {
-                c[a] += f.position[a] / n;
-            }
-        }
-        c
-    };
+    let centre: DVec3 = input
+        .fleshpoints
+        .iter()
+        .map(|f| DVec3::from(f.position))
+        .sum::<DVec3>()
+        / input.fleshpoints.len().max(1) as f64;
     let start = shaped(mesh, &deltas, &c);
     let mut sim = super::pair_similarity(input, |p| start[p.part][p.vertex as usize])?;
     let mut ridge = options.ridge;
@@ -294,18 +272,15 @@ pub fn fit_prior(
             }
         };
         // The pose's columns for a residual along `n` at `x`.
-        let pose_row = |row: &mut [f64], x: [f64; 3], n: [f64; 3]| {
-            let r = sub(x, centre);
-            let cross = [
-                r[1] * n[2] - r[2] * n[1],
-                r[2] * n[0] - r[0] * n[2],
-                r[0] * n[1] - r[1] * n[0],
-            ];
-            row[k..k + 3].copy_from_slice(&cross);
-            row[k + 3..k + 6].copy_from_slice(&n);
-            row[k + 6] = dot(n, r);
+        let pose_row = |row: &mut [f64], x: DVec3, n: DVec3| {
+            let r = x - centre;
+            row[k..k + 3].copy_from_slice(&r.cross(n).to_array());
+            row[k + 3..k + 6].copy_from_slice(&n.to_array());
+            row[k + 6] = n.dot(r);
         };
-        let mut sum = 0.0;
+        let (mut sum, mut fitted) = (0.0, 0usize);
+        // The fleshpoints' rows, kept for the cross-validation.
+        let validate = round == 1 && options.choose_ridge;
         let mut held: Vec<(Vec<f64>, f64)> = Vec::new();
         let mut surfaces: Vec<Option<Surface>> = (0..mesh.parts.len()).map(|_| None).collect();
         for (fi, f) in input.fleshpoints.iter().enumerate() {
@@ -322,43 +297,40 @@ pub fn fit_prior(
                 continue;
             };
             sum += hit.distance;
+            fitted += 1;
             if round == options.rounds {
                 continue;
             }
             let tri = &mesh.parts[f.part].indices[3 * hit.triangle as usize..][..3];
-            let corner = |i: usize| y[f.part][tri[i] as usize];
-            let n = unit(sub(f.position, hit.point)).or_else(|| {
-                let (p0, p1, p2) = (corner(0), corner(1), corner(2));
-                let (e1, e2) = (sub(p1, p0), sub(p2, p0));
-                unit([
-                    e1[1] * e2[2] - e1[2] * e2[1],
-                    e1[2] * e2[0] - e1[0] * e2[2],
-                    e1[0] * e2[1] - e1[1] * e2[0],
-                ])
+            let corner = |i: usize| DVec3::from(y[f.part][tri[i] as usize]);
+            let (q, point) = (DVec3::from(f.position), DVec3::from(hit.point));
+            let n = (q - point).try_normalize().or_else(|| {
+                (corner(1) - corner(0))
+                    .cross(corner(2) - corner(0))
+                    .try_normalize()
             });
             let Some(n) = n else { continue };
             // n·(s·R·D(x)·c) = s·(Rᵀn)·(D(x)·c): the similarity carries the deltas.
-            let ns = inv.rotate(n).map(|x| x * sim.scale);
+            let ns = DVec3::from(inv.rotate(n.to_array())) * sim.scale;
             for (kk, r) in row[..k].iter_mut().enumerate() {
-                *r = 0.0;
-                if let Some(d) = deltas[f.part][kk] {
-                    let mut v = [0.0; 3];
-                    for (corner, &w) in tri.iter().zip(&hit.barycentric) {
-                        let dv = d[*corner as usize];
-                        for a in 0..3 {
-                            v[a] += w * f64::from(dv[a]);
-                        }
-                    }
-                    *r = dot(ns, v);
-                }
+                *r = deltas[f.part][kk].map_or(0.0, |d| {
+                    let v: DVec3 = tri
+                        .iter()
+                        .zip(&hit.barycentric)
+                        .map(|(&v, &w)| w * DVec3::from(d[v as usize].map(f64::from)))
+                        .sum();
+                    ns.dot(v)
+                });
             }
-            pose_row(&mut row, hit.point, n);
+            pose_row(&mut row, point, n);
             let current: f64 = row[..k].iter().zip(&c).map(|(r, ci)| r * ci).sum();
-            let rhs = dot(n, sub(f.position, hit.point)) + current;
+            let rhs = n.dot(q - point) + current;
             add(&row, rhs, 1.0, &mut a, &mut b);
-            held.push((row.clone(), rhs));
+            if validate {
+                held.push((row.clone(), rhs));
+            }
         }
-        let mean = sum / input.fleshpoints.len().max(1) as f64;
+        let mean = sum / fitted.max(1) as f64;
         if round == 0 {
             before_mm = mean;
         }
@@ -374,14 +346,14 @@ pub fn fit_prior(
                 let target = input.fleshpoints[p.fleshpoint].position;
                 let at = y[p.part][p.vertex as usize];
                 for axis in 0..3 {
-                    let mut e = [0.0; 3];
-                    e[axis] = 1.0;
-                    let es = inv.rotate(e).map(|x| x * sim.scale);
+                    let e = DVec3::AXES[axis];
+                    let es = DVec3::from(inv.rotate(e.to_array())) * sim.scale;
                     for (kk, r) in row[..k].iter_mut().enumerate() {
-                        *r = deltas[p.part][kk]
-                            .map_or(0.0, |d| dot(es, d[p.vertex as usize].map(f64::from)));
+                        *r = deltas[p.part][kk].map_or(0.0, |d| {
+                            es.dot(DVec3::from(d[p.vertex as usize].map(f64::from)))
+                        });
                     }
-                    pose_row(&mut row, at, e);
+                    pose_row(&mut row, DVec3::from(at), e);
                     let current: f64 = row[..k].iter().zip(&c).map(|(r, ci)| r * ci).sum();
                     add(
                         &row,
@@ -393,7 +365,7 @@ pub fn fit_prior(
                 }
             }
         }
-        if round == 1 && options.choose_ridge {
+        if validate {
             let (best, table) = cross_validated_ridge(&a, &b, &held, k, &RIDGES);
             ridge = best;
             cv = table;
@@ -405,11 +377,9 @@ pub fn fit_prior(
         for (ci, bi) in c.iter_mut().zip(&b) {
             *ci = bi[0];
         }
-        {
-            let w = [b[k][0], b[k + 1][0], b[k + 2][0]];
-            let t = [b[k + 3][0], b[k + 4][0], b[k + 5][0]];
-            sim = sim.then(&about(centre, w, t, b[k + 6][0]));
-        }
+        let w = DVec3::new(b[k][0], b[k + 1][0], b[k + 2][0]);
+        let t = DVec3::new(b[k + 3][0], b[k + 4][0], b[k + 5][0]);
+        sim = sim.then(&about(centre, w, t, b[k + 6][0]));
     }
     let mut out = mesh.clone();
     for (part, p) in out.parts.iter_mut().zip(shaped(mesh, &deltas, &c)) {
@@ -423,12 +393,14 @@ pub fn fit_prior(
     weights.sort_by(|x, y| y.1.abs().total_cmp(&x.1.abs()));
     Ok(Prior {
         mesh: out,
-        weights,
-        before_mm,
-        after_mm,
-        targets: k,
-        ridge,
-        cross_validation: cv,
+        report: PriorReport {
+            weights,
+            before_mm,
+            after_mm,
+            targets: k,
+            ridge,
+            cross_validation: cv,
+        },
     })
 }
 
@@ -507,7 +479,12 @@ mod tests {
     fn recovers_the_weights_and_the_pose_of_a_shaped_and_moved_sheet() {
         let (mesh, basis) = sheet();
         let truth = [0.7, -0.4, 0.5];
-        let pose = about([0.0, 0.0, 0.0], [0.03, -0.02, 0.05], [3.0, -2.0, 5.0], 0.02);
+        let pose = about(
+            DVec3::ZERO,
+            DVec3::new(0.03, -0.02, 0.05),
+            DVec3::new(3.0, -2.0, 5.0),
+            0.02,
+        );
         let part = &basis.parts[0];
         let at = |v: usize| -> [f64; 3] {
             let mut p = part.positions[v].map(f64::from);
@@ -543,6 +520,7 @@ mod tests {
         let prior = fit_prior(&input, &basis, &PriorOptions::default()).unwrap();
         let weight = |name: &str| {
             prior
+                .report
                 .weights
                 .iter()
                 .find(|(n, _)| n == name)
@@ -555,8 +533,12 @@ mod tests {
                 weight(name)
             );
         }
-        assert!(prior.after_mm < 0.05, "{} mm", prior.after_mm);
-        assert!(prior.before_mm > 0.5, "{} mm", prior.before_mm);
+        assert!(prior.report.after_mm < 0.05, "{} mm", prior.report.after_mm);
+        assert!(
+            prior.report.before_mm > 0.5,
+            "{} mm",
+            prior.report.before_mm
+        );
         // The shaped mesh carries the weights (in the generic frame: no pose applied).
         let v = 10 * 21 + 6;
         let moved = prior.mesh.parts[0].positions[v];
@@ -573,13 +555,14 @@ mod tests {
             );
         }
         // Cross-validation tried every ridge and chose the smallest error.
-        assert_eq!(prior.cross_validation.len(), RIDGES.len());
+        assert_eq!(prior.report.cross_validation.len(), RIDGES.len());
         let best = prior
+            .report
             .cross_validation
             .iter()
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .unwrap();
-        assert_eq!(best.0, prior.ridge);
+        assert_eq!(best.0, prior.report.ridge);
     }
 
     #[test]
@@ -606,7 +589,11 @@ mod tests {
             pairs,
         };
         let prior = fit_prior(&input, &basis, &PriorOptions::default()).unwrap();
-        assert!(prior.weights.is_empty(), "{:?}", prior.weights);
+        assert!(
+            prior.report.weights.is_empty(),
+            "{:?}",
+            prior.report.weights
+        );
         assert_eq!(prior.mesh, mesh);
     }
 }
