@@ -1,5 +1,7 @@
 //! Golden images: frames of the default speaker (`tests/golden/*.png`) and of the synthetic test
-//! clone (`tests/golden/test-clone/*.png`), 256×256, compared with FLIP.
+//! clone (`tests/golden/test-clone/*.png`), 256×256, compared with FLIP after the pixels that
+//! differ from their golden by one level at most (rounding, which differs between machines) are
+//! taken as equal.
 //!
 //! Each case's pass criteria (FLIP mean, and the FLIP value 99.5 % of the pixels stay under) and
 //! the FLIP last measured against its golden sit in `tests/golden/flip.json`, so that a reviewer
@@ -38,13 +40,15 @@ struct Threshold {
     at_most: f32,
 }
 
-/// The criteria a new case starts with: tight enough that a 0.2 change of a parameter fails
-/// (the negative controls check this case by case), loose enough to absorb rasteriser rounding
-/// on another driver.
+/// The criteria a new case starts with, on renders with the last level's rounding taken out
+/// ([`without_rounding`]): tight enough that a 0.2 change of a parameter fails (the negative
+/// controls check this case by case; the smallest such change measured a mean of 0.00031 and a
+/// 99.5th percentile of 0.0125), with room over what two machines' renders of one golden differ
+/// by (at most 0.000009 and 0.0002).
 const STRICT: Threshold = Threshold {
-    mean: 0.002,
+    mean: 0.0001,
     percentile: 0.995,
-    at_most: 0.12,
+    at_most: 0.005,
 };
 
 /// One case's row of `tests/golden/flip.json`.
@@ -167,7 +171,26 @@ struct Stats {
     at_percentile: f32,
 }
 
+/// How far (in 8-bit levels, on every channel) a pixel may round away from its golden and still
+/// count as equal. Lavapipe on two x86 machines with the same packages rounds the shading of
+/// scattered skin pixels one level apart (2.4 % of the test clone's pixels at ±1, none further),
+/// which FLIP's spatial filter spreads into a mean of 0.0011-0.0017: more than the finest
+/// parameter cases' criteria, and only rounding.
+const ROUNDING: u8 = 1;
+
+/// `actual` with every pixel within [`ROUNDING`] of `reference` replaced by the reference's.
+fn without_rounding(reference: &RgbaImage, actual: &RgbaImage) -> RgbaImage {
+    let mut out = actual.clone();
+    for (o, r) in out.pixels_mut().zip(reference.pixels()) {
+        if o.0.iter().zip(r.0).all(|(&a, b)| a.abs_diff(b) <= ROUNDING) {
+            *o = *r;
+        }
+    }
+    out
+}
+
 fn flip(reference: &RgbaImage, actual: &RgbaImage, t: &Threshold) -> (Stats, RgbaImage) {
+    let actual = &without_rounding(reference, actual);
     let rgb = |img: &RgbaImage| {
         let data = image::DynamicImage::ImageRgba8(img.clone()).into_rgb8();
         nv_flip::FlipImageRgb8::with_data(img.width(), img.height(), &data)
