@@ -1,15 +1,22 @@
 //! The per-frame texture blend (`render::blend`): the blended texture equals the blend
 //! `n + Σ wᵢ (tᵢ − n)` computed on the CPU in linear light, at every mip level, to within the
-//! tolerance; the tiles that are not blended hold the neutral; and the texture returns to the
-//! neutral when the weights go back to zero.
+//! tolerance; the tiles that are not blended hold the neutral; the texels no face triangle
+//! samples are left out; and the texture returns to the neutral when the weights go back to
+//! zero.
 
 use image::{Rgba, RgbaImage};
 use talkinghead::model::CloneTextures;
-use talkinghead::render::blend::{mip_chain, TextureBlend, VISEME_TOLERANCE};
+use talkinghead::render::blend::{mip_chain, sampled_texels, TextureBlend, VISEME_TOLERANCE};
 use talkinghead::render::offscreen::srgb_to_linear;
 use talkinghead::render::{AdapterChoice, GpuContext};
 
 const SIDE: u32 = 64;
+
+/// Two triangles over the whole texture: every texel sampled.
+const WHOLE: [[[f32; 2]; 3]; 2] = [
+    [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]],
+    [[0.0, 0.0], [1.0, 1.0], [0.0, 1.0]],
+];
 
 /// A neutral with a gradient, and visemes that differ from it in one corner only (by far more
 /// than the tolerance), plus one-level noise elsewhere, which the blend may leave out.
@@ -107,7 +114,7 @@ fn cpu_blend(n: [u8; 4], t: [[u8; 4]; 3], w: [f32; 3]) -> [u8; 3] {
 fn the_blended_texture_is_the_blend_at_every_level() {
     let ctx = GpuContext::with_choice(AdapterChoice::Cpu).expect("a software adapter (lavapipe)");
     let tex = textures();
-    let mut blend = TextureBlend::new(&ctx.device, &ctx.queue, &tex);
+    let mut blend = TextureBlend::new(&ctx.device, &ctx.queue, &tex, &WHOLE);
     let (tiles, _) = blend.extent();
     assert!(tiles > 0, "the corner that differs must be blended");
     let w = [0.3, 0.8, 0.5];
@@ -154,4 +161,98 @@ fn the_blended_texture_is_the_blend_at_every_level() {
         differing, 0,
         "texels that differ from the neutral at zero weights"
     );
+}
+
+/// A small deterministic generator (xorshift) for the sampling test.
+struct Xorshift(u64);
+
+impl Xorshift {
+    fn unit(&mut self) -> f32 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+#[test]
+fn every_texel_a_bilinear_sample_inside_a_triangle_reads_is_marked() {
+    let mut rng = Xorshift(0x9e37_79b9_7f4a_7c15);
+    let (w, h) = (37u32, 23u32);
+    let mut marked_total = 0;
+    for _ in 0..200 {
+        // Small triangles, some across the u = 0 / 1 seam (the texture repeats along u).
+        let centre = [rng.unit() * 1.2 - 0.1, 0.1 + 0.8 * rng.unit()];
+        let t: [[f32; 2]; 3] = std::array::from_fn(|_| {
+            [
+                centre[0] + 0.2 * (rng.unit() - 0.5),
+                centre[1] + 0.2 * (rng.unit() - 0.5),
+            ]
+        });
+        let mask = sampled_texels(&[t], w, h);
+        marked_total += mask.iter().filter(|&&m| m).count();
+        for _ in 0..200 {
+            let (mut a, mut b) = (rng.unit(), rng.unit());
+            if a + b > 1.0 {
+                (a, b) = (1.0 - a, 1.0 - b);
+            }
+            let uv = [0, 1].map(|k| t[0][k] + a * (t[1][k] - t[0][k]) + b * (t[2][k] - t[0][k]));
+            // The four texels a bilinear sample at uv reads: repeat along u, clamp along v.
+            let (x, y) = (uv[0] * w as f32 - 0.5, uv[1] * h as f32 - 0.5);
+            for dy in 0..2 {
+                for dx in 0..2 {
+                    let tx = (x.floor() as i64 + dx).rem_euclid(w as i64) as u32;
+                    let ty = (y.floor() as i64 + dy).clamp(0, h as i64 - 1) as u32;
+                    assert!(
+                        mask[(ty * w + tx) as usize],
+                        "texel ({tx}, {ty}) read at {uv:?} inside {t:?} is not marked"
+                    );
+                }
+            }
+        }
+    }
+    // The triangles cover about 1 % of the texture each; the mask grows them by a texel.
+    assert!(
+        marked_total < 200 * (w * h) as usize / 10,
+        "the masks mark {marked_total} texels over 200 small triangles: far more than they read"
+    );
+}
+
+#[test]
+fn texels_no_triangle_samples_stay_neutral() {
+    let ctx = GpuContext::with_choice(AdapterChoice::Cpu).expect("a software adapter (lavapipe)");
+    let tex = textures();
+    // One triangle over the left part of the differing corner (x 40-63, y 0-23).
+    let face = [[
+        [40.0 / 64.0, 0.0],
+        [52.0 / 64.0, 0.0],
+        [40.0 / 64.0, 20.0 / 64.0],
+    ]];
+    let mut blend = TextureBlend::new(&ctx.device, &ctx.queue, &tex, &face);
+    let mut whole = TextureBlend::new(&ctx.device, &ctx.queue, &tex, &WHOLE);
+    assert!(
+        blend.extent().0 < whole.extent().0,
+        "the triangle must leave tiles out"
+    );
+    let w = [0.3, 0.8, 0.5];
+    let mut encoder = ctx.device.create_command_encoder(&Default::default());
+    blend.encode(&mut encoder, &ctx.queue, w);
+    whole.encode(&mut encoder, &ctx.queue, w);
+    ctx.queue.submit([encoder.finish()]);
+    let got = read_level(&ctx, &blend, 0);
+    let full = read_level(&ctx, &whole, 0);
+    let mask = sampled_texels(&face, SIDE, SIDE);
+    for (x, y, p) in got.enumerate_pixels() {
+        let sampled = mask[(y * SIDE + x) as usize];
+        if sampled {
+            assert_eq!(
+                p.0,
+                full.get_pixel(x, y).0,
+                "sampled texel ({x}, {y}) differs from the whole texture's blend"
+            );
+        }
+    }
+    // The corner's far right is never sampled: it keeps the neutral.
+    assert_eq!(got.get_pixel(63, 0).0, tex.neutral.get_pixel(63, 0).0);
+    assert_ne!(full.get_pixel(63, 0).0, tex.neutral.get_pixel(63, 0).0);
 }

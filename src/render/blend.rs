@@ -3,11 +3,12 @@
 //! that the face pass samples once per fragment.
 //!
 //! On a software rasteriser four filtered samples per fragment cost more than the rest of the
-//! shading. Blending per texel is cheap because the viseme textures differ from the neutral only
-//! around the mouth: the blend runs over the 8×8 tiles of each mip level where some viseme
-//! texel differs from the neutral by more than [`VISEME_TOLERANCE`], and only when the weights
-//! change. Every other tile holds the neutral, which equals the blend there to within that
-//! tolerance.
+//! shading. Blending per texel is cheap because the face samples a small part of the texture
+//! atlas (about a quarter of the default speaker's texels) and the viseme textures differ from the
+//! neutral mostly around the mouth: the blend runs over the 8×8 tiles of each mip level where
+//! some texel that a face triangle samples ([`sampled_texels`]) differs in a viseme from the
+//! neutral by more than [`VISEME_TOLERANCE`], and only when the weights change. Every other tile
+//! holds the neutral, which equals the blend there to within that tolerance or is never read.
 
 use super::layout;
 use crate::model::CloneTextures;
@@ -50,14 +51,22 @@ pub fn mip_chain(img: &image::RgbaImage) -> Vec<image::RgbaImage> {
 }
 
 /// The origins (texels) of the tiles of one mip level where a viseme texture differs from the
-/// neutral by more than [`VISEME_TOLERANCE`] in some channel.
-pub fn differing_tiles(neutral: &image::RgbaImage, visemes: &[&image::RgbaImage]) -> Vec<[u32; 2]> {
+/// neutral by more than [`VISEME_TOLERANCE`] in some channel at a texel that `sampled` (one flag
+/// per texel, row by row: [`sampled_texels`]) marks as read by the face.
+pub fn differing_tiles(
+    neutral: &image::RgbaImage,
+    visemes: &[&image::RgbaImage],
+    sampled: &[bool],
+) -> Vec<[u32; 2]> {
     let (w, h) = neutral.dimensions();
     let mut tiles = Vec::new();
     for ty in (0..h).step_by(TILE as usize) {
         for tx in (0..w).step_by(TILE as usize) {
             let differs = (ty..(ty + TILE).min(h)).any(|y| {
                 (tx..(tx + TILE).min(w)).any(|x| {
+                    if !sampled[(y * w + x) as usize] {
+                        return false;
+                    }
                     let n = neutral.get_pixel(x, y).0;
                     visemes.iter().any(|t| {
                         let p = t.get_pixel(x, y).0;
@@ -71,6 +80,52 @@ pub fn differing_tiles(neutral: &image::RgbaImage, visemes: &[&image::RgbaImage]
         }
     }
     tiles
+}
+
+/// Which texels of a `width`×`height` mip level a bilinear sample inside one of `triangles`
+/// (texture coordinates, the surfaces that sample the texture) can read, row by row.
+///
+/// A sample at `p` (in texels) reads the four texels whose centres lie less than one texel from
+/// `p` along each axis, so a texel is read when its centre lies in a triangle grown by one texel:
+/// each edge's half-plane moved out by `|n.x| + |n.y|` for the edge normal `n`, which contains
+/// that Minkowski sum. The texture repeats along u (the sampler's address mode), so columns wrap.
+pub fn sampled_texels(triangles: &[[[f32; 2]; 3]], width: u32, height: u32) -> Vec<bool> {
+    let (w, h) = (width as i64, height as i64);
+    let mut mask = vec![false; (w * h) as usize];
+    for t in triangles {
+        let p = t.map(|[u, v]| [u as f64 * w as f64, v as f64 * h as f64]);
+        let area =
+            (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[1][1] - p[0][1]) * (p[2][0] - p[0][0]);
+        if area == 0.0 || !area.is_finite() {
+            // A degenerate triangle covers no fragment.
+            continue;
+        }
+        let sign = area.signum();
+        // Each edge as `a·x + b·y + c ≥ −(|a| + |b|)` on the inside, grown by one texel.
+        let edges = [(0, 1), (1, 2), (2, 0)].map(|(i, j)| {
+            let (a, b) = (-(p[j][1] - p[i][1]) * sign, (p[j][0] - p[i][0]) * sign);
+            (a, b, -(a * p[i][0] + b * p[i][1]), a.abs() + b.abs())
+        });
+        let lo = |k: usize| p.iter().map(|q| q[k]).fold(f64::INFINITY, f64::min) - 1.0;
+        let hi = |k: usize| p.iter().map(|q| q[k]).fold(f64::NEG_INFINITY, f64::max) + 1.0;
+        let (x0, x1) = (lo(0).floor() as i64, hi(0).ceil() as i64);
+        let (y0, y1) = (
+            lo(1).floor().max(0.0) as i64,
+            hi(1).ceil().min(h as f64 - 1.0) as i64,
+        );
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let (cx, cy) = (x as f64 + 0.5, y as f64 + 0.5);
+                if edges
+                    .iter()
+                    .all(|&(a, b, c, grow)| a * cx + b * cy + c >= -grow)
+                {
+                    mask[(y * w + x.rem_euclid(w)) as usize] = true;
+                }
+            }
+        }
+    }
+    mask
 }
 
 /// Workgroups per row of a dispatch (blend.wgsl's `ROW`).
@@ -97,8 +152,15 @@ pub struct TextureBlend {
 
 impl TextureBlend {
     /// Uploads the four textures (with mip chains) and prepares the blend; the texture starts as
-    /// the neutral.
-    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, textures: &CloneTextures) -> Self {
+    /// the neutral. `sampled_by` holds the triangles (texture coordinates) of the surfaces that
+    /// sample the texture: the blend leaves the texels that no sample inside them reads (the
+    /// atlas's empty space, most of it) at the neutral, which no frame can show.
+    pub fn new(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        textures: &CloneTextures,
+        sampled_by: &[[[f32; 2]; 3]],
+    ) -> Self {
         let (w, h) = textures.neutral.dimensions();
         let chains: Vec<Vec<image::RgbaImage>> =
             textures.all().iter().map(|t| mip_chain(t)).collect();
@@ -201,11 +263,12 @@ impl TextureBlend {
         for level in 0..level_count {
             let visemes: Vec<&image::RgbaImage> =
                 chains[1..].iter().map(|c| &c[level as usize]).collect();
-            let tiles = differing_tiles(&chains[0][level as usize], &visemes);
+            let (lw, lh) = chains[0][level as usize].dimensions();
+            let sampled = sampled_texels(sampled_by, lw, lh);
+            let tiles = differing_tiles(&chains[0][level as usize], &visemes, &sampled);
             if tiles.is_empty() {
                 continue;
             }
-            let (lw, lh) = chains[0][level as usize].dimensions();
             tile_total += tiles.len();
             texels += tiles
                 .iter()

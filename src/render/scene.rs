@@ -94,6 +94,21 @@ fn material_kind(part: &Part) -> u32 {
     }
 }
 
+/// The triangles, in texture coordinates, of the parts that sample the skin texture.
+fn textured_triangles(clone: &SpeakerClone) -> Vec<[[f32; 2]; 3]> {
+    clone
+        .mesh
+        .parts
+        .iter()
+        .filter(|part| material_kind(part) == 0)
+        .flat_map(|part| {
+            part.indices
+                .chunks_exact(3)
+                .map(|t| [0, 1, 2].map(|k| part.uvs[t[k] as usize]))
+        })
+        .collect()
+}
+
 /// The targets the pass renders into, recreated when the output size changes.
 struct Attachments {
     size: (u32, u32),
@@ -303,7 +318,7 @@ impl HeadRenderer {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let blend = TextureBlend::new(device, queue, &clone.textures);
+        let blend = TextureBlend::new(device, queue, &clone.textures, &textured_triangles(clone));
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("shape-free textures"),
             address_mode_u: wgpu::AddressMode::Repeat,
