@@ -33,7 +33,7 @@ use super::playback;
 ///
 /// Examples:
 ///   talkinghead arkit assets/demo/aba.ron -o aba-arkit.csv
-///   talkinghead arkit bonjour.TextGrid --speaker m1 --json -o bonjour-arkit.json
+///   talkinghead arkit assets/demo/aba.TextGrid --speaker m1 --json -o aba-arkit.json
 ///   talkinghead arkit import take.csv -o take-traj.csv && talkinghead render take-traj.csv -o take.mp4
 #[derive(clap::Args)]
 #[command(

@@ -17,9 +17,9 @@ use talkinghead::phonetics::{self, write_csv_file, LoadOptions};
 /// values are in FAPU/1024 of the speaker's mouth–nose separation (MNS) or mouth width (MW).
 ///
 /// Examples:
-///   talkinghead fap export bonjour.TextGrid -o bonjour.fap --fps 25
-///   talkinghead fap import bonjour.fap -o bonjour.csv --speaker other
-///   talkinghead fap retarget bonjour.TextGrid --from m1 --to default -o bonjour-on-f1.csv
+///   talkinghead fap export assets/demo/aba.TextGrid -o aba.fap --fps 25
+///   talkinghead fap import aba.fap -o aba.csv --speaker other
+///   talkinghead fap retarget assets/demo/aba.TextGrid --from m1 --to default -o aba-on-f1.csv
 #[derive(clap::Args)]
 pub struct Args {
     #[command(subcommand)]
@@ -39,7 +39,7 @@ pub enum Action {
 /// on the other), whatever the two speakers' parameter units. The larynx, which has no FAP, is
 /// copied as it is (in units of each speaker's own σ).
 ///
-/// Example: talkinghead fap retarget bonjour.TextGrid --from m1 --to default -o bonjour-on-f1.csv
+/// Example: talkinghead fap retarget assets/demo/aba.TextGrid --from m1 --to default -o aba-on-f1.csv
 #[derive(clap::Args)]
 pub struct RetargetArgs {
     /// A phoneme script (timed for --from) or a trajectory CSV of --from.

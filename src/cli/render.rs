@@ -20,7 +20,7 @@ use super::channels::ChannelArgs;
 /// input gives the same file. Any other output is a directory of frame_00000.png … and audio.wav.
 /// The number of frames is ⌈duration·fps⌉.
 ///
-/// Example: talkinghead render assets/demo/bonjour.ron -o bonjour.mp4 --size 640x480 --fps 50
+/// Example: talkinghead render assets/demo/aba.ron -o aba.mp4 --size 640x480 --fps 50
 ///
 /// Blinks, gaze and head motion are off: --blink, --gaze and --head-motion turn them on, drawn
 /// from --seed N (the same seed gives the same frames); the six parameters stay the same.

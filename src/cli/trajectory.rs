@@ -18,7 +18,7 @@ use talkinghead::render::parse_size;
 /// (Cohen–Massaro dominance, with bilabial closure and labiodental contact enforced and rounding
 /// anticipated across consonants).
 ///
-/// Example: talkinghead trajectory bonjour.TextGrid --fps 100 -o bonjour.csv --plot bonjour.png
+/// Example: talkinghead trajectory assets/demo/aba.TextGrid --fps 100 -o aba.csv --plot aba.png
 #[derive(clap::Args)]
 pub struct Args {
     /// The phoneme script (.ron, .TextGrid, .pho or .lab).
