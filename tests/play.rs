@@ -92,8 +92,9 @@ fn window_screenshot_matches_the_offscreen_frame_of_its_time() {
         return;
     }
     let dir = temp_dir("window");
-    // Long enough that ALSA's null device, which has no clock and takes samples as fast as it
-    // can, does not reach the end within 20 frames.
+    // ALSA's null device has no clock and takes samples as fast as they come; the player holds
+    // it to the wall clock, so 20 frames (about a second) show a time of a few seconds at most.
+    // Without that the whole sound went by at once.
     let seconds = 120.0;
     let (csv, wav) = write_ramp(&dir, seconds);
     let clone = clone_in(&dir);
@@ -121,7 +122,10 @@ fn window_screenshot_matches_the_offscreen_frame_of_its_time() {
         .and_then(|r| r.split_whitespace().next())
         .and_then(|v| v.parse().ok())
         .unwrap_or_else(|| panic!("no time printed: {stdout}"));
-    assert!((0.0..=seconds).contains(&t), "{t}");
+    assert!(
+        (0.0..5.0).contains(&t),
+        "after 20 frames the clock shows t = {t} s"
+    );
     let got = image::open(&shot).unwrap().to_rgba8();
     assert_eq!(got.dimensions(), (640, 480));
     // Past the last row (t = seconds − 0.01) the trajectory holds that row.

@@ -89,7 +89,8 @@ pub fn play(pcm: &Sound, duration: f64) -> Result<(AudioOutput, AudioClock), Aud
         .default_output_config()
         .map_err(|e| AudioError::Config(e.to_string()))?;
     let format = supported.sample_format();
-    let config = supported.config();
+    let mut config = supported.config();
+    config.buffer_size = buffer_size(supported.buffer_size(), config.sample_rate);
     let name = device
         .description()
         .map(|d| d.to_string())
@@ -142,6 +143,18 @@ pub fn play(pcm: &Sound, duration: f64) -> Result<(AudioOutput, AudioClock), Aud
     ))
 }
 
+/// Frames per callback: about 10 ms, within what the device supports. Left to the device, some
+/// (ALSA's null output, which CI and headless renders play into) call back for every single
+/// frame, a million times a second, which takes a whole core from the renderer.
+fn buffer_size(supported: &cpal::SupportedBufferSize, rate: u32) -> cpal::BufferSize {
+    match *supported {
+        cpal::SupportedBufferSize::Range { min, max } if min <= max => {
+            cpal::BufferSize::Fixed((rate / 100).clamp(min.max(1), max.max(1)))
+        }
+        _ => cpal::BufferSize::Default,
+    }
+}
+
 fn build<T>(
     device: &cpal::Device,
     config: &cpal::StreamConfig,
@@ -158,6 +171,9 @@ where
                 let ts = info.timestamp();
                 let latency = ts.playback.duration_since(ts.callback).as_nanos() as u64;
                 feeder.fill(data, wall.now_ns(), latency, T::from_sample);
+                if let Some(wait) = feeder.hold(wall.now_ns()) {
+                    std::thread::sleep(wait);
+                }
             },
             |e| log::warn!("sound stream: {e}"),
             None,
@@ -188,6 +204,25 @@ mod tests {
             assert!((a - b).abs() < 1.0 / 16000.0, "{a} vs {b}");
         }
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn callbacks_ask_for_about_ten_milliseconds() {
+        use cpal::{BufferSize, SupportedBufferSize};
+        let range = |min, max| SupportedBufferSize::Range { min, max };
+        assert_eq!(
+            buffer_size(&range(1, 1 << 20), 48_000),
+            BufferSize::Fixed(480)
+        );
+        assert_eq!(
+            buffer_size(&range(1024, 4096), 48_000),
+            BufferSize::Fixed(1024)
+        );
+        assert_eq!(buffer_size(&range(16, 256), 44_100), BufferSize::Fixed(256));
+        assert_eq!(
+            buffer_size(&SupportedBufferSize::Unknown, 48_000),
+            BufferSize::Default
+        );
     }
 
     #[test]

@@ -261,7 +261,15 @@ pub struct Feeder {
     /// Unwrapped timeline frame of the next frame to write.
     cursor: u64,
     run_start: u64,
+    /// Wall time of the first callback, and device frames handed out since (for [`Feeder::hold`]).
+    started_ns: Option<u64>,
+    handed_out: u64,
 }
+
+/// How far (seconds of sound) a host may take frames ahead of the wall clock before
+/// [`Feeder::hold`] holds its callback back: more than any real device's buffer, so only a host
+/// that does not play in real time is ever held.
+pub const MAX_AHEAD_S: f64 = 0.5;
 
 impl Feeder {
     /// `samples` holds `channels`-interleaved frames; frames past its end (up to the timeline's
@@ -273,7 +281,23 @@ impl Feeder {
             channels: channels.max(1),
             cursor: 0,
             run_start: 0,
+            started_ns: None,
+            handed_out: 0,
         }
+    }
+
+    /// How long the callback should wait, when called at `wall_ns` after a buffer, before it
+    /// returns: the time by which the frames handed out so far run more than [`MAX_AHEAD_S`]
+    /// ahead of the wall clock since the first callback. A real device takes frames as it plays
+    /// them, so this is None for it; ALSA's null output (headless renders and CI) takes them
+    /// as fast as they come, which without the wait spins a core and plays the whole sound, and
+    /// so the animation's clock, at once.
+    pub fn hold(&self, wall_ns: u64) -> Option<std::time::Duration> {
+        let started = self.started_ns?;
+        let sound = self.handed_out as f64 / self.shared.rate.max(1) as f64;
+        let elapsed = wall_ns.saturating_sub(started) as f64 * 1e-9;
+        let ahead = sound - elapsed - MAX_AHEAD_S;
+        (ahead > 0.0).then(|| std::time::Duration::from_secs_f64(ahead))
     }
 
     /// Fills one output buffer. `wall_ns` is when the host called us, `latency_ns` how long until
@@ -289,6 +313,8 @@ impl Feeder {
     {
         let sh = &*self.shared;
         let frames = out.len() / self.channels;
+        self.started_ns.get_or_insert(wall_ns);
+        self.handed_out += frames as u64;
         // Read `paused` before the seek request: resuming posts the seek first, so a callback that
         // sees the stream unpaused also sees where to resume from.
         let paused = sh.paused.load(Ordering::SeqCst);
@@ -455,6 +481,34 @@ impl Clock for AudioClock {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_host_faster_than_real_time_is_held_to_it() {
+        let shared = StreamShared::new(48_000, 48_000 * 10);
+        let mut feeder = Feeder::new(shared, vec![0.0; 48_000 * 10].into(), 1);
+        let mut out = vec![0.0f32; 480];
+        // A real device: one 10 ms buffer every 10 ms, with 40 ms taken at the start.
+        for k in 0..4 {
+            feeder.fill(&mut out, 0, 0, |x| x);
+            assert_eq!(feeder.hold(k), None);
+        }
+        for k in 1..500u64 {
+            feeder.fill(&mut out, k * 10_000_000, 0, |x| x);
+            assert_eq!(feeder.hold(k * 10_000_000), None, "buffer {k}");
+        }
+        // A host that takes 100 buffers (1 s) at once, 5 s in: held for what runs past the bound.
+        let now = 5_000_000_000;
+        for _ in 0..100 {
+            feeder.fill(&mut out, now, 0, |x| x);
+        }
+        let handed = (4 + 499 + 100) as f64 * 0.01;
+        let want = handed - 5.0 - MAX_AHEAD_S;
+        let got = feeder
+            .hold(now)
+            .expect("a host 1 s ahead is held")
+            .as_secs_f64();
+        assert!((got - want).abs() < 1e-6, "held {got} s, expected {want} s");
+    }
 
     const RATE: u32 = 48_000;
     const VIDEO_FRAME: f64 = 1.0 / 60.0;
