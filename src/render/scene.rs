@@ -2,6 +2,8 @@
 //! buffers, static vertex attributes, textures) and draws a frame into any texture view with
 //! depth test, antialiased by FXAA (default) or 4× MSAA ([`Antialias`]).
 
+use std::collections::HashMap;
+
 use glam::{Mat4, Vec3};
 use wgpu::util::DeviceExt;
 
@@ -127,6 +129,10 @@ struct Outline {
     /// `targets[k * n + v]`.
     targets: Vec<Vec3>,
     triangles: Vec<[u32; 3]>,
+    /// The vertices on the mesh's open edges (edges of one triangle only, corners welded by
+    /// position): the rim of the mouth, and of open shells such as the teeth. The inside of the
+    /// head shows only through them.
+    rim: Vec<u32>,
     /// Scratch space kept across frames: the vertices on screen, each band's columns, and the
     /// bands' rectangles.
     screen: Vec<glam::Vec2>,
@@ -140,18 +146,77 @@ const BAND: u32 = 16;
 impl Outline {
     fn of(data: &DeformData) -> Outline {
         let v3 = |p: &[f32; 4]| Vec3::new(p[0], p[1], p[2]);
+        let triangles: Vec<[u32; 3]> = data
+            .indices
+            .chunks_exact(3)
+            .map(|t| [t[0], t[1], t[2]])
+            .collect();
         Outline {
             neutral: data.neutral.iter().map(|v| v3(&v.position)).collect(),
             targets: data.targets.iter().map(v3).collect(),
-            triangles: data
-                .indices
-                .chunks_exact(3)
-                .map(|t| [t[0], t[1], t[2]])
-                .collect(),
+            rim: open_edge_vertices(data, &triangles),
+            triangles,
             screen: Vec::new(),
             span: Vec::new(),
             bands: Vec::new(),
         }
+    }
+
+    /// The pixels (x, y, width, height) where the inside of the head can show: the rectangle
+    /// around the [rim](Outline::rim) on screen, widened as [`Outline::bands`] widens; None
+    /// when no rim is on screen (or the mesh has none).
+    fn rim_box(
+        &self,
+        params: &Params,
+        head: Mat4,
+        view_proj: Mat4,
+        margin: f32,
+        (w, h): (u32, u32),
+    ) -> Option<[u32; 4]> {
+        if self.rim.is_empty() {
+            return None;
+        }
+        let to_screen = screen_of(view_proj, (w, h));
+        let (mut lo, mut hi) = (glam::Vec2::INFINITY, glam::Vec2::NEG_INFINITY);
+        for &v in &self.rim {
+            let Some(s) = to_screen(head.transform_point3(self.position(params, v as usize)))
+            else {
+                // Behind the camera: the whole target.
+                return Some([0, 0, w, h]);
+            };
+            lo = lo.min(s);
+            hi = hi.max(s);
+        }
+        let pad = self.padding(&to_screen, margin);
+        let x0 = (lo.x - pad).floor().clamp(0.0, w as f32) as u32;
+        let y0 = (lo.y - pad).floor().clamp(0.0, h as f32) as u32;
+        let x1 = (hi.x + pad).ceil().clamp(0.0, w as f32) as u32;
+        let y1 = (hi.y + pad).ceil().clamp(0.0, h as f32) as u32;
+        (x1 > x0 && y1 > y0).then_some([x0, y0, x1 - x0, y1 - y0])
+    }
+
+    /// Vertex `v` under the six parameters: `M + A·a`.
+    fn position(&self, params: &Params, v: usize) -> Vec3 {
+        let n = self.neutral.len();
+        let mut p = self.neutral[v];
+        for (k, a) in params.iter().enumerate() {
+            p += *a as f32 * self.targets[k * n + v];
+        }
+        p
+    }
+
+    /// The pixels a screen rectangle is widened by: two, and `margin` millimetres (what the seal
+    /// and channel units may add) at the head's largest scale on screen, times 1.5.
+    fn padding(&self, to_screen: &impl Fn(Vec3) -> Option<glam::Vec2>, margin: f32) -> f32 {
+        let centre = self.neutral[0];
+        let ppm = to_screen(centre).map_or(0.0, |c| {
+            [Vec3::X, Vec3::Y, Vec3::Z]
+                .iter()
+                .filter_map(|&e| to_screen(centre + e))
+                .map(|s| (s - c).length())
+                .fold(0.0, f32::max)
+        });
+        2.0 + 1.5 * margin * ppm
     }
 
     /// For each band of [`BAND`] rows, the pixels (x, y, width, height) that the frame's
@@ -166,41 +231,19 @@ impl Outline {
         margin: f32,
         (w, h): (u32, u32),
     ) -> &[[u32; 4]] {
-        let n = self.neutral.len();
-        let to_screen = |p: Vec3| {
-            let clip = view_proj * p.extend(1.0);
-            (clip.w > 1e-3).then(|| {
-                glam::Vec2::new(
-                    (clip.x / clip.w + 1.0) * 0.5 * w as f32,
-                    (1.0 - clip.y / clip.w) * 0.5 * h as f32,
-                )
-            })
-        };
-        let screen = &mut self.screen;
-        screen.clear();
+        let to_screen = screen_of(view_proj, (w, h));
+        self.screen.clear();
         self.bands.clear();
-        for v in 0..n {
-            let mut p = self.neutral[v];
-            for (k, a) in params.iter().enumerate() {
-                p += *a as f32 * self.targets[k * n + v];
-            }
-            let Some(s) = to_screen(head.transform_point3(p)) else {
+        for v in 0..self.neutral.len() {
+            let Some(s) = to_screen(head.transform_point3(self.position(params, v))) else {
                 // Behind the camera: the whole target.
                 self.bands.push([0, 0, w, h]);
                 return &self.bands;
             };
-            screen.push(s);
+            self.screen.push(s);
         }
-        // Pixels per millimetre near the head: the largest of the three axes' steps.
-        let centre = self.neutral[0];
-        let ppm = to_screen(centre).map_or(0.0, |c| {
-            [Vec3::X, Vec3::Y, Vec3::Z]
-                .iter()
-                .filter_map(|&e| to_screen(centre + e))
-                .map(|s| (s - c).length())
-                .fold(0.0, f32::max)
-        });
-        let pad = 2.0 + 1.5 * margin * ppm;
+        let screen = &self.screen;
+        let pad = self.padding(&to_screen, margin);
         let span = &mut self.span;
         span.clear();
         span.resize(
@@ -235,6 +278,48 @@ impl Outline {
         );
         &self.bands
     }
+}
+
+/// Where a point lands on a target of `size` (pixels, y down) through `view_proj`; None
+/// behind the camera.
+fn screen_of(view_proj: Mat4, (w, h): (u32, u32)) -> impl Fn(Vec3) -> Option<glam::Vec2> {
+    move |p: Vec3| {
+        let clip = view_proj * p.extend(1.0);
+        (clip.w > 1e-3).then(|| {
+            glam::Vec2::new(
+                (clip.x / clip.w + 1.0) * 0.5 * w as f32,
+                (1.0 - clip.y / clip.w) * 0.5 * h as f32,
+            )
+        })
+    }
+}
+
+/// The vertices on the open edges of `triangles`: edges that one triangle alone uses once the
+/// corners are welded by position (UV seams repeat a position in several vertices).
+fn open_edge_vertices(data: &DeformData, triangles: &[[u32; 3]]) -> Vec<u32> {
+    let mut weld: HashMap<[u32; 3], u32> = HashMap::new();
+    let welded: Vec<u32> = data
+        .neutral
+        .iter()
+        .enumerate()
+        .map(|(v, g)| {
+            let key = [0, 1, 2].map(|k| g.position[k].to_bits());
+            *weld.entry(key).or_insert(v as u32)
+        })
+        .collect();
+    let mut uses: HashMap<(u32, u32), u32> = HashMap::new();
+    for t in triangles {
+        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+            let (a, b) = (welded[a as usize], welded[b as usize]);
+            *uses.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+        }
+    }
+    let rim: std::collections::BTreeSet<u32> = uses
+        .iter()
+        .filter(|(_, &n)| n == 1)
+        .flat_map(|(&(a, b), _)| [a, b])
+        .collect();
+    rim.into_iter().collect()
 }
 
 /// Draws one clone. Create once; call [`HeadRenderer::render`] every frame.
@@ -483,6 +568,14 @@ impl HeadRenderer {
                 end_of_pass_write_index: Some(first + 1),
             }),
         );
+        let view_proj = Mat4::from_cols_array_2d(&uniform.view_proj);
+        let cavity_box = self.outline.rim_box(
+            &frame.params,
+            motion.head,
+            view_proj,
+            motion.unit_reach_mm,
+            (w, h),
+        );
         let [r, g, b, a] = frame.background.map(f64::from);
         let msaa = self.antialias == Antialias::Msaa4;
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -523,16 +616,22 @@ impl HeadRenderer {
         pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
         pass.draw_indexed(0..self.index_count, 0, 0..1);
         // The back faces, after the front ones: where a front face is nearer they fail the depth
-        // test, elsewhere (the inside of the mouth) they are the cheap cavity colour.
-        pass.set_pipeline(&self.cavity_pipeline);
-        pass.draw_indexed(0..self.index_count, 0, 0..1);
+        // test, elsewhere (the inside of the mouth) they are the cheap cavity colour. Only the
+        // rectangle around the mouth's rim is drawn, where the inside of the head can show: the
+        // rasteriser drops the triangles outside it before any fragment. (Outside it a back face
+        // can come first only where the surface folds over itself at a silhouette or where the
+        // lips press into each other, a few pixels that then show the surface behind.)
+        if let Some([x, y, bw, bh]) = cavity_box {
+            pass.set_scissor_rect(x, y, bw, bh);
+            pass.set_pipeline(&self.cavity_pipeline);
+            pass.draw_indexed(0..self.index_count, 0, 0..1);
+        }
         drop(pass);
         if let Some(input) = &att.fxaa {
             let whole = [[0, 0, w, h]];
             let bands = if self.fxaa_whole_target {
                 &whole[..]
             } else {
-                let view_proj = Mat4::from_cols_array_2d(&uniform.view_proj);
                 self.outline.bands(
                     &frame.params,
                     motion.head,
@@ -879,4 +978,76 @@ fn face_pipelines(
         cache: None,
     });
     (face, cavity)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::test_clone::test_clone_mesh;
+    use crate::model::MeshSet;
+
+    /// A camera at 400 mm in front of the bite plane looking at `target`, on a 640×480 target.
+    fn camera_at(target: Vec3) -> Mat4 {
+        let proj = glam::camera::rh::proj::directx::perspective(0.5, 640.0 / 480.0, 10.0, 2000.0);
+        proj * glam::camera::rh::view::look_at_mat4(Vec3::new(0.0, 0.0, 400.0), target, Vec3::Y)
+    }
+
+    #[test]
+    fn the_rim_is_the_mouth_slit_and_closed_parts_have_none() {
+        let mesh = test_clone_mesh();
+        let data = DeformData::from_mesh(&mesh);
+        let outline = Outline::of(&data);
+        assert!(
+            !outline.rim.is_empty(),
+            "the test clone's mouth slit is open"
+        );
+        for &v in &outline.rim {
+            let p = outline.neutral[v as usize];
+            // The slit: the quads of the skin's front with |x| < 22 and |y| < 2.6 (one quad of
+            // margin for their corners).
+            assert!(
+                p.z > 0.0 && p.x.abs() < 30.0 && p.y.abs() < 6.0,
+                "rim vertex {v} at {p} is not on the mouth slit"
+            );
+        }
+        // The tongue alone (a closed ellipsoid whose seam and poles repeat positions): no rim.
+        let tongue = MeshSet {
+            parts: vec![mesh.parts[3].clone()],
+        };
+        assert_eq!(mesh.parts[3].name, "tongue");
+        let closed = Outline::of(&DeformData::from_mesh(&tongue));
+        assert!(closed.rim.is_empty(), "{} rim vertices", closed.rim.len());
+    }
+
+    #[test]
+    fn the_cavity_box_holds_the_mouth_on_screen() {
+        let data = DeformData::from_mesh(&test_clone_mesh());
+        let outline = Outline::of(&data);
+        let size = (640, 480);
+        let view_proj = camera_at(Vec3::ZERO);
+        let params = [1.5, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let [x, y, w, h] = outline
+            .rim_box(&params, Mat4::IDENTITY, view_proj, 0.0, size)
+            .expect("the mouth faces the camera");
+        let to_screen = screen_of(view_proj, size);
+        for &v in &outline.rim {
+            let s = to_screen(outline.position(&params, v as usize)).unwrap();
+            assert!(
+                s.x >= x as f32
+                    && s.x <= (x + w) as f32
+                    && s.y >= y as f32
+                    && s.y <= (y + h) as f32,
+                "rim vertex {v} at {s} is outside the box {:?}",
+                [x, y, w, h]
+            );
+        }
+        // The slit is about 44 mm wide: far less than the frame at 400 mm.
+        assert!(w < 320 && h < 240, "box {:?}", [x, y, w, h]);
+        // Looking far to the side, the mouth off the frame: nothing to draw.
+        let away = camera_at(Vec3::new(3000.0, 0.0, 0.0));
+        assert_eq!(
+            outline.rim_box(&params, Mat4::IDENTITY, away, 0.0, size),
+            None
+        );
+    }
 }
