@@ -261,9 +261,8 @@ pub struct Feeder {
     /// Unwrapped timeline frame of the next frame to write.
     cursor: u64,
     run_start: u64,
-    /// Wall time of the first callback, and device frames handed out since (for [`Feeder::hold`]).
+    /// Wall time of the first callback (for [`Feeder::hold`]).
     started_ns: Option<u64>,
-    handed_out: u64,
 }
 
 /// How far (seconds of sound) a host may take frames ahead of the wall clock before
@@ -282,7 +281,6 @@ impl Feeder {
             cursor: 0,
             run_start: 0,
             started_ns: None,
-            handed_out: 0,
         }
     }
 
@@ -294,7 +292,8 @@ impl Feeder {
     /// so the animation's clock, at once.
     pub fn hold(&self, wall_ns: u64) -> Option<std::time::Duration> {
         let started = self.started_ns?;
-        let sound = self.handed_out as f64 / self.shared.rate.max(1) as f64;
+        let handed_out = self.shared.frames_played.load(Ordering::SeqCst);
+        let sound = handed_out as f64 / self.shared.rate.max(1) as f64;
         let elapsed = wall_ns.saturating_sub(started) as f64 * 1e-9;
         let ahead = sound - elapsed - MAX_AHEAD_S;
         (ahead > 0.0).then(|| std::time::Duration::from_secs_f64(ahead))
@@ -314,7 +313,6 @@ impl Feeder {
         let sh = &*self.shared;
         let frames = out.len() / self.channels;
         self.started_ns.get_or_insert(wall_ns);
-        self.handed_out += frames as u64;
         // Read `paused` before the seek request: resuming posts the seek first, so a callback that
         // sees the stream unpaused also sees where to resume from.
         let paused = sh.paused.load(Ordering::SeqCst);

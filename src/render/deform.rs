@@ -168,20 +168,22 @@ impl DeformData {
     }
 }
 
+/// For each of `positions`, the first of them at the bit-identical position: vertices that UV
+/// seams and poles repeat share it.
+pub(crate) fn welded<'a>(positions: impl IntoIterator<Item = &'a [f32; 3]>) -> Vec<usize> {
+    let mut first: HashMap<[u32; 3], usize> = HashMap::new();
+    positions
+        .into_iter()
+        .enumerate()
+        .map(|(v, p)| *first.entry(p.map(f32::to_bits)).or_insert(v))
+        .collect()
+}
+
 /// Appends, for every vertex of `part`, the triangles around it and around every other vertex of
 /// the part at the bit-identical neutral position.
 fn add_welded_adjacency(part: &Part, first_vertex: u32, first_index: u32, lists: &mut [Vec<u32>]) {
-    let key = |p: &[f32; 3]| [p[0].to_bits(), p[1].to_bits(), p[2].to_bits()];
-    let mut group_of: HashMap<[u32; 3], usize> = HashMap::new();
-    let groups: Vec<usize> = part
-        .positions
-        .iter()
-        .map(|p| {
-            let next = group_of.len();
-            *group_of.entry(key(p)).or_insert(next)
-        })
-        .collect();
-    let mut group_tris: Vec<Vec<u32>> = vec![Vec::new(); group_of.len()];
+    let groups = welded(&part.positions);
+    let mut group_tris: Vec<Vec<u32>> = vec![Vec::new(); part.positions.len()];
     for (t, tri) in part.indices.chunks_exact(3).enumerate() {
         let corner = first_index + 3 * t as u32;
         for &v in tri {

@@ -9,7 +9,7 @@ use wgpu::util::DeviceExt;
 
 use super::blend::TextureBlend;
 use super::camera::Camera;
-use super::deform::{DeformData, GpuDeform, GpuVertex};
+use super::deform::{welded, DeformData, GpuDeform, GpuVertex};
 use super::layout;
 use super::units::FaceUnits;
 use crate::channels::Pose;
@@ -297,16 +297,12 @@ fn screen_of(view_proj: Mat4, (w, h): (u32, u32)) -> impl Fn(Vec3) -> Option<gla
 /// The vertices on the open edges of `triangles`: edges that one triangle alone uses once the
 /// corners are welded by position (UV seams repeat a position in several vertices).
 fn open_edge_vertices(data: &DeformData, triangles: &[[u32; 3]]) -> Vec<u32> {
-    let mut weld: HashMap<[u32; 3], u32> = HashMap::new();
-    let welded: Vec<u32> = data
+    let positions: Vec<[f32; 3]> = data
         .neutral
         .iter()
-        .enumerate()
-        .map(|(v, g)| {
-            let key = [0, 1, 2].map(|k| g.position[k].to_bits());
-            *weld.entry(key).or_insert(v as u32)
-        })
+        .map(|g| [g.position[0], g.position[1], g.position[2]])
         .collect();
+    let welded: Vec<u32> = welded(&positions).into_iter().map(|v| v as u32).collect();
     let mut uses: HashMap<(u32, u32), u32> = HashMap::new();
     for t in triangles {
         for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
