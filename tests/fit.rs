@@ -547,6 +547,34 @@ fn the_shape_prior_carries_the_unpaired_feature_points() {
     assert_eq!(best.0, prior.ridge, "{prior:?}");
 }
 
+/// With the prior, the lips of m2's shaped head nearly meet, and the inside of the upper lip lies
+/// nearer in space to the lower lip's edge than to its own. A lower-lip marker moved onto its own
+/// lip must not land there: anchored on the upper lip's inside, it dragged the middle of the upper
+/// lip down with the jaw, a dip of 7 mm at [a] (measured on 2026-12-23: articulated skin 7.91 mm
+/// at worst with the lip told by distance in space, 3.35 mm with the lip told along the surface;
+/// 4.30 mm without the prior).
+#[test]
+fn the_shape_prior_keeps_the_upper_lip_off_the_jaw() {
+    let s = common::synth_session("m2", "fit-m2-prior", |_| {});
+    let opts = FitOptions {
+        truth: Some(s.join("truth")),
+        texture_size: 64,
+        shape_prior: true,
+        ..FitOptions::default()
+    };
+    let fitted = fit(&s, &s.join("fitted"), &opts, &mut |_| {}).expect("fit");
+    let truth = fitted.report.truth.expect("truth scores");
+    eprintln!(
+        "m2 with the prior: articulated skin {:?}",
+        truth.articulated_skin
+    );
+    assert!(
+        truth.articulated_skin.max_mm <= 5.0,
+        "the articulated skin is {:.2} mm off the truth at worst",
+        truth.articulated_skin.max_mm
+    );
+}
+
 /// A harder setting held out from the stock specs and from tuning: m1's anatomy with another
 /// seed, sparser beads (160 instead of 245) of 1.5 mm radius, feature-point markers 1–2 mm off
 /// their landmarks, larger individual shape fields (10 bumps of 2–5 mm instead of 7 of 1–3) and
