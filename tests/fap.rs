@@ -73,22 +73,56 @@ fn export_then_import_recovers_the_trajectory() {
         assert!((t - k as f64 / 25.0).abs() < 1e-9);
     }
     let names = talkinghead::params::NAMES;
+    // FAP values are integers, so each is off by up to half a unit. The import is linear in the
+    // values (a = S v, least squares over the map's FAPs), so rounding moves parameter p by at
+    // most half of Σ_j |S_pj|: the columns of S are the solutions for one FAP at 1, the rest 0.
+    let map = FapMap::load(&default_speaker_dir()).unwrap();
+    let numbers: Vec<u8> = map.faps(&[0.0; 6]).iter().map(|&(n, _)| n).collect();
+    let mut bound = [0.0f64; 6];
+    for &j in &numbers {
+        let unit: BTreeMap<u8, f64> = numbers
+            .iter()
+            .map(|&n| (n, if n == j { 1.0 } else { 0.0 }))
+            .collect();
+        let (column, _, _) = map.solve(&unit);
+        for (b, c) in bound.iter_mut().zip(column) {
+            *b += 0.5 * c.abs();
+        }
+    }
+    // What the import gives for the unrounded values of each frame: the trajectory but for what
+    // the larynx, which no FAP carries, moves in the other parameters' FAPs.
+    let unrounded: Vec<Params> = want
+        .iter()
+        .map(|a| map.solve(&map.faps(a).into_iter().collect()).0)
+        .collect();
     for p in 0..5 {
-        let errs: Vec<f64> = want
+        let errs: Vec<f64> = unrounded
             .iter()
             .zip(&back.values)
             .map(|(a, b)| (a[p] - b[p]).abs())
             .collect();
+        let leak = want
+            .iter()
+            .zip(&unrounded)
+            .map(|(a, b)| (a[p] - b[p]).abs())
+            .fold(0.0, f64::max);
         let max = errs.iter().cloned().fold(0.0, f64::max);
         let rms = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
         let range = want.iter().map(|a| a[p].abs()).fold(0.0, f64::max);
         println!(
-            "{:>15}: max |error| {max:.4}, RMS {rms:.4} (largest |value| {range:.3})",
-            names[p]
+            "{:>15}: max |error| {max:.4}, RMS {rms:.4} (largest |value| {range:.3}; rounding \
+             bound {:.4}; the larynx's share {leak:.4})",
+            names[p], bound[p]
         );
-        // FAP values are integers: on the fitted default speaker, half a FAP unit of thrust_jaw
-        // is about 0.04 of jaw_advance (0.004 on the hand-rigged one).
-        assert!(max < 0.05, "{}: max error {max}", names[p]);
+        assert!(
+            max <= bound[p] + 1e-9,
+            "{}: max error {max}, more than the FAPs' rounding can make ({})",
+            names[p],
+            bound[p]
+        );
+        // No FAP carries the larynx: on the fitted default speaker its share in the other
+        // parameters is at most 0.039 (lip_raise), 0.011 elsewhere.
+        assert!(leak < 0.05, "{}: the larynx's share {leak}", names[p]);
     }
     assert!(back.values.iter().all(|a| a[5] == 0.0), "larynx at rest");
 }
