@@ -34,8 +34,9 @@ struct VertexIn {
 }
 
 struct VertexOut {
-    // Invariant: the depth pre-pass and the face pass compute the same depth, bit for bit, so
-    // that the face pass's depth test (equal) keeps exactly the nearest surface.
+    // Invariant: the front faces here and the back faces of the cavity pass (vs_cavity) compute
+    // the same depth for a vertex, bit for bit, so that where they meet at shared vertices (the
+    // mouth's rim) the depth test goes by the surfaces, not by rounding.
     @builtin(position) @invariant clip: vec4<f32>,
     @location(0) world: vec3<f32>,
     @location(1) normal: vec3<f32>,
