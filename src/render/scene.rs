@@ -49,7 +49,8 @@ impl Antialias {
         }
     }
 }
-const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth16Unorm;
+/// Depth, and the stencil that marks the mouth's opening on screen for the cavity pass.
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth24PlusStencil8;
 
 /// What changes from frame to frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -294,9 +295,10 @@ fn screen_of(view_proj: Mat4, (w, h): (u32, u32)) -> impl Fn(Vec3) -> Option<gla
     }
 }
 
-/// The vertices on the open edges of `triangles`: edges that one triangle alone uses once the
-/// corners are welded by position (UV seams repeat a position in several vertices).
-fn open_edge_vertices(data: &DeformData, triangles: &[[u32; 3]]) -> Vec<u32> {
+/// The open edges of `triangles`: edges that one triangle alone uses once the corners are welded
+/// by position (UV seams repeat a position in several vertices), as pairs of welded corners, in
+/// order.
+fn open_edges(data: &DeformData, triangles: &[[u32; 3]]) -> Vec<(u32, u32)> {
     let positions: Vec<[f32; 3]> = data
         .neutral
         .iter()
@@ -310,12 +312,46 @@ fn open_edge_vertices(data: &DeformData, triangles: &[[u32; 3]]) -> Vec<u32> {
             *uses.entry((a.min(b), a.max(b))).or_insert(0) += 1;
         }
     }
-    let rim: std::collections::BTreeSet<u32> = uses
-        .iter()
-        .filter(|(_, &n)| n == 1)
-        .flat_map(|(&(a, b), _)| [a, b])
+    let mut edges: Vec<(u32, u32)> = uses
+        .into_iter()
+        .filter(|&(_, n)| n == 1)
+        .map(|(e, _)| e)
+        .collect();
+    edges.sort_unstable();
+    edges
+}
+
+/// The vertices on the open edges of `triangles` ([`open_edges`]).
+fn open_edge_vertices(data: &DeformData, triangles: &[[u32; 3]]) -> Vec<u32> {
+    let rim: std::collections::BTreeSet<u32> = open_edges(data, triangles)
+        .into_iter()
+        .flat_map(|(a, b)| [a, b])
         .collect();
     rim.into_iter().collect()
+}
+
+/// Triangles (indices into the deformed vertices) whose parity fill marks the skin's openings on
+/// screen: one triangle from a fixed corner to each open edge of the skin. A pixel inside the
+/// outline of the open edges, as projected, lies in an odd number of them, one outside in an
+/// even number, whatever the outline's shape.
+fn opening_fan(data: &DeformData) -> Vec<u32> {
+    let Some(skin) = data.parts.iter().find(|p| p.name == SKIN) else {
+        return Vec::new();
+    };
+    let first = skin.first_index as usize;
+    let triangles: Vec<[u32; 3]> = data.indices[first..first + skin.index_count as usize]
+        .chunks_exact(3)
+        .map(|t| [t[0], t[1], t[2]])
+        .collect();
+    let edges = open_edges(data, &triangles);
+    let Some(&(apex, _)) = edges.first() else {
+        return Vec::new();
+    };
+    edges
+        .iter()
+        .filter(|&&(a, b)| a != apex && b != apex)
+        .flat_map(|&(a, b)| [apex, a, b])
+        .collect()
 }
 
 /// Draws one clone. Create once; call [`HeadRenderer::render`] every frame.
@@ -329,11 +365,10 @@ pub struct HeadRenderer {
     bind_group_layout: wgpu::BindGroupLayout,
     /// The frame's skin texture.
     blend: TextureBlend,
-    /// Front faces, fully shaded.
-    pipeline: wgpu::RenderPipeline,
-    /// Back faces (seen through the open mouth), in the cavity colour. Drawing them apart keeps
-    /// the full shading off the many back faces a software rasteriser would otherwise shade.
-    cavity_pipeline: wgpu::RenderPipeline,
+    pipelines: FacePipelines,
+    /// The skin's openings ([`opening_fan`]) and their index count.
+    opening: wgpu::Buffer,
+    opening_count: u32,
     fxaa: Fxaa,
     outline: Outline,
     /// Run FXAA over the whole target instead of the head's bands (a check of the bands).
@@ -440,8 +475,14 @@ impl HeadRenderer {
                 },
             ],
         });
-        let (pipeline, cavity_pipeline) =
-            face_pipelines(device, &layout, format, antialias.samples());
+        let pipelines = face_pipelines(device, &layout, format, antialias.samples());
+        let fan = opening_fan(&data);
+        let opening = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("mouth opening"),
+            // A buffer may not be empty; without openings nothing is drawn from it.
+            contents: bytemuck::cast_slice(if fan.is_empty() { &[0u32; 3] } else { &fan }),
+            usage: wgpu::BufferUsages::INDEX,
+        });
         HeadRenderer {
             deform,
             static_vertices,
@@ -451,8 +492,9 @@ impl HeadRenderer {
             bind_group,
             bind_group_layout: layout,
             blend,
-            pipeline,
-            cavity_pipeline,
+            pipelines,
+            opening,
+            opening_count: fan.len() as u32,
             fxaa: Fxaa::new(device, format),
             outline: Outline::of(&data),
             fxaa_whole_target: false,
@@ -474,7 +516,7 @@ impl HeadRenderer {
             return;
         }
         self.antialias = antialias;
-        (self.pipeline, self.cavity_pipeline) = face_pipelines(
+        self.pipelines = face_pipelines(
             device,
             &self.bind_group_layout,
             self.format,
@@ -595,7 +637,10 @@ impl HeadRenderer {
                     load: wgpu::LoadOp::Clear(1.0),
                     store: wgpu::StoreOp::Discard,
                 }),
-                stencil_ops: None,
+                stencil_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(0),
+                    store: wgpu::StoreOp::Discard,
+                }),
             }),
             timestamp_writes: timestamps.map(|(set, first)| wgpu::RenderPassTimestampWrites {
                 query_set: set,
@@ -605,21 +650,28 @@ impl HeadRenderer {
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        pass.set_pipeline(&self.pipeline);
+        pass.set_pipeline(&self.pipelines.face);
         pass.set_bind_group(0, &self.bind_group, &[]);
         pass.set_vertex_buffer(0, self.deform.output.slice(..));
         pass.set_vertex_buffer(1, self.static_vertices.slice(..));
         pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
         pass.draw_indexed(0..self.index_count, 0, 0..1);
         // The back faces, after the front ones: where a front face is nearer they fail the depth
-        // test, elsewhere (the inside of the mouth) they are the cheap cavity colour. Only the
-        // rectangle around the mouth's rim is drawn, where the inside of the head can show: the
-        // rasteriser drops the triangles outside it before any fragment. (Outside it a back face
-        // can come first only where the surface folds over itself at a silhouette or where the
-        // lips press into each other, a few pixels that then show the surface behind.)
-        if let Some([x, y, bw, bh]) = cavity_box {
+        // test, elsewhere (the inside of the mouth) they are the cheap cavity colour. They are
+        // drawn only where the inside of the head can show: inside the mouth's opening on screen,
+        // which the opening's parity fill marks in the stencil first, and only in the rectangle
+        // around the mouth's rim, so that the rasteriser drops the triangles outside it before
+        // any fragment. (Elsewhere a back face comes first only where the surface folds over
+        // itself, at a silhouette, where the lips press into each other or where a tucked lip
+        // folds; there the surface behind it shows.)
+        if let (Some([x, y, bw, bh]), true) = (cavity_box, self.opening_count > 0) {
             pass.set_scissor_rect(x, y, bw, bh);
-            pass.set_pipeline(&self.cavity_pipeline);
+            pass.set_pipeline(&self.pipelines.opening);
+            pass.set_index_buffer(self.opening.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..self.opening_count, 0, 0..1);
+            pass.set_stencil_reference(1);
+            pass.set_pipeline(&self.pipelines.cavity);
+            pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..self.index_count, 0, 0..1);
         }
         drop(pass);
@@ -842,12 +894,24 @@ impl Fxaa {
 
 /// The face pipeline (front faces) and the cavity pipeline (back faces), both depth-tested
 /// against each other: together they draw what one pipeline without culling would.
+/// The face pass's pipelines.
+struct FacePipelines {
+    /// Front faces, fully shaded.
+    face: wgpu::RenderPipeline,
+    /// The mouth's opening on screen, into the stencil.
+    opening: wgpu::RenderPipeline,
+    /// Back faces (seen through the open mouth), in the cavity colour, inside the opening.
+    /// Drawing them apart keeps the full shading off the many back faces a software rasteriser
+    /// would otherwise shade.
+    cavity: wgpu::RenderPipeline,
+}
+
 fn face_pipelines(
     device: &wgpu::Device,
     layout: &wgpu::BindGroupLayout,
     format: wgpu::TextureFormat,
     samples: u32,
-) -> (wgpu::RenderPipeline, wgpu::RenderPipeline) {
+) -> FacePipelines {
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some("face.wgsl"),
         source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/face.wgsl").into()),
@@ -914,6 +978,66 @@ fn face_pipelines(
         blend: None,
         write_mask: wgpu::ColorWrites::ALL,
     })];
+    let inside_opening = wgpu::StencilFaceState {
+        compare: wgpu::CompareFunction::Equal,
+        fail_op: wgpu::StencilOperation::Keep,
+        depth_fail_op: wgpu::StencilOperation::Keep,
+        pass_op: wgpu::StencilOperation::Keep,
+    };
+    // The opening: every triangle flips the stencil's low bit, with no depth test and no colour,
+    // so the pixels inside the rim's outline on screen end with it set (parity fill).
+    let flip = wgpu::StencilFaceState {
+        compare: wgpu::CompareFunction::Always,
+        fail_op: wgpu::StencilOperation::Keep,
+        depth_fail_op: wgpu::StencilOperation::Keep,
+        pass_op: wgpu::StencilOperation::Invert,
+    };
+    let positions_only = [Some(wgpu::VertexBufferLayout {
+        array_stride: std::mem::size_of::<GpuVertex>() as u64,
+        step_mode: wgpu::VertexStepMode::Vertex,
+        attributes: &deformed[..1],
+    })];
+    let no_colour = [Some(wgpu::ColorTargetState {
+        format,
+        blend: None,
+        write_mask: wgpu::ColorWrites::empty(),
+    })];
+    let opening = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("mouth opening"),
+        layout: Some(&pipeline_layout),
+        vertex: wgpu::VertexState {
+            module: &module,
+            entry_point: Some("vs_cavity"),
+            compilation_options: Default::default(),
+            buffers: &positions_only,
+        },
+        primitive: wgpu::PrimitiveState {
+            topology: wgpu::PrimitiveTopology::TriangleList,
+            cull_mode: None,
+            ..Default::default()
+        },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(false),
+            depth_compare: Some(wgpu::CompareFunction::Always),
+            stencil: wgpu::StencilState {
+                front: flip,
+                back: flip,
+                read_mask: 1,
+                write_mask: 1,
+            },
+            bias: Default::default(),
+        }),
+        multisample,
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some("fs_cavity"),
+            compilation_options: Default::default(),
+            targets: &no_colour,
+        }),
+        multiview_mask: None,
+        cache: None,
+    });
     let cavity = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some("cavity"),
         layout: Some(&pipeline_layout),
@@ -921,15 +1045,19 @@ fn face_pipelines(
             module: &module,
             entry_point: Some("vs_cavity"),
             compilation_options: Default::default(),
-            buffers: &[Some(wgpu::VertexBufferLayout {
-                array_stride: std::mem::size_of::<GpuVertex>() as u64,
-                step_mode: wgpu::VertexStepMode::Vertex,
-                attributes: &deformed[..1],
-            })],
+            buffers: &positions_only,
         },
-        // Back faces only.
+        // Back faces only, where the mouth's opening marked the stencil.
         primitive: primitive(wgpu::Face::Front),
-        depth_stencil: Some(depth_stencil.clone()),
+        depth_stencil: Some(wgpu::DepthStencilState {
+            stencil: wgpu::StencilState {
+                front: inside_opening,
+                back: inside_opening,
+                read_mask: 1,
+                write_mask: 0,
+            },
+            ..depth_stencil.clone()
+        }),
         multisample,
         fragment: Some(wgpu::FragmentState {
             module: &module,
@@ -973,7 +1101,11 @@ fn face_pipelines(
         multiview_mask: None,
         cache: None,
     });
-    (face, cavity)
+    FacePipelines {
+        face,
+        opening,
+        cavity,
+    }
 }
 
 #[cfg(test)]
@@ -1013,6 +1145,53 @@ mod tests {
         assert_eq!(mesh.parts[3].name, "tongue");
         let closed = Outline::of(&DeformData::from_mesh(&tongue));
         assert!(closed.rim.is_empty(), "{} rim vertices", closed.rim.len());
+    }
+
+    #[test]
+    fn the_opening_fan_marks_the_mouth_slit_by_parity() {
+        let data = DeformData::from_mesh(&test_clone_mesh());
+        let fan = opening_fan(&data);
+        assert!(!fan.is_empty(), "the test clone's mouth slit is open");
+        let skin = data.parts.iter().find(|p| p.name == SKIN).unwrap();
+        let skin_vertices = skin.first_vertex..skin.first_vertex + skin.vertex_count;
+        assert!(fan.iter().all(|v| skin_vertices.contains(v)));
+        let view_proj = camera_at(Vec3::ZERO);
+        let to_screen = screen_of(view_proj, (640, 480));
+        let corner = |v: u32| {
+            let p = data.neutral[v as usize].position;
+            to_screen(Vec3::new(p[0], p[1], p[2])).unwrap()
+        };
+        // How many of the fan's triangles hold a point on screen.
+        let count = |q: glam::Vec2| {
+            fan.chunks_exact(3)
+                .filter(|t| {
+                    let [a, b, c] = [corner(t[0]), corner(t[1]), corner(t[2])];
+                    let s = [(a, b), (b, c), (c, a)].map(|(u, w)| (w - u).perp_dot(q - u));
+                    s.iter().all(|&x| x >= 0.0) || s.iter().all(|&x| x <= 0.0)
+                })
+                .count()
+        };
+        // The slit: |x| < 22 and |y| < 2.6 mm on the skin's front.
+        let rim_z = {
+            let outline = Outline::of(&data);
+            let z: Vec<f32> = outline
+                .rim
+                .iter()
+                .map(|&v| outline.neutral[v as usize].z)
+                .collect();
+            z.iter().sum::<f32>() / z.len() as f32
+        };
+        let at = |x: f32, y: f32| to_screen(Vec3::new(x, y, rim_z)).unwrap();
+        for (x, y) in [(0.0, 0.0), (10.0, 0.5), (-15.0, -0.5)] {
+            assert_eq!(
+                count(at(x, y)) % 2,
+                1,
+                "({x}, {y}) in the slit is not marked"
+            );
+        }
+        for (x, y) in [(0.0, 12.0), (0.0, -12.0), (35.0, 0.0)] {
+            assert_eq!(count(at(x, y)) % 2, 0, "({x}, {y}) off the slit is marked");
+        }
     }
 
     #[test]
