@@ -1002,21 +1002,42 @@ fn face_pipelines(
         blend: None,
         write_mask: wgpu::ColorWrites::empty(),
     })];
-    let opening = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some("mouth opening"),
-        layout: Some(&pipeline_layout),
-        vertex: wgpu::VertexState {
-            module: &module,
-            entry_point: Some("vs_cavity"),
-            compilation_options: Default::default(),
-            buffers: &positions_only,
-        },
-        primitive: wgpu::PrimitiveState {
+    // The positions-only pipelines of vs_cavity and fs_cavity: the opening and the cavity.
+    let positions_pipeline =
+        |label: &str,
+         primitive: wgpu::PrimitiveState,
+         depth_stencil: wgpu::DepthStencilState,
+         targets: &[Option<wgpu::ColorTargetState>]| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(label),
+                layout: Some(&pipeline_layout),
+                vertex: wgpu::VertexState {
+                    module: &module,
+                    entry_point: Some("vs_cavity"),
+                    compilation_options: Default::default(),
+                    buffers: &positions_only,
+                },
+                primitive,
+                depth_stencil: Some(depth_stencil),
+                multisample,
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some("fs_cavity"),
+                    compilation_options: Default::default(),
+                    targets,
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+    let opening = positions_pipeline(
+        "mouth opening",
+        wgpu::PrimitiveState {
             topology: wgpu::PrimitiveTopology::TriangleList,
             cull_mode: None,
             ..Default::default()
         },
-        depth_stencil: Some(wgpu::DepthStencilState {
+        wgpu::DepthStencilState {
             format: DEPTH_FORMAT,
             depth_write_enabled: Some(false),
             depth_compare: Some(wgpu::CompareFunction::Always),
@@ -1027,29 +1048,14 @@ fn face_pipelines(
                 write_mask: 1,
             },
             bias: Default::default(),
-        }),
-        multisample,
-        fragment: Some(wgpu::FragmentState {
-            module: &module,
-            entry_point: Some("fs_cavity"),
-            compilation_options: Default::default(),
-            targets: &no_colour,
-        }),
-        multiview_mask: None,
-        cache: None,
-    });
-    let cavity = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some("cavity"),
-        layout: Some(&pipeline_layout),
-        vertex: wgpu::VertexState {
-            module: &module,
-            entry_point: Some("vs_cavity"),
-            compilation_options: Default::default(),
-            buffers: &positions_only,
         },
-        // Back faces only, where the mouth's opening marked the stencil.
-        primitive: primitive(wgpu::Face::Front),
-        depth_stencil: Some(wgpu::DepthStencilState {
+        &no_colour,
+    );
+    // Back faces only, where the mouth's opening marked the stencil.
+    let cavity = positions_pipeline(
+        "cavity",
+        primitive(wgpu::Face::Front),
+        wgpu::DepthStencilState {
             stencil: wgpu::StencilState {
                 front: inside_opening,
                 back: inside_opening,
@@ -1057,17 +1063,9 @@ fn face_pipelines(
                 write_mask: 0,
             },
             ..depth_stencil.clone()
-        }),
-        multisample,
-        fragment: Some(wgpu::FragmentState {
-            module: &module,
-            entry_point: Some("fs_cavity"),
-            compilation_options: Default::default(),
-            targets: &targets,
-        }),
-        multiview_mask: None,
-        cache: None,
-    });
+        },
+        &targets,
+    );
     let face = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some("face"),
         layout: Some(&pipeline_layout),
