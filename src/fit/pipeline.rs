@@ -188,7 +188,8 @@ fn subsets(al: &Aligned) -> Result<Vec<Subset>, String> {
 }
 
 /// Which lip each skin vertex of the generic head lies on: +1 the upper, −1 the lower, 0 neither
-/// (more than 10 mm from both lips' inner edges, as [`MouthRig::lip_sides`] tells). The lip is
+/// (more than 10 mm from both lips' inner edges, as
+/// [`MouthRig::lip_sides`](crate::model::mouth::MouthRig::lip_sides) tells). The lip is
 /// the one whose inner edge is nearer along the surface: the inside of a lip curls in towards the
 /// other lip and, on a head whose lips nearly meet, lies nearer in space to the other lip's
 /// edge, across the mouth slit, than to its own; along the surface the other lip is reached only

@@ -664,7 +664,7 @@ impl HeadRenderer {
         // any fragment. (Elsewhere a back face comes first only where the surface folds over
         // itself, at a silhouette, where the lips press into each other or where a tucked lip
         // folds; there the surface behind it shows.)
-        if let (Some([x, y, bw, bh]), true) = (cavity_box, self.opening_count > 0) {
+        if let Some([x, y, bw, bh]) = cavity_box.filter(|_| self.opening_count > 0) {
             pass.set_scissor_rect(x, y, bw, bh);
             pass.set_pipeline(&self.pipelines.opening);
             pass.set_index_buffer(self.opening.slice(..), wgpu::IndexFormat::Uint32);
@@ -892,9 +892,9 @@ impl Fxaa {
     }
 }
 
-/// The face pipeline (front faces) and the cavity pipeline (back faces), both depth-tested
-/// against each other: together they draw what one pipeline without culling would.
-/// The face pass's pipelines.
+/// The face pass's pipelines. The face pipeline (front faces) and the cavity pipeline (back
+/// faces) are depth-tested against each other: together they draw what one pipeline without
+/// culling would, but the back faces only inside the mouth's opening.
 struct FacePipelines {
     /// Front faces, fully shaded.
     face: wgpu::RenderPipeline,
