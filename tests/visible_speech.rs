@@ -306,20 +306,32 @@ fn every_phone_espeak_emits_has_a_target_on_every_speaker() {
 }
 
 /// `say` in French and English, rendered: the open mouth's area vanishes at every bilabial's
-/// centre and is large at the open vowels.
+/// centre, and at every open vowel it is nearly as large as on the true clone of the session the
+/// default speaker was fitted from (made again here by `synth`), saying the same sentence.
 #[cfg(feature = "espeak")]
 #[test]
 fn said_sentences_close_at_bilabials_in_the_rendered_frames() {
     use talkinghead::model::SpeakerClone;
     use talkinghead::player::espeak::synthesize;
     use talkinghead::render::{AdapterChoice, FrameRenderer, GpuContext, View};
-    let dir = assets_dir().join("speakers/default");
-    let clone = SpeakerClone::load(&dir).unwrap();
-    let model = SpeakerModel::of_clone(&clone.file, &clone.mesh).unwrap();
-    let ctx = GpuContext::with_choice(AdapterChoice::Cpu).unwrap();
-    let mut r =
-        FrameRenderer::with_context(ctx, &clone, View::Front, (192, 192), [1.0, 1.0, 1.0, 1.0])
-            .unwrap();
+    let session = common::synth_session("f1", "said-truth", |_| {});
+    let mut speakers = Vec::new();
+    for dir in [
+        assets_dir().join("speakers/default"),
+        session.join("truth/clone"),
+    ] {
+        let clone = SpeakerClone::load(&dir).unwrap();
+        let model = SpeakerModel::of_clone(&clone.file, &clone.mesh).unwrap();
+        let r = FrameRenderer::with_context(
+            GpuContext::with_choice(AdapterChoice::Cpu).unwrap(),
+            &clone,
+            View::Front,
+            (192, 192),
+            [1.0, 1.0, 1.0, 1.0],
+        )
+        .unwrap();
+        speakers.push((model, r));
+    }
     let mut failures = Vec::new();
     for (text, voice) in [
         ("Papa a mangé la pomme de Babette.", "fr"),
@@ -327,41 +339,52 @@ fn said_sentences_close_at_bilabials_in_the_rendered_frames() {
     ] {
         let speech = synthesize(text, voice).unwrap();
         let script = speech.script(voice, None);
-        let traj = model.trajectory(&script, true).unwrap();
-        let mut open = Vec::new();
+        let trajectories: Vec<_> = speakers
+            .iter()
+            .map(|(model, _)| model.trajectory(&script, true).unwrap())
+            .collect();
+        // Dark mouth pixels at the centre of each closure and each open vowel, for the shipped
+        // speaker and for the truth.
         let mut closed = Vec::new();
+        let mut open = Vec::new();
         for ph in &script.phones {
-            let mut area = || dark_pixels(&r.frame(&traj.at(ph.centre())), [255, 255, 255]);
-            match ph.phone.as_str() {
-                "p" | "b" | "m" => closed.push((ph.phone.clone(), ph.centre(), area())),
-                "a" | "{" | "A:" | "aI" | "aU" | "V" => {
-                    open.push((ph.phone.clone(), ph.centre(), area()))
-                }
-                _ => {}
+            let kind = match ph.phone.as_str() {
+                "p" | "b" | "m" => &mut closed,
+                "a" | "{" | "A:" | "aI" | "aU" | "V" => &mut open,
+                _ => continue,
+            };
+            let mut areas = [0; 2];
+            for ((area, (_, r)), traj) in areas.iter_mut().zip(&mut speakers).zip(&trajectories) {
+                *area = dark_pixels(&r.frame(&traj.at(ph.centre())), [255, 255, 255]);
             }
+            kind.push((ph.phone.clone(), ph.centre(), areas[0], areas[1]));
         }
-        println!("{voice}: closures {closed:?}; open vowels {open:?}");
+        println!("{voice}: (phone, s, shipped, truth) closures {closed:?}; open vowels {open:?}");
         assert!(
             !closed.is_empty() && !open.is_empty(),
             "{voice}: {:?}",
             script.phones
         );
-        let widest = open.iter().map(|o| o.2).max().unwrap_or(0);
         let narrowest = open.iter().map(|o| o.2).min().unwrap_or(0);
         // Closed lips still leave a few dark pixels: the lip line and the shaded corners.
-        // Measured at most 14 against the narrowest open vowel's 96 (English [p] of "pay"); 20
-        // before the lip seal closed the sides of the mouth.
-        for (ph, t, n) in &closed {
+        // Measured at most 6 against the narrowest open vowel's 98; 20 before the lip seal
+        // closed the sides of the mouth.
+        for (ph, t, n, _) in &closed {
             if 5 * n > narrowest {
                 failures.push(format!(
                     "{voice} [{ph}] at {t:.3} s: {n} dark mouth pixels, more than a fifth of the narrowest open vowel's {narrowest}"
                 ));
             }
         }
-        for (ph, t, n) in &open {
-            if *n < 60 {
+        // The truth shows 42–76 dark pixels at these vowels (the [a] of "Babette", between two
+        // [b], is the narrowest), so an absolute floor would fail the true speaker too. Fitted
+        // without the anatomy prior the default speaker showed 98–124 (its tongue sat 1.8 mm
+        // lower than the truth's); with the prior 50–79, at least 0.80 of the truth's at each
+        // vowel.
+        for (ph, t, n, truth) in &open {
+            if 10 * n < 7 * truth {
                 failures.push(format!(
-                    "{voice} [{ph}] at {t:.3} s: only {n} dark mouth pixels (widest {widest})"
+                    "{voice} [{ph}] at {t:.3} s: only {n} dark mouth pixels, less than 0.7 of the true clone's {truth}"
                 ));
             }
         }
