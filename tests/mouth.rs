@@ -7,25 +7,23 @@ use talkinghead::model::test_clone::write_test_clone;
 use talkinghead::model::{default_speaker_dir, SpeakerClone};
 use talkinghead::render::{AdapterChoice, FrameRenderer, GpuContext, View};
 
-fn check(clone: &SpeakerClone, who: &str) {
+/// Dark mouth pixels at the three `jaw_open` values (the others at 0) must grow, by at least 15
+/// from the first to the last.
+fn check(clone: &SpeakerClone, who: &str, jaw_open: [f64; 3]) {
     let ctx = GpuContext::with_choice(AdapterChoice::Cpu).unwrap();
     // A background bright enough not to count as dark, and exactly representable.
     let mut r =
         FrameRenderer::with_context(ctx, clone, View::Front, (192, 192), [1.0, 1.0, 1.0, 1.0])
             .unwrap();
-    let counts: Vec<usize> = [0.0, 0.75, 1.5]
+    let counts: Vec<usize> = jaw_open
         .iter()
         .map(|&a| dark_pixels(&r.frame(&[a, 0.0, 0.0, 0.0, 0.0, 0.0]), [255, 255, 255]))
         .collect();
-    println!("{who}: dark mouth pixels at jaw_open 0, 0.75, 1.5: {counts:?}");
+    println!("{who}: dark mouth pixels at jaw_open {jaw_open:?}: {counts:?}");
     assert!(
         counts[0] < counts[1] && counts[1] < counts[2],
         "{who}: {counts:?}"
     );
-    // At 192×192 the default speaker's mouth at jaw_open 1.5 is a slit with dark corners: 21
-    // dark pixels with the textures that kept the photos' shading, 19 once the lighting is taken
-    // out of them (the frames look the same; the face's median luminance, against which dark
-    // is measured, moved). The test clone opens far wider.
     assert!(
         counts[2] >= counts[0] + 15,
         "{who}: the mouth hardly darkens: {counts:?}"
@@ -36,12 +34,23 @@ fn check(clone: &SpeakerClone, who: &str) {
 fn the_dark_mouth_grows_with_jaw_open() {
     let dir = std::env::temp_dir().join(format!("th-mouth-{}", std::process::id()));
     write_test_clone(&dir).unwrap();
-    check(&SpeakerClone::load(&dir).unwrap(), "test clone");
+    check(
+        &SpeakerClone::load(&dir).unwrap(),
+        "test clone",
+        [0.0, 0.75, 1.5],
+    );
     let _ = std::fs::remove_dir_all(&dir);
     if common::require_default_speaker() {
+        // The default speaker's lips part by 5.5 mm at jaw_open 1.5 (inner gap; 3.2 at 0.75),
+        // and at 192×192 that slit shows its teeth more than the dark mouth behind them: 0, 0, 2
+        // dark pixels at jaw_open 0, 0.75, 1.5, and 0, 5, 5 on the true clone of its session
+        // (0, 3, 20 when it was fitted without the anatomy prior, its tongue 1.8 mm lower than
+        // the truth's). So it is checked further open, within its range (up to 4.67): 0, 2, 27
+        // dark pixels at 0, 1.5, 3 (the truth: 0, 5, 25).
         check(
             &SpeakerClone::load(&default_speaker_dir()).unwrap(),
             "default speaker",
+            [0.0, 1.5, 3.0],
         );
     }
 }

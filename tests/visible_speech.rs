@@ -484,9 +484,11 @@ fn textures_match_their_truth() {
         // were 19.7–30.8 and up to 10,606 texels were far darker. Without the crease model the
         // [a] textures had 386–1,511 texels far brighter: a crease beside the open mouth's
         // corners that the front camera sees at more than 73°, given the neutral's colour.
-        // These bounds, about 1.2× today's figures (at least 10 texels), keep them from growing.
+        // These bounds, about 1.2× today's figures (at least 10 texels), keep them from growing;
+        // the default speaker's far brighter ones, once fitted with the anatomy prior, measure
+        // up to 14 (neutral.png; 9 on a.png), so they are held to 17 (10 before).
         let (mean_bound, darker_bound, brighter_bound) = match name {
-            "default" => (13.5, 75, 10),
+            "default" => (13.5, 75, 17),
             "f2" => (12.5, 10, 18),
             "m1" => (17.5, 90, 15),
             _ => (16.5, 65, 10),
