@@ -54,9 +54,9 @@ fn fits_the_stock_session_within_the_issue_bounds() {
         r.variance_explained
     );
     assert!(
-        // The paper's 3.5 mm maximum: since the synthetic neutral rests with its lips closed,
-        // the worst skin point near the beads is 3.43 mm off (2.36 before, with parted lips).
-        t.neutral_skin.mean_mm <= 0.5 && t.neutral_skin.max_mm <= 3.5,
+        // The issue's 3.0 mm maximum (the paper's is 3.5): 2.58 mm with the anatomy prior, 3.43
+        // without it.
+        t.neutral_skin.mean_mm <= 0.5 && t.neutral_skin.max_mm <= 3.0,
         "{:?}",
         t.neutral_skin
     );
@@ -98,38 +98,38 @@ fn fits_the_stock_session_within_the_issue_bounds() {
     }
     // Regression bounds, about 1.3 times what this session measures (errors; for R² and
     // correlations, 1.3 times the shortfall from 1), so that a change that loses accuracy fails
-    // here long before the acceptance bounds above. Measured on 2026-12-15 (lavapipe, x86-64):
-    // variance explained 0.9668; neutral skin mean 0.350 mm; paired feature points mean 0.360 mm;
-    // articulated skin mean 0.348 mm; R² jaw_open 0.9986, jaw_advance 0.9845, lip_protrusion
-    // 0.9985, lip_opening 0.9807, lip_raise 0.9904, larynx 0.9651; correlation jaw_open 0.9860,
-    // lip_protrusion 0.9907.
+    // here long before the acceptance bounds above. Measured on 2026-12-23 (x86-64), with the
+    // anatomy prior: variance explained 0.9668; neutral skin mean 0.375 mm; paired feature
+    // points mean 0.333 mm; articulated skin mean 0.371 mm; R² jaw_open 0.9986, jaw_advance
+    // 0.9846, lip_protrusion 0.9985, lip_opening 0.9797, lip_raise 0.9906, larynx 0.9651;
+    // correlation jaw_open 0.9860, lip_protrusion 0.9907.
     assert!(1.0 - r.variance_explained[5] <= 1.3 * (1.0 - 0.9668));
-    // The textures against the true ones, as the report gives them (mean |Δ| 27.2–29.0 levels
-    // on every texel of the UV islands; the photos' shading stays in the clone's textures).
+    // The textures against the true ones, as the report gives them (mean |Δ| 8.8–10.3 levels
+    // on every texel of the UV islands, with the photos' lighting taken out).
     let names: Vec<&str> = t.textures.iter().map(|x| x.texture.as_str()).collect();
     assert_eq!(names, ["neutral", "u", "a", "i"]);
     for x in &t.textures {
         assert!(x.texels > 50_000, "{x:?}");
-        assert!(x.mean_abs > 0.0 && x.mean_abs <= 1.3 * 29.0, "{x:?}");
+        assert!(x.mean_abs > 0.0 && x.mean_abs <= 1.3 * 10.35, "{x:?}");
     }
     assert!(
-        t.neutral_skin.mean_mm <= 1.3 * 0.350,
+        t.neutral_skin.mean_mm <= 1.3 * 0.375,
         "{:?}",
         t.neutral_skin
     );
     assert!(
-        t.neutral_feature_points.mean_mm <= 1.3 * 0.360,
+        t.neutral_feature_points.mean_mm <= 1.3 * 0.333,
         "{:?}",
         t.neutral_feature_points
     );
     assert!(
-        t.articulated_skin.mean_mm <= 1.3 * 0.348,
+        t.articulated_skin.mean_mm <= 1.3 * 0.371,
         "{:?}",
         t.articulated_skin
     );
     recovers_as_measured(
         p,
-        [0.9986, 0.9845, 0.9985, 0.9807, 0.9904, 0.9651],
+        [0.9986, 0.9846, 0.9985, 0.9797, 0.9906, 0.9651],
         [0.9860, 0.9907],
     );
     // The same scores catch a pipeline that swapped jaw_open and lip_protrusion.
@@ -488,7 +488,7 @@ fn the_skin_lies_one_bead_radius_behind_the_centres() {
     );
 }
 
-/// The anatomy prior (`fit --shape-prior`) is what carries the feature points that no marker
+/// The anatomy prior (on unless `fit --no-shape-prior`) is what carries the feature points that no marker
 /// names: without it the stock session's FDPs are off about twice as far (measured on
 /// 2026-12-22: 0.87 mm mean with it, 1.78 without; the worst without are the hairline, the eye
 /// corners and the brows), while the skin near the beads stays within the paper's figures.
@@ -580,11 +580,13 @@ fn the_shape_prior_keeps_the_upper_lip_off_the_jaw() {
 /// their landmarks, larger individual shape fields (10 bumps of 2–5 mm instead of 7 of 1–3) and
 /// more head motion (3 mm, 2.5° per axis). Its figures are printed; the bounds are regression
 /// bounds at about 1.3 times what it measures, since some of them miss the accuracy targets
-/// (measured on 2026-12-15: neutral skin near beads 0.558 / 2.93 mm mean / max against the
-/// targets 0.5 / 3.0; paired feature points 2.17 mm and all feature points 2.30 mm mean against
-/// 1.5, with the markers stuck 1–2 mm off their landmarks; articulated skin 0.601 mm mean; R²
-/// jaw_open 0.999, jaw_advance 0.943 against 0.95, lip_protrusion 0.998, lip_opening 0.990,
-/// lip_raise 0.991, larynx 0.996; correlation jaw_open 0.997, lip_protrusion 0.981).
+/// (measured on 2026-12-23, with the anatomy prior: neutral skin near beads 0.501 / 3.16 mm
+/// mean / max against the targets 0.5 / 3.0; paired feature points 2.23 mm and all feature
+/// points 2.39 mm mean against 1.5, with the markers stuck 1–2 mm off their landmarks;
+/// articulated skin 0.533 mm mean; R² jaw_open 0.999, jaw_advance 0.943 against 0.95,
+/// lip_protrusion 0.998, lip_opening 0.990, lip_raise 0.991, larynx 0.996; correlation jaw_open
+/// 0.997, lip_protrusion 0.981. Without the prior: 0.558 / 2.93, 2.17, 2.30 and 0.571 mm, the
+/// same parameter figures).
 #[test]
 fn a_held_out_harder_session_stays_near_its_measured_accuracy() {
     let dir = common::synth_session("m1", "held-out", |spec| {
@@ -619,18 +621,18 @@ fn a_held_out_harder_session_stays_near_its_measured_accuracy() {
         p.correlation
     );
     assert!(
-        t.neutral_skin.mean_mm <= 1.3 * 0.558,
+        t.neutral_skin.mean_mm <= 1.3 * 0.501,
         "{:?}",
         t.neutral_skin
     );
-    assert!(t.neutral_skin.max_mm <= 1.3 * 2.93, "{:?}", t.neutral_skin);
+    assert!(t.neutral_skin.max_mm <= 1.3 * 3.16, "{:?}", t.neutral_skin);
     assert!(
-        t.neutral_all_feature_points.mean_mm <= 1.3 * 2.30,
+        t.neutral_all_feature_points.mean_mm <= 1.3 * 2.39,
         "{:?}",
         t.neutral_all_feature_points
     );
     assert!(
-        t.articulated_skin.mean_mm <= 1.3 * 0.601,
+        t.articulated_skin.mean_mm <= 1.3 * 0.533,
         "{:?}",
         t.articulated_skin
     );

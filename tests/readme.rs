@@ -311,6 +311,12 @@ fn the_accuracy_table_is_the_committed_fit_reports() {
                 t[k]["max_mm"].as_f64().unwrap()
             )
         };
+        let articulated = format!(
+            "{:.2} / {:.2} / {:.2}",
+            t["articulated_skin"]["mean_mm"].as_f64().unwrap(),
+            t["articulated_skin"]["p99_mm"].as_f64().unwrap(),
+            t["articulated_skin"]["max_mm"].as_f64().unwrap()
+        );
         let r2 = t["parameters"]["r2"]
             .as_object()
             .unwrap()
@@ -322,7 +328,7 @@ fn the_accuracy_table_is_the_committed_fit_reports() {
             r["speaker"].as_str().unwrap(),
             mm("neutral_skin"),
             t["neutral_all_feature_points"]["mean_mm"].as_f64().unwrap(),
-            mm("articulated_skin"),
+            articulated,
             mm("articulated_fleshpoints"),
             r2,
             100.0 * t["fitted_variance_explained"].as_f64().unwrap(),

@@ -24,7 +24,7 @@ const SPEAKERS: [&str; 4] = ["default", "f2", "m1", "m2"];
 /// the mouth, and the largest lower-lip-to-incisor distance of a labiodental, said alone and at
 /// 5.5 syllables a second: the goals. Measured on the shipped speakers: closures 0.00 mm in both,
 /// across the mouth too (with the lip seal; up to 2.9 mm to the sides without it);
-/// labiodentals up to 0.16 mm alone and 0.18 mm in running speech.
+/// labiodentals up to 0.11 mm alone and 0.13 mm in running speech.
 const CLOSED_MM: f64 = 0.3;
 const LABIODENTAL_MM: f64 = 1.0;
 
@@ -476,10 +476,12 @@ fn textures_match_their_truth() {
         let dir = assets_dir().join("speakers").join(name);
         let ours = talkinghead::model::clone::load_textures(&dir.join("textures")).unwrap();
         let scores = texture_scores(&ours, &session.join("truth"), skin).unwrap();
-        // Measured on the shipped speakers, fitted from photos of the moving head with the
-        // photos' lighting taken out, over the 52,397 texels outside the mouth: mean |Δ|
-        // 9.0–14.5 levels (default 9.4–11.0, f2 9.0–10.3, m1 13.1–14.5, m2 12.2–13.5); far
-        // darker 0–73 texels (default 46–60, f2 0–1, m1 65–73, m2 19–54); far brighter 0–15.
+        // Measured on the shipped speakers, fitted with the anatomy prior from photos of the
+        // moving head with the photos' lighting taken out, over the 52,397 texels outside the
+        // mouth: mean |Δ| 8.4–14.0 levels (default 8.8–10.4, f2 8.4–9.8, m1 11.3–12.7, m2
+        // 12.6–14.0); far darker 4–60 texels (default 35–45, f2 4–5, m1 4–6, m2 35–60); far
+        // brighter 0–16 (default 9–14, f2 0–16, m1 0–3, m2 0–2). Fitted without the prior: mean
+        // |Δ| 9.0–14.5, far darker 0–73 (m1 65–73), far brighter 0–15 (default at most 10).
         // While the textures kept the photos' shading (the truth is the bare skin) the means
         // were 19.7–30.8 and up to 10,606 texels were far darker. Without the crease model the
         // [a] textures had 386–1,511 texels far brighter: a crease beside the open mouth's
@@ -488,9 +490,9 @@ fn textures_match_their_truth() {
         // the default speaker's far brighter ones, once fitted with the anatomy prior, measure
         // up to 14 (neutral.png; 9 on a.png), so they are held to 17 (10 before).
         let (mean_bound, darker_bound, brighter_bound) = match name {
-            "default" => (13.5, 75, 17),
-            "f2" => (12.5, 10, 18),
-            "m1" => (17.5, 90, 15),
+            "default" => (12.5, 54, 17),
+            "f2" => (12.0, 10, 18),
+            "m1" => (15.5, 10, 10),
             _ => (16.5, 65, 10),
         };
         for s in &scores {

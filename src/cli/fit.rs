@@ -55,13 +55,15 @@ pub struct Args {
     /// stretches or compresses, and the unseen inside of the mouth takes the mucosa's colour.
     #[arg(long)]
     pub keep_shading: bool,
-    /// Shape the generic head by its anatomy targets before matching it (MakeHuman's chin, jaw,
-    /// neck, lip, nose and head targets in `anatomy.glb`, weighted with the head's pose to meet
-    /// the neutral markers, the lip contour left out). The prior carries shape between sparse
-    /// beads and the places of feature points no marker names (eyes, brows, hairline): on the
-    /// stock sessions their error halves. The report's `shape_prior` gives the weights.
+    /// Match the generic head as it is, without first shaping it by its anatomy targets. By
+    /// default the fit shapes it by MakeHuman's chin, jaw, neck, lip, nose and head targets
+    /// (`anatomy.glb`), weighted with the head's pose to meet the neutral markers, the lip
+    /// contour left out: the prior carries shape between sparse beads and the places of feature
+    /// points no marker names (eyes, brows, hairline), whose error it halves on the stock
+    /// sessions. The report's `shape_prior` gives the weights. Turn it off for a speaker whose
+    /// shape the targets cannot span, or a generic head without `anatomy.glb`.
     #[arg(long)]
-    pub shape_prior: bool,
+    pub no_shape_prior: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -93,7 +95,7 @@ pub fn run(args: Args) -> Result<()> {
         rw: args.rw,
         texture_size: args.texture_size,
         remove_lighting: !args.keep_shading,
-        shape_prior: args.shape_prior,
+        shape_prior: !args.no_shape_prior,
         truth: args.truth,
         report_path: args.report.clone(),
         ..FitOptions::default()
@@ -170,11 +172,12 @@ pub fn run(args: Args) -> Result<()> {
     }
     if let Some(t) = &r.truth {
         println!(
-            "  truth: neutral {:.2} mm mean ({:.2} max) on skin near beads, fleshpoints {:.2} ({:.2}), feature points {:.2} ({:.2}); articulated {:.2} ({:.2}) on skin, fleshpoints {:.2} ({:.2}); variance explained {:.1} % (true model {:.1} %)",
+            "  truth: neutral {:.2} mm mean ({:.2} max) on skin near beads, fleshpoints {:.2} ({:.2}), feature points {:.2} ({:.2}) with a marker, {:.2} ({:.2}) all; articulated {:.2} ({:.2} p99, {:.2} max) on skin, fleshpoints {:.2} ({:.2}); variance explained {:.1} % (true model {:.1} %)",
             t.neutral_skin.mean_mm, t.neutral_skin.max_mm,
             t.neutral_fleshpoints.mean_mm, t.neutral_fleshpoints.max_mm,
             t.neutral_feature_points.mean_mm, t.neutral_feature_points.max_mm,
-            t.articulated_skin.mean_mm, t.articulated_skin.max_mm,
+            t.neutral_all_feature_points.mean_mm, t.neutral_all_feature_points.max_mm,
+            t.articulated_skin.mean_mm, t.articulated_skin.p99_mm, t.articulated_skin.max_mm,
             t.articulated_fleshpoints.mean_mm, t.articulated_fleshpoints.max_mm,
             100.0 * t.fitted_variance_explained, 100.0 * t.true_variance_explained_markers
         );

@@ -45,9 +45,10 @@ pub struct FitOptions {
     /// where its skin strains).
     pub remove_lighting: bool,
     /// Shape the generic head by its anatomy targets (`anatomy.glb` beside `head.glb`) before
-    /// the octree matching. Off by default: it halves the error of the feature points that no
-    /// marker names, but on the stock default speaker the inside of the open mouth then reads
-    /// lighter in running speech.
+    /// the octree matching. On by default: it halves the error of the feature points that no
+    /// marker names and carries the shape between sparse beads. Off, the octree starts from the
+    /// generic head itself (the better start only where the speaker's shape is far outside what
+    /// the targets span).
     pub shape_prior: bool,
     pub truth: Option<PathBuf>,
     /// Where the report will be written (recorded in `speaker.ron`).
@@ -62,7 +63,7 @@ impl Default for FitOptions {
             smooth: 1.0,
             texture_size: 1024,
             remove_lighting: true,
-            shape_prior: false,
+            shape_prior: true,
             truth: None,
             report_path: None,
         }
@@ -710,7 +711,7 @@ pub fn fit(
         let path = opts.generic.join("anatomy.glb");
         Some(crate::model::read_glb(&path).map_err(|e| {
             match_error(format!(
-                "{e} (fit without --shape-prior matches without the anatomy targets)"
+                "{e} (fit --no-shape-prior matches without the anatomy targets)"
             ))
         })?)
     } else {

@@ -51,10 +51,12 @@ pub struct ConfigurationFit {
     pub rms_mm: f64,
 }
 
-/// Mean and max of a set of distances, mm.
+/// Mean, 99th percentile and max of a set of distances, mm.
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct Stat {
     pub mean_mm: f64,
+    /// The distance that 99 % of the set stay within (the nearest rank).
+    pub p99_mm: f64,
     pub max_mm: f64,
     pub count: usize,
 }
@@ -64,9 +66,13 @@ impl Stat {
         if d.is_empty() {
             return Stat::default();
         }
+        let mut sorted = d.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        let rank = (sorted.len() * 99).div_ceil(100).max(1);
         Stat {
             mean_mm: d.iter().sum::<f64>() / d.len() as f64,
-            max_mm: d.iter().cloned().fold(0.0, f64::max),
+            p99_mm: sorted[rank - 1],
+            max_mm: sorted[sorted.len() - 1],
             count: d.len(),
         }
     }
