@@ -520,3 +520,87 @@ fn textures_match_their_truth() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// Each shipped speaker's phonemes, said alone, against the same phonemes said by the true clone
+/// of the session it was fitted from (made again here by `synth`): how far the jaw opens, the
+/// mouth widens and the lips protrude from each clone's own rest, the inner-lip gap, and at the
+/// labiodentals the lower lip's distance to the upper incisors (their inner-lip gap measures
+/// nothing: the lower lip is tucked behind the upper one).
+#[test]
+fn phonemes_said_alone_match_the_true_clones() {
+    const PHONEMES: [&str; 24] = [
+        "a", "e", "E", "i", "o", "O", "u", "y", "2", "9", "@", "p", "b", "m", "f", "v", "s", "S",
+        "Z", "R", "l", "t", "k", "n",
+    ];
+    const WHAT: [&str; 5] = [
+        "jaw opening",
+        "mouth width",
+        "protrusion",
+        "inner-lip gap",
+        "lip to incisors",
+    ];
+    let mut failures = Vec::new();
+    for (name, spec_name) in [("default", "f1"), ("f2", "f2"), ("m1", "m1"), ("m2", "m2")] {
+        let session = common::synth_session(spec_name, "targets-truth", |_| {});
+        let truth_dir = session.join("truth/clone");
+        let clones = [
+            speaker(name),
+            (
+                SpeakerModel::load(&truth_dir).unwrap(),
+                read_glb(&truth_dir.join("clone.glb")).unwrap(),
+                talkinghead::model::clone::read_speaker_file(&truth_dir.join("speaker.ron"))
+                    .unwrap(),
+            ),
+        ];
+        let said = |(model, mesh, _): &(SpeakerModel, MeshSet, _), ph: &str| {
+            let contacts = model.contacts.as_deref().unwrap();
+            let rest = measure(mesh, contacts, &[0.0; N_PARAMS]);
+            let m = measure(mesh, contacts, &realise(model, ph).unwrap());
+            let labiodental = ph == "f" || ph == "v";
+            [
+                Some(m.jaw_opening - rest.jaw_opening),
+                Some(m.width - rest.width),
+                Some(m.protrusion - rest.protrusion),
+                (!labiodental).then_some(m.inner_gap),
+                labiodental.then_some(m.lip_to_incisor),
+            ]
+        };
+        let mut worst = [(0.0f64, ""); 5];
+        for ph in PHONEMES {
+            let (ours, truth) = (said(&clones[0], ph), said(&clones[1], ph));
+            for k in 0..5 {
+                if let (Some(a), Some(b)) = (ours[k], truth[k]) {
+                    if (a - b).abs() > worst[k].0 {
+                        worst[k] = ((a - b).abs(), ph);
+                    }
+                }
+            }
+        }
+        let table: Vec<String> = WHAT
+            .iter()
+            .zip(&worst)
+            .map(|(what, (d, ph))| format!("{what} {d:.2} [{ph}]"))
+            .collect();
+        println!(
+            "{name} against its truth, largest |Δ| over {} phonemes (mm): {}",
+            PHONEMES.len(),
+            table.join(", ")
+        );
+        // Measured with the anatomy prior (largest |Δ|, mm): jaw opening 0.81–1.89 (default
+        // [p]), mouth width 1.78–4.36 (f2 [v]), protrusion 0.50–1.86 (default [b]), inner-lip
+        // gap 1.06–2.00 (m2 [u]), lip to incisors 0.01–0.13 (both clones touch). The bounds are
+        // about 1.25× the worst of the four, so that a fit whose phonemes drift from the
+        // speaker's fails here; at the labiodentals, 0.5 mm: the contact is what counts.
+        let bounds = [2.4, 5.5, 2.3, 2.5, 0.5];
+        for k in 0..5 {
+            if worst[k].0 > bounds[k] {
+                failures.push(format!(
+                    "{name} [{}]: {} {:.2} mm from the true clone's (at most {})",
+                    worst[k].1, WHAT[k], worst[k].0, bounds[k]
+                ));
+            }
+        }
+        let _ = std::fs::remove_dir_all(&session);
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
