@@ -118,9 +118,7 @@ fn the_blended_texture_is_the_blend_at_every_level() {
     let (tiles, _) = blend.extent();
     assert!(tiles > 0, "the corner that differs must be blended");
     let w = [0.3, 0.8, 0.5];
-    let mut encoder = ctx.device.create_command_encoder(&Default::default());
-    blend.encode(&mut encoder, &ctx.queue, w);
-    ctx.queue.submit([encoder.finish()]);
+    blend.update(&ctx.queue, w);
     let chains: Vec<Vec<RgbaImage>> = tex.all().iter().map(|t| mip_chain(t)).collect();
     for level in [0u32, 1, 3] {
         let got = read_level(&ctx, &blend, level);
@@ -148,9 +146,7 @@ fn the_blended_texture_is_the_blend_at_every_level() {
         );
     }
     // Back to zero weights: the neutral again, texel for texel.
-    let mut encoder = ctx.device.create_command_encoder(&Default::default());
-    blend.encode(&mut encoder, &ctx.queue, [0.0; 3]);
-    ctx.queue.submit([encoder.finish()]);
+    blend.update(&ctx.queue, [0.0; 3]);
     let got = read_level(&ctx, &blend, 0);
     let differing = got
         .pixels()
@@ -235,10 +231,8 @@ fn texels_no_triangle_samples_stay_neutral() {
         "the triangle must leave tiles out"
     );
     let w = [0.3, 0.8, 0.5];
-    let mut encoder = ctx.device.create_command_encoder(&Default::default());
-    blend.encode(&mut encoder, &ctx.queue, w);
-    whole.encode(&mut encoder, &ctx.queue, w);
-    ctx.queue.submit([encoder.finish()]);
+    blend.update(&ctx.queue, w);
+    whole.update(&ctx.queue, w);
     let got = read_level(&ctx, &blend, 0);
     let full = read_level(&ctx, &whole, 0);
     let mask = sampled_texels(&face, SIDE, SIDE);

@@ -1,6 +1,6 @@
 //! The frame's skin texture: the neutral and the \[u\], \[a\], \[i\] viseme textures blended with
-//! the frame's weights, `n + Σ wᵢ (tᵢ − n)`, once per texel into one texture (with its mip chain)
-//! that the face pass samples once per fragment.
+//! the frame's weights, `n + Σ wᵢ (tᵢ − n)` in linear light, once per texel into one texture (with
+//! its mip chain) that the face pass samples once per fragment.
 //!
 //! On a software rasteriser four filtered samples per fragment cost more than the rest of the
 //! shading. Blending per texel is cheap because the face samples a small part of the texture
@@ -9,8 +9,15 @@
 //! some texel that a face triangle samples ([`sampled_texels`]) differs in a viseme from the
 //! neutral by more than [`VISEME_TOLERANCE`], and only when the weights change. Every other tile
 //! holds the neutral, which equals the blend there to within that tolerance or is never read.
+//!
+//! The blend runs on the CPU, and each mip level's band of rows that holds blended tiles is
+//! uploaded: on lavapipe, frames ran about a tenth faster so than with a compute pass over the
+//! same texels, whose texture loads and stores cost the software GPU more than the arithmetic.
+//! The sources are kept in linear light, as the neutral and the three differences, and the
+//! result is encoded to sRGB through a table of 65,536 steps: at weights (0.3, 0.8, 0.5), 0.6 %
+//! of the default speaker's texels come out one level from the exact blend (44 % did from the
+//! compute pass, whose power function lavapipe approximates).
 
-use super::layout;
 use crate::model::CloneTextures;
 
 /// Viseme texels within this many 8-bit levels of the neutral count as equal to it. One level
@@ -18,8 +25,7 @@ use crate::model::CloneTextures;
 /// differ from the neutral by exactly one level and 4.5 % by more.
 pub const VISEME_TOLERANCE: u8 = 1;
 
-/// The side of a tile of the blend (texels; blend.wgsl's `TILE`): one invocation of the compute
-/// shader blends one tile.
+/// The side of a tile of the blend (texels).
 pub const TILE: u32 = 8;
 
 /// Halves an image (box filter) down to 1×1: the mip chain of a texture.
@@ -128,33 +134,58 @@ pub fn sampled_texels(triangles: &[[[f32; 2]; 3]], width: u32, height: u32) -> V
     mask
 }
 
-/// Workgroups per row of a dispatch (blend.wgsl's `ROW`).
-const ROW: u32 = 65535;
-
-/// One mip level's dispatch.
-struct Level {
-    bind_group: wgpu::BindGroup,
-    tiles: u32,
+/// One mip level's band of rows that the blend rewrites.
+struct Band {
+    level: u32,
+    width: u32,
+    /// The band's first row.
+    y0: u32,
+    /// The band's rows (RGBA8, sRGB bytes): the neutral outside the blended tiles.
+    bytes: Vec<u8>,
+    /// Each blended texel: its byte offset in `bytes`, then in linear light the neutral and the
+    /// three visemes' differences from it (n, u − n, a − n, i − n), three channels each.
+    texels: Vec<(u32, [f32; 12])>,
 }
 
-/// The blended skin texture of one clone and the compute pass that updates it.
+/// The blended skin texture of one clone, and what the CPU needs to update it.
 pub struct TextureBlend {
+    texture: wgpu::Texture,
     /// sRGB view of the blended texture, all mip levels: what the face pass samples.
     view: wgpu::TextureView,
-    weights: wgpu::Buffer,
-    pipeline: wgpu::ComputePipeline,
-    levels: Vec<Level>,
+    bands: Vec<Band>,
+    /// Linear light in [0, 1], at 65,536 steps, to the sRGB byte.
+    encode: Vec<u8>,
     /// The weights the texture holds now (all zero: the neutral it starts as).
     current: [f32; 3],
     tiles: usize,
     texels: usize,
 }
 
+/// An sRGB byte in linear light.
+fn srgb_to_linear(c: u8) -> f32 {
+    let c = c as f32 / 255.0;
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Linear light in [0, 1] as the nearest sRGB byte.
+fn linear_to_srgb(c: f64) -> u8 {
+    let s = if c <= 0.0031308 {
+        12.92 * c
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    };
+    (s * 255.0).round().clamp(0.0, 255.0) as u8
+}
+
 impl TextureBlend {
-    /// Uploads the four textures (with mip chains) and prepares the blend; the texture starts as
-    /// the neutral. `sampled_by` holds the triangles (texture coordinates) of the surfaces that
-    /// sample the texture: the blend leaves the texels that no sample inside them reads (the
-    /// atlas's empty space, most of it) at the neutral, which no frame can show.
+    /// Uploads the neutral (with its mip chain) as the blended texture and prepares the blend.
+    /// `sampled_by` holds the triangles (texture coordinates) of the surfaces that sample the
+    /// texture: the blend leaves the texels that no sample inside them reads (the atlas's empty
+    /// space, most of it) at the neutral, which no frame can show.
     pub fn new(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
@@ -164,193 +195,75 @@ impl TextureBlend {
         let (w, h) = textures.neutral.dimensions();
         let chains: Vec<Vec<image::RgbaImage>> =
             textures.all().iter().map(|t| mip_chain(t)).collect();
-        let level_count = chains[0].len() as u32;
-        let size = |layers| wgpu::Extent3d {
-            width: w,
-            height: h,
-            depth_or_array_layers: layers,
-        };
-        let sources = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("shape-free textures"),
-            size: size(4),
-            mip_level_count: level_count,
+        let texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("blended skin texture"),
+            size: wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: chains[0].len() as u32,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
             format: wgpu::TextureFormat::Rgba8UnormSrgb,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        });
-        // The bytes are sRGB; the storage view writes them as plain unorm (encoded by the
-        // shader) and the face pass samples them through an sRGB view.
-        let blended = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("blended skin texture"),
-            size: size(1),
-            mip_level_count: level_count,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Rgba8Unorm,
             usage: wgpu::TextureUsages::TEXTURE_BINDING
-                | wgpu::TextureUsages::STORAGE_BINDING
                 | wgpu::TextureUsages::COPY_DST
                 | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[wgpu::TextureFormat::Rgba8UnormSrgb],
+            view_formats: &[],
         });
-        let write = |texture: &wgpu::Texture, layer: u32, level: u32, img: &image::RgbaImage| {
-            let (lw, lh) = img.dimensions();
-            queue.write_texture(
-                wgpu::TexelCopyTextureInfo {
-                    texture,
-                    mip_level: level,
-                    origin: wgpu::Origin3d {
-                        x: 0,
-                        y: 0,
-                        z: layer,
-                    },
-                    aspect: wgpu::TextureAspect::All,
-                },
-                img.as_raw(),
-                wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(4 * lw),
-                    rows_per_image: Some(lh),
-                },
-                wgpu::Extent3d {
-                    width: lw,
-                    height: lh,
-                    depth_or_array_layers: 1,
-                },
-            );
-        };
-        for (layer, chain) in chains.iter().enumerate() {
-            for (level, img) in chain.iter().enumerate() {
-                write(&sources, layer as u32, level as u32, img);
-            }
-        }
         for (level, img) in chains[0].iter().enumerate() {
-            write(&blended, 0, level as u32, img);
+            write_rows(queue, &texture, level as u32, 0, img.width(), img.as_raw());
         }
-        let weights = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("blend weights"),
-            size: 16,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("texture blend"),
-            entries: &[
-                layout::uniform(0, wgpu::ShaderStages::COMPUTE),
-                layout::texture(
-                    1,
-                    wgpu::ShaderStages::COMPUTE,
-                    wgpu::TextureViewDimension::D2Array,
-                    false,
-                ),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 2,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::StorageTexture {
-                        access: wgpu::StorageTextureAccess::WriteOnly,
-                        format: wgpu::TextureFormat::Rgba8Unorm,
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                    },
-                    count: None,
-                },
-                layout::storage(3, wgpu::ShaderStages::COMPUTE),
-            ],
-        });
-        let mut levels = Vec::new();
-        let (mut tile_total, mut texels) = (0, 0);
-        for level in 0..level_count {
-            let visemes: Vec<&image::RgbaImage> =
-                chains[1..].iter().map(|c| &c[level as usize]).collect();
-            let (lw, lh) = chains[0][level as usize].dimensions();
+        let mut bands = Vec::new();
+        let (mut tiles, mut texels) = (0, 0);
+        for (level, neutral) in chains[0].iter().enumerate() {
+            let visemes: Vec<&image::RgbaImage> = chains[1..].iter().map(|c| &c[level]).collect();
+            let (lw, lh) = neutral.dimensions();
             let sampled = sampled_texels(sampled_by, lw, lh);
-            let tiles = differing_tiles(&chains[0][level as usize], &visemes, &sampled);
-            if tiles.is_empty() {
+            let level_tiles = differing_tiles(neutral, &visemes, &sampled);
+            let (Some(y0), Some(y1)) = (
+                level_tiles.iter().map(|t| t[1]).min(),
+                level_tiles.iter().map(|t| (t[1] + TILE).min(lh)).max(),
+            ) else {
                 continue;
-            }
-            tile_total += tiles.len();
-            texels += tiles
-                .iter()
-                .map(|&[x, y]| (TILE.min(lw - x) * TILE.min(lh - y)) as usize)
-                .sum::<usize>();
-            use wgpu::util::DeviceExt;
-            let tile_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("blend tiles"),
-                contents: bytemuck::cast_slice(&tiles),
-                usage: wgpu::BufferUsages::STORAGE,
-            });
-            let one_level = |format, dimension| wgpu::TextureViewDescriptor {
-                format: Some(format),
-                dimension: Some(dimension),
-                base_mip_level: level,
-                mip_level_count: Some(1),
-                ..Default::default()
             };
-            let source_view = sources.create_view(&one_level(
-                wgpu::TextureFormat::Rgba8UnormSrgb,
-                wgpu::TextureViewDimension::D2Array,
-            ));
-            let target_view = blended.create_view(&one_level(
-                wgpu::TextureFormat::Rgba8Unorm,
-                wgpu::TextureViewDimension::D2,
-            ));
-            let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("texture blend level"),
-                layout: &layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: weights.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: wgpu::BindingResource::TextureView(&source_view),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: wgpu::BindingResource::TextureView(&target_view),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 3,
-                        resource: tile_buffer.as_entire_binding(),
-                    },
-                ],
-            });
-            levels.push(Level {
-                bind_group,
-                tiles: tiles.len() as u32,
+            tiles += level_tiles.len();
+            let mut band_texels = Vec::new();
+            for &[tx, ty] in &level_tiles {
+                for y in ty..(ty + TILE).min(lh) {
+                    for x in tx..(tx + TILE).min(lw) {
+                        let n = neutral.get_pixel(x, y).0;
+                        let mut v = [0.0f32; 12];
+                        for c in 0..3 {
+                            v[c] = srgb_to_linear(n[c]);
+                            for (k, t) in visemes.iter().enumerate() {
+                                v[3 * (k + 1) + c] = srgb_to_linear(t.get_pixel(x, y).0[c]) - v[c];
+                            }
+                        }
+                        band_texels.push((4 * (lw * (y - y0) + x), v));
+                    }
+                }
+            }
+            texels += band_texels.len();
+            bands.push(Band {
+                level: level as u32,
+                width: lw,
+                y0,
+                bytes: neutral.as_raw()[(4 * lw * y0) as usize..(4 * lw * y1) as usize].to_vec(),
+                texels: band_texels,
             });
         }
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("blend.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/blend.wgsl").into()),
-        });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("texture blend"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("texture blend"),
-            layout: Some(&pipeline_layout),
-            module: &module,
-            entry_point: Some("main"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
-        let view = blended.create_view(&wgpu::TextureViewDescriptor {
-            format: Some(wgpu::TextureFormat::Rgba8UnormSrgb),
-            usage: Some(wgpu::TextureUsages::TEXTURE_BINDING),
-            ..Default::default()
-        });
+        let encode = (0..=u16::MAX)
+            .map(|i| linear_to_srgb(i as f64 / u16::MAX as f64))
+            .collect();
+        let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
         TextureBlend {
+            texture,
             view,
-            weights,
-            pipeline,
-            levels,
+            bands,
+            encode,
             current: [0.0; 3],
-            tiles: tile_total,
+            tiles,
             texels,
         }
     }
@@ -365,32 +278,63 @@ impl TextureBlend {
         (self.tiles, self.texels)
     }
 
-    /// Records the blend for `weights` into `encoder` (the weights are written to `queue` now),
-    /// unless the texture already holds those weights.
-    pub fn encode(
-        &mut self,
-        encoder: &mut wgpu::CommandEncoder,
-        queue: &wgpu::Queue,
-        weights: [f32; 3],
-    ) {
+    /// Blends for `weights` and writes the changed bands to `queue` (they reach the texture
+    /// before the next submission's commands run), unless the texture already holds those
+    /// weights.
+    pub fn update(&mut self, queue: &wgpu::Queue, weights: [f32; 3]) {
         if self.current == weights {
             return;
         }
         self.current = weights;
-        queue.write_buffer(
-            &self.weights,
-            0,
-            bytemuck::cast_slice(&[weights[0], weights[1], weights[2], 0.0]),
-        );
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("texture blend"),
-            timestamp_writes: None,
-        });
-        pass.set_pipeline(&self.pipeline);
-        for level in &self.levels {
-            pass.set_bind_group(0, &level.bind_group, &[]);
-            let groups = level.tiles.div_ceil(64);
-            pass.dispatch_workgroups(groups.min(ROW), groups.div_ceil(ROW), 1);
+        let [wu, wa, wi] = weights;
+        let steps = u16::MAX as f32;
+        for band in &mut self.bands {
+            for (at, v) in &band.texels {
+                let at = *at as usize;
+                for c in 0..3 {
+                    let x = v[c] + wu * v[3 + c] + wa * v[6 + c] + wi * v[9 + c];
+                    band.bytes[at + c] = self.encode[(x.clamp(0.0, 1.0) * steps + 0.5) as usize];
+                }
+            }
+            write_rows(
+                queue,
+                &self.texture,
+                band.level,
+                band.y0,
+                band.width,
+                &band.bytes,
+            );
         }
     }
+}
+
+/// Writes whole rows (RGBA8, `width` texels each) into `texture`'s mip `level` from row `y0`.
+fn write_rows(
+    queue: &wgpu::Queue,
+    texture: &wgpu::Texture,
+    level: u32,
+    y0: u32,
+    width: u32,
+    bytes: &[u8],
+) {
+    let rows = bytes.len() as u32 / (4 * width);
+    queue.write_texture(
+        wgpu::TexelCopyTextureInfo {
+            texture,
+            mip_level: level,
+            origin: wgpu::Origin3d { x: 0, y: y0, z: 0 },
+            aspect: wgpu::TextureAspect::All,
+        },
+        bytes,
+        wgpu::TexelCopyBufferLayout {
+            offset: 0,
+            bytes_per_row: Some(4 * width),
+            rows_per_image: Some(rows),
+        },
+        wgpu::Extent3d {
+            width,
+            height: rows,
+            depth_or_array_layers: 1,
+        },
+    );
 }

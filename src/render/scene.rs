@@ -597,7 +597,7 @@ impl HeadRenderer {
         let uniform = self.scene_uniform(frame, w as f32 / h as f32);
         queue.write_buffer(&self.scene, 0, bytemuck::bytes_of(&uniform));
         let [wu, wa, wi, _] = uniform.tex_weights;
-        self.blend.encode(encoder, queue, [wu, wa, wi]);
+        self.blend.update(queue, [wu, wa, wi]);
         self.deform.encode_timed(
             encoder,
             timestamps.map(|(set, first)| wgpu::ComputePassTimestampWrites {
