@@ -54,7 +54,7 @@ fn fits_the_stock_session_within_the_issue_bounds() {
         r.variance_explained
     );
     assert!(
-        // The issue's 3.0 mm maximum (the paper's is 3.5): 2.58 mm with the anatomy prior, 3.43
+        // The targets' 3.0 mm maximum (the paper's is 3.5): 2.58 mm with the anatomy prior, 3.43
         // without it.
         t.neutral_skin.mean_mm <= 0.5 && t.neutral_skin.max_mm <= 3.0,
         "{:?}",
