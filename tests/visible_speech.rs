@@ -314,7 +314,7 @@ fn said_sentences_close_at_bilabials_in_the_rendered_frames() {
     use talkinghead::model::SpeakerClone;
     use talkinghead::player::espeak::synthesize;
     use talkinghead::render::{AdapterChoice, FrameRenderer, GpuContext, View};
-    let session = common::synth_session("f1", "said-truth", |_| {});
+    let session = common::stock_session("f1");
     let mut speakers = Vec::new();
     for dir in [
         assets_dir().join("speakers/default"),
@@ -472,7 +472,7 @@ fn textures_match_their_truth() {
     let skin = generic.mesh.part("skin").expect("skin");
     let mut failures: Vec<String> = Vec::new();
     for (name, spec_name) in [("default", "f1"), ("f2", "f2"), ("m1", "m1"), ("m2", "m2")] {
-        let session = common::synth_session(spec_name, "texture-truth", |_| {});
+        let session = common::stock_session(spec_name);
         let dir = assets_dir().join("speakers").join(name);
         let ours = talkinghead::model::clone::load_textures(&dir.join("textures")).unwrap();
         let scores = texture_scores(&ours, &session.join("truth"), skin).unwrap();
@@ -516,7 +516,6 @@ fn textures_match_their_truth() {
                 ));
             }
         }
-        let _ = std::fs::remove_dir_all(&session);
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
@@ -541,7 +540,7 @@ fn phonemes_said_alone_match_the_true_clones() {
     ];
     let mut failures = Vec::new();
     for (name, spec_name) in [("default", "f1"), ("f2", "f2"), ("m1", "m1"), ("m2", "m2")] {
-        let session = common::synth_session(spec_name, "targets-truth", |_| {});
+        let session = common::stock_session(spec_name);
         let truth_dir = session.join("truth/clone");
         let clones = [
             speaker(name),
@@ -600,7 +599,6 @@ fn phonemes_said_alone_match_the_true_clones() {
                 ));
             }
         }
-        let _ = std::fs::remove_dir_all(&session);
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

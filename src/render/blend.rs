@@ -11,13 +11,14 @@
 //! holds the neutral, which equals the blend there to within that tolerance or is never read.
 //!
 //! The blend runs on the CPU, and each mip level's band of rows that holds blended tiles is
-//! uploaded: on lavapipe, frames ran about a tenth faster so than with a compute pass over the
+//! uploaded: on lavapipe, frames ran about a tenth faster than with a compute pass over the
 //! same texels, whose texture loads and stores cost the software GPU more than the arithmetic.
 //! The sources are kept in linear light, as the neutral and the three differences, and the
 //! result is encoded to sRGB through a table of 65,536 steps: at weights (0.3, 0.8, 0.5), 0.6 %
 //! of the default speaker's texels come out one level from the exact blend (44 % did from the
 //! compute pass, whose power function lavapipe approximates).
 
+use super::offscreen::srgb_to_linear;
 use crate::model::CloneTextures;
 
 /// Viseme texels within this many 8-bit levels of the neutral count as equal to it. One level
@@ -153,23 +154,18 @@ pub struct TextureBlend {
     /// sRGB view of the blended texture, all mip levels: what the face pass samples.
     view: wgpu::TextureView,
     bands: Vec<Band>,
-    /// Linear light in [0, 1], at 65,536 steps, to the sRGB byte.
-    encode: Vec<u8>,
     /// The weights the texture holds now (all zero: the neutral it starts as).
     current: [f32; 3],
     tiles: usize,
     texels: usize,
 }
 
-/// An sRGB byte in linear light.
-fn srgb_to_linear(c: u8) -> f32 {
-    let c = c as f32 / 255.0;
-    if c <= 0.04045 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
-    }
-}
+/// Linear light in [0, 1], at 65,536 steps, to the sRGB byte (made once, for every blend).
+static ENCODE: std::sync::LazyLock<Vec<u8>> = std::sync::LazyLock::new(|| {
+    (0..=u16::MAX)
+        .map(|i| linear_to_srgb(i as f64 / u16::MAX as f64))
+        .collect()
+});
 
 /// Linear light in [0, 1] as the nearest sRGB byte.
 fn linear_to_srgb(c: f64) -> u8 {
@@ -232,12 +228,17 @@ impl TextureBlend {
             for &[tx, ty] in &level_tiles {
                 for y in ty..(ty + TILE).min(lh) {
                     for x in tx..(tx + TILE).min(lw) {
-                        let n = neutral.get_pixel(x, y).0;
+                        let linear = |img: &image::RgbaImage| {
+                            let p = img.get_pixel(x, y).0;
+                            srgb_to_linear([p[0], p[1], p[2]])
+                        };
+                        let n = linear(neutral);
                         let mut v = [0.0f32; 12];
-                        for c in 0..3 {
-                            v[c] = srgb_to_linear(n[c]);
-                            for (k, t) in visemes.iter().enumerate() {
-                                v[3 * (k + 1) + c] = srgb_to_linear(t.get_pixel(x, y).0[c]) - v[c];
+                        v[..3].copy_from_slice(&n[..3]);
+                        for (k, t) in visemes.iter().enumerate() {
+                            let t = linear(t);
+                            for c in 0..3 {
+                                v[3 * (k + 1) + c] = t[c] - n[c];
                             }
                         }
                         band_texels.push((4 * (lw * (y - y0) + x), v));
@@ -253,15 +254,11 @@ impl TextureBlend {
                 texels: band_texels,
             });
         }
-        let encode = (0..=u16::MAX)
-            .map(|i| linear_to_srgb(i as f64 / u16::MAX as f64))
-            .collect();
         let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
         TextureBlend {
             texture,
             view,
             bands,
-            encode,
             current: [0.0; 3],
             tiles,
             texels,
@@ -288,12 +285,13 @@ impl TextureBlend {
         self.current = weights;
         let [wu, wa, wi] = weights;
         let steps = u16::MAX as f32;
+        let encode = &*ENCODE;
         for band in &mut self.bands {
             for (at, v) in &band.texels {
                 let at = *at as usize;
                 for c in 0..3 {
                     let x = v[c] + wu * v[3 + c] + wa * v[6 + c] + wi * v[9 + c];
-                    band.bytes[at + c] = self.encode[(x.clamp(0.0, 1.0) * steps + 0.5) as usize];
+                    band.bytes[at + c] = encode[(x.clamp(0.0, 1.0) * steps + 0.5) as usize];
                 }
             }
             write_rows(

@@ -67,6 +67,18 @@ pub fn dark_pixels(img: &image::RgbaImage, background: [u8; 3]) -> usize {
     face.iter().filter(|&&l| l < median / 3.0).count()
 }
 
+/// The stock synthetic session `assets/synth/{spec}.ron` as `synth` makes it, made once per test
+/// binary: the tests that compare with its truth share it, and leave it in place.
+pub fn stock_session(spec: &str) -> std::path::PathBuf {
+    use std::collections::BTreeMap;
+    use std::sync::Mutex;
+    static MADE: Mutex<BTreeMap<String, std::path::PathBuf>> = Mutex::new(BTreeMap::new());
+    let mut made = MADE.lock().unwrap_or_else(|e| e.into_inner());
+    made.entry(spec.into())
+        .or_insert_with(|| synth_session(spec, "stock", |_| {}))
+        .clone()
+}
+
 /// The stock synthetic session `assets/synth/{spec}.ron`, changed by `edit`, made by `synth`
 /// into a temporary directory named after `tag`; the directory.
 pub fn synth_session(
