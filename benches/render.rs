@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 use criterion::{criterion_group, criterion_main, Criterion};
 use talkinghead::model::test_clone::write_test_clone;
 use talkinghead::model::{default_speaker_dir, MeshSet, Part, SpeakerClone};
+use talkinghead::render::blend::TextureBlend;
 use talkinghead::render::offscreen::StageTimes;
 use talkinghead::render::{Antialias, DeformData, FrameRenderer, GpuContext, GpuDeform, View};
 
@@ -232,5 +233,43 @@ fn bench_first_frame(_c: &mut Criterion) {
     let _ = std::fs::remove_file(out);
 }
 
-criterion_group!(benches, bench_frames, bench_deform, bench_first_frame);
+/// The texture blend alone (CPU), with its upload, for weights that change every frame.
+fn bench_blend(c: &mut Criterion) {
+    let clone = clone();
+    let ctx = GpuContext::new_headless().unwrap();
+    let triangles = talkinghead::render::scene::textured_triangles(&clone);
+    let mut blend = TextureBlend::new(&ctx.device, &ctx.queue, &clone.textures, &triangles);
+    let (tiles, texels) = blend.extent();
+    let mut group = c.benchmark_group("texture blend");
+    group
+        .sample_size(30)
+        .measurement_time(Duration::from_secs(3));
+    let mut i = 0;
+    group.bench_function(format!("{tiles} tiles, {texels} texels, uploaded"), |b| {
+        b.iter(|| {
+            i += 1;
+            let t = i as f32 * 0.04;
+            blend.update(&ctx.queue, [t.sin().abs(), (1.3 * t).cos().abs(), 0.5]);
+            ctx.queue.submit([]);
+            ctx.device
+                .poll(wgpu::PollType::wait_indefinitely())
+                .unwrap();
+        })
+    });
+    group.finish();
+    let (t, x) = blend.blended();
+    println!(
+        "texture blend: {:.0} tiles, {:.0} texels blended per update on average over {i} updates",
+        t as f64 / i as f64,
+        x as f64 / i as f64
+    );
+}
+
+criterion_group!(
+    benches,
+    bench_frames,
+    bench_deform,
+    bench_blend,
+    bench_first_frame
+);
 criterion_main!(benches);

@@ -1,7 +1,8 @@
 // The clone's deformation, every frame: P = M + sum_k a_k A_k for every vertex, then the lip
 // seal's units (a clone of the generic head), then the channel
 // Face Units (eyelids, eye rotation) with their weights, then the head's rotation about a pivot;
-// then smooth normals from the deformed triangles. All parts share one vertex array; a part
+// then smooth normals from the deformed triangles: each triangle's normal (times twice its area)
+// first, then at each vertex the sum of its triangles'. All parts share one vertex array; a part
 // without targets has zero deltas and no adjacency, so it keeps its neutral position and normal
 // (turned with the head).
 
@@ -32,15 +33,16 @@ struct Vertex {
 // Target-major: the delta of vertex v for parameter k is targets[k * vertex_count + v].
 @group(0) @binding(2) var<storage, read> targets: array<vec4<f32>>;
 // CSR adjacency: the triangles around vertex v (and around its welded duplicates) are
-// adjacency[offsets[v] .. offsets[v + 1]], each the index of its first corner in `indices`.
-@group(0) @binding(3) var<storage, read> offsets: array<u32>;
-@group(0) @binding(4) var<storage, read> adjacency: array<u32>;
-@group(0) @binding(5) var<storage, read> indices: array<u32>;
-@group(0) @binding(6) var<storage, read_write> deformed: array<Vertex>;
+// graph[graph[v] .. graph[v + 1]], each the index of its first corner in `indices`.
+@group(0) @binding(3) var<storage, read> graph: array<u32>;
+@group(0) @binding(4) var<storage, read> indices: array<u32>;
+@group(0) @binding(5) var<storage, read_write> deformed: array<Vertex>;
 // Unit-major, as `targets`: the delta of vertex v for channel unit j is units[j * vertex_count + v].
-@group(0) @binding(7) var<storage, read> units: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> units: array<vec4<f32>>;
 // Unit-major, as `targets`: the delta of vertex v for seal unit j is seal[j * vertex_count + v].
-@group(0) @binding(8) var<storage, read> seal: array<vec4<f32>>;
+@group(0) @binding(7) var<storage, read> seal: array<vec4<f32>>;
+// One per triangle of `indices`: its normal times twice its area (w unused).
+@group(0) @binding(8) var<storage, read_write> faces: array<vec4<f32>>;
 
 fn weight(k: u32) -> f32 {
     return weights.a[k / 4u][k % 4u];
@@ -83,14 +85,28 @@ fn deform_positions(@builtin(global_invocation_id) id: vec3<u32>) {
     deformed[v].position = vec4<f32>(p, 1.0);
 }
 
+// The vertex normals sum these: one vector per triangle, where summing the cross products
+// at each vertex would compute every triangle's three times, with three dependent loads each.
+@compute @workgroup_size(64)
+fn face_normals(@builtin(global_invocation_id) id: vec3<u32>) {
+    let t = id.x;
+    if (t >= arrayLength(&faces) || 3u * t + 2u >= arrayLength(&indices)) {
+        return;
+    }
+    let a = deformed[indices[3u * t]].position.xyz;
+    let b = deformed[indices[3u * t + 1u]].position.xyz;
+    let c = deformed[indices[3u * t + 2u]].position.xyz;
+    faces[t] = vec4<f32>(cross(b - a, c - a), 0.0);
+}
+
 @compute @workgroup_size(64)
 fn deform_normals(@builtin(global_invocation_id) id: vec3<u32>) {
     let v = id.x;
     if (v >= weights.vertex_count) {
         return;
     }
-    let first = offsets[v];
-    let last = offsets[v + 1u];
+    let first = graph[v];
+    let last = graph[v + 1u];
     var fallback = neutral[v].normal;
     if (weights.rotate != 0u) {
         fallback = vec4<f32>((weights.head * vec4<f32>(fallback.xyz, 0.0)).xyz, 0.0);
@@ -101,11 +117,7 @@ fn deform_normals(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     var acc = vec3<f32>(0.0);
     for (var t = first; t < last; t = t + 1u) {
-        let i = adjacency[t];
-        let a = deformed[indices[i]].position.xyz;
-        let b = deformed[indices[i + 1u]].position.xyz;
-        let c = deformed[indices[i + 2u]].position.xyz;
-        acc = acc + cross(b - a, c - a);
+        acc = acc + faces[graph[t] / 3u].xyz;
     }
     let len = length(acc);
     if (len > 0.0) {

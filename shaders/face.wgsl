@@ -91,9 +91,10 @@ fn skin_albedo(uv: vec2<f32>) -> vec3<f32> {
 
 // Lambert with a little wrap (skin scatters light past the terminator) plus a soft Blinn lobe.
 fn shade(albedo: vec3<f32>, n: vec3<f32>, v: vec3<f32>, shininess: f32, spec: f32, wrap: f32) -> vec3<f32> {
-    let key = normalize(scene.key_dir.xyz);
-    let fill = normalize(scene.fill_dir.xyz);
-    let rim = normalize(scene.rim_dir.xyz);
+    // Unit vectors already (scene.rs).
+    let key = scene.key_dir.xyz;
+    let fill = scene.fill_dir.xyz;
+    let rim = scene.rim_dir.xyz;
     let diffuse_key = max((dot(n, key) + wrap) / (1.0 + wrap), 0.0);
     let diffuse_fill = max((dot(n, fill) + wrap) / (1.0 + wrap), 0.0);
     let h = normalize(key + v);

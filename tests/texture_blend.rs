@@ -159,6 +159,46 @@ fn the_blended_texture_is_the_blend_at_every_level() {
     );
 }
 
+/// Weights that change in small steps, as in speech: a tile is blended again only when the
+/// change since its last blend could move it by more than half a level, so some steps leave
+/// tiles as they are, and every texel stays within one level of a blend made at once.
+#[test]
+fn a_texture_that_follows_small_steps_stays_within_a_level_of_the_blend() {
+    let ctx = GpuContext::with_choice(AdapterChoice::Cpu).expect("a software adapter (lavapipe)");
+    let tex = textures();
+    let mut stepped = TextureBlend::new(&ctx.device, &ctx.queue, &tex, &WHOLE);
+    let target = [0.3f32, 0.8, 0.5];
+    let steps = 400;
+    for s in 1..=steps {
+        let f = s as f32 / steps as f32;
+        stepped.update(&ctx.queue, target.map(|w| w * f));
+    }
+    let (tiles, _) = stepped.extent();
+    let (blended, _) = stepped.blended();
+    assert!(
+        blended < (tiles * steps) as u64,
+        "every tile was blended at every step ({blended} blends of {tiles} tiles)"
+    );
+    let mut direct = TextureBlend::new(&ctx.device, &ctx.queue, &tex, &WHOLE);
+    direct.update(&ctx.queue, target);
+    for level in [0u32, 1, 3] {
+        let (a, b) = (
+            read_level(&ctx, &stepped, level),
+            read_level(&ctx, &direct, level),
+        );
+        let worst = a
+            .pixels()
+            .zip(b.pixels())
+            .flat_map(|(p, q)| (0..3).map(move |c| p.0[c].abs_diff(q.0[c])))
+            .max()
+            .unwrap_or(0);
+        assert!(
+            worst <= 1,
+            "level {level}: a texel that followed the steps is {worst} levels from the blend"
+        );
+    }
+}
+
 /// A small deterministic generator (xorshift) for the sampling test.
 struct Xorshift(u64);
 

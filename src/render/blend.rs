@@ -10,8 +10,15 @@
 //! neutral by more than [`VISEME_TOLERANCE`], and only when the weights change. Every other tile
 //! holds the neutral, which equals the blend there to within that tolerance or is never read.
 //!
-//! The blend runs on the CPU, and each mip level's band of rows that holds blended tiles is
-//! uploaded: on lavapipe, frames ran about a tenth faster than with a compute pass over the
+//! Of those tiles a frame blends again only the ones that the weights' change since their last
+//! blend could move by more than [`STALE_LEVELS`] of an 8-bit level (the bound goes by the
+//! tile's largest difference from the neutral and the sRGB curve's slope at its darkest texel),
+//! and uploads the rows between the first and the last of them. Most tiles differ from the
+//! neutral by a few levels only, and follow the weights in steps. In the render bench's motion
+//! 46 % of the default speaker's tiles are blended a frame; at zero weights every tile is the
+//! neutral again, texel for texel.
+//!
+//! The blend runs on the CPU and its rows are uploaded: on lavapipe, frames ran about a tenth faster than with a compute pass over the
 //! same texels, whose texture loads and stores cost the software GPU more than the arithmetic.
 //! The sources are kept in linear light, as the neutral and the three differences, and the
 //! result is encoded to sRGB through a table of 65,536 steps: at weights (0.3, 0.8, 0.5), 0.6 %
@@ -146,6 +153,55 @@ struct Band {
     /// Each blended texel: its byte offset in `bytes`, then in linear light the neutral and the
     /// three visemes' differences from it (n, u − n, a − n, i − n), three channels each.
     texels: Vec<(u32, [f32; 12])>,
+    /// The blended tiles, each a run of `texels`.
+    tiles: Vec<Tile>,
+}
+
+/// One blended tile, and what it holds now.
+struct Tile {
+    /// Its texels in the band's list, and its rows in the band.
+    texels: std::ops::Range<usize>,
+    rows: std::ops::Range<u32>,
+    /// The largest difference of each viseme from the neutral (linear light, any texel and
+    /// channel).
+    reach: [f32; 3],
+    /// The weights the tile was last blended with, and the darkest value it got (linear light).
+    weights: [f32; 3],
+    darkest: f32,
+}
+
+impl Tile {
+    /// Whether the tile, blended for its weights, may be more than half an 8-bit level from the
+    /// blend for `weights`. No texel's linear value moves by more than `Σ |Δwₖ| reachₖ`, and
+    /// where it moves the sRGB curve rises at most as steeply as at the darkest value it can
+    /// reach.
+    fn is_stale(&self, weights: [f32; 3]) -> bool {
+        if self.weights == weights {
+            return false;
+        }
+        if weights == [0.0; 3] {
+            // At rest the texture is the neutral, texel for texel.
+            return true;
+        }
+        let drift: f32 = (0..3)
+            .map(|k| (weights[k] - self.weights[k]).abs() * self.reach[k])
+            .sum();
+        drift * srgb_slope(self.darkest - drift) > STALE_LEVELS
+    }
+}
+
+/// How far (8-bit levels) a tile may lag the exact blend before it is blended again. With the
+/// rounding to 8 bits a texel is then within one level of the exact blend.
+pub const STALE_LEVELS: f32 = 0.5;
+
+/// The slope of the sRGB encoding (8-bit levels per unit of linear light) at `x`, which only
+/// falls as `x` rises.
+fn srgb_slope(x: f32) -> f32 {
+    if x <= 0.0031308 {
+        12.92 * 255.0
+    } else {
+        255.0 * 1.055 / 2.4 * x.powf(-7.0 / 12.0)
+    }
 }
 
 /// The blended skin texture of one clone, and what the CPU needs to update it.
@@ -158,6 +214,8 @@ pub struct TextureBlend {
     current: [f32; 3],
     tiles: usize,
     texels: usize,
+    /// Tiles and texels blended so far, over all updates.
+    blended: (u64, u64),
 }
 
 /// Linear light in [0, 1], at 65,536 steps, to the sRGB byte (made once, for every blend).
@@ -225,7 +283,9 @@ impl TextureBlend {
             };
             tiles += level_tiles.len();
             let mut band_texels = Vec::new();
+            let mut band_tiles = Vec::new();
             for &[tx, ty] in &level_tiles {
+                let first = band_texels.len();
                 for y in ty..(ty + TILE).min(lh) {
                     for x in tx..(tx + TILE).min(lw) {
                         let linear = |img: &image::RgbaImage| {
@@ -244,6 +304,23 @@ impl TextureBlend {
                         band_texels.push((4 * (lw * (y - y0) + x), v));
                     }
                 }
+                let texels = first..band_texels.len();
+                let reach = std::array::from_fn(|k| {
+                    band_texels[texels.clone()]
+                        .iter()
+                        .flat_map(|(_, v)| v[3 * (k + 1)..3 * (k + 2)].iter())
+                        .fold(0.0f32, |m, d| m.max(d.abs()))
+                });
+                band_tiles.push(Tile {
+                    darkest: band_texels[texels.clone()]
+                        .iter()
+                        .flat_map(|(_, v)| v[..3].iter())
+                        .fold(f32::INFINITY, |m, &n| m.min(n)),
+                    texels,
+                    rows: ty - y0..(ty + TILE).min(lh) - y0,
+                    reach,
+                    weights: [0.0; 3],
+                });
             }
             texels += band_texels.len();
             bands.push(Band {
@@ -252,6 +329,7 @@ impl TextureBlend {
                 y0,
                 bytes: neutral.as_raw()[(4 * lw * y0) as usize..(4 * lw * y1) as usize].to_vec(),
                 texels: band_texels,
+                tiles: band_tiles,
             });
         }
         let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
@@ -262,6 +340,7 @@ impl TextureBlend {
             current: [0.0; 3],
             tiles,
             texels,
+            blended: (0, 0),
         }
     }
 
@@ -270,9 +349,15 @@ impl TextureBlend {
         &self.view
     }
 
-    /// How many tiles and texels (over all mip levels) a blend updates.
+    /// How many tiles and texels (over all mip levels) a blend may update.
     pub fn extent(&self) -> (usize, usize) {
         (self.tiles, self.texels)
+    }
+
+    /// How many tiles and texels all the updates so far blended (the others were within
+    /// [`STALE_LEVELS`] of the blend).
+    pub fn blended(&self) -> (u64, u64) {
+        self.blended
     }
 
     /// Blends for `weights` and writes the changed bands to `queue` (they reach the texture
@@ -287,20 +372,38 @@ impl TextureBlend {
         let steps = u16::MAX as f32;
         let encode = &*ENCODE;
         for band in &mut self.bands {
-            for (at, v) in &band.texels {
-                let at = *at as usize;
-                for c in 0..3 {
-                    let x = v[c] + wu * v[3 + c] + wa * v[6 + c] + wi * v[9 + c];
-                    band.bytes[at + c] = encode[(x.clamp(0.0, 1.0) * steps + 0.5) as usize];
+            // The rows of the tiles blended again, which are uploaded.
+            let mut rows: Option<std::ops::Range<u32>> = None;
+            for tile in band.tiles.iter_mut().filter(|t| t.is_stale(weights)) {
+                let mut darkest = f32::INFINITY;
+                for (at, v) in &band.texels[tile.texels.clone()] {
+                    let at = *at as usize;
+                    for c in 0..3 {
+                        let x = v[c] + wu * v[3 + c] + wa * v[6 + c] + wi * v[9 + c];
+                        darkest = darkest.min(x);
+                        band.bytes[at + c] = encode[(x.clamp(0.0, 1.0) * steps + 0.5) as usize];
+                    }
                 }
+                tile.weights = weights;
+                tile.darkest = darkest;
+                self.blended.0 += 1;
+                self.blended.1 += tile.texels.len() as u64;
+                rows = Some(match rows {
+                    Some(r) => r.start.min(tile.rows.start)..r.end.max(tile.rows.end),
+                    None => tile.rows.clone(),
+                });
             }
+            let Some(rows) = rows else {
+                continue;
+            };
+            let row_bytes = 4 * band.width as usize;
             write_rows(
                 queue,
                 &self.texture,
                 band.level,
-                band.y0,
+                band.y0 + rows.start,
                 band.width,
-                &band.bytes,
+                &band.bytes[rows.start as usize * row_bytes..rows.end as usize * row_bytes],
             );
         }
     }

@@ -399,6 +399,7 @@ pub struct FrameMotion {
 /// The compute pass and its buffers; only the weights uniform changes from frame to frame.
 pub struct GpuDeform {
     vertex_count: usize,
+    triangle_count: usize,
     reach: Reach,
     units: Option<FaceUnits>,
     seal: Option<LipSeal>,
@@ -409,6 +410,7 @@ pub struct GpuDeform {
     pub output: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
     positions: wgpu::ComputePipeline,
+    faces: wgpu::ComputePipeline,
     normals: wgpu::ComputePipeline,
 }
 
@@ -438,11 +440,23 @@ impl GpuDeform {
         };
         let neutral = storage("deform neutral", bytemuck::cast_slice(&data.neutral));
         let targets = storage("deform targets", bytemuck::cast_slice(&data.targets));
-        let offsets = storage("deform offsets", bytemuck::cast_slice(&data.offsets));
-        let adjacency = storage("deform adjacency", bytemuck::cast_slice(&data.adjacency));
+        // The CSR offsets and the adjacency in one buffer (a shader stage may bind at most eight
+        // storage buffers): the offsets first, counted from the buffer's start.
+        let base = data.offsets.len() as u32;
+        let graph: Vec<u32> = (data.offsets.iter().map(|&o| o + base))
+            .chain(data.adjacency.iter().copied())
+            .collect();
+        let graph = storage("deform adjacency", bytemuck::cast_slice(&graph));
         let indices = storage("deform indices", bytemuck::cast_slice(&data.indices));
         let units = storage("deform units", bytemuck::cast_slice(&data.units));
         let seal = storage("deform seal", bytemuck::cast_slice(&data.seal));
+        let triangles = data.indices.len() / 3;
+        let faces = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("deformed triangle normals"),
+            size: (triangles.max(1) * 16) as u64,
+            usage: wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        });
         let output = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("deformed vertices"),
             size: (n.max(1) * std::mem::size_of::<GpuVertex>()) as u64,
@@ -482,14 +496,14 @@ impl GpuDeform {
                 entry(2, read),
                 entry(3, read),
                 entry(4, read),
-                entry(5, read),
-                entry(6, wgpu::BufferBindingType::Storage { read_only: false }),
+                entry(5, wgpu::BufferBindingType::Storage { read_only: false }),
+                entry(6, read),
                 entry(7, read),
-                entry(8, read),
+                entry(8, wgpu::BufferBindingType::Storage { read_only: false }),
             ],
         });
         let buffers = [
-            &weights, &neutral, &targets, &offsets, &adjacency, &indices, &output, &units, &seal,
+            &weights, &neutral, &targets, &graph, &indices, &output, &units, &seal, &faces,
         ];
         let entries: Vec<wgpu::BindGroupEntry> = buffers
             .iter()
@@ -504,10 +518,11 @@ impl GpuDeform {
             layout: &layout,
             entries: &entries,
         });
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("deform.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/deform.wgsl").into()),
-        });
+        let module = super::shader_module(
+            device,
+            "deform.wgsl",
+            include_str!("../../shaders/deform.wgsl"),
+        );
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("deform"),
             bind_group_layouts: &[Some(&layout)],
@@ -525,6 +540,7 @@ impl GpuDeform {
         };
         GpuDeform {
             vertex_count: n,
+            triangle_count: triangles,
             reach: Reach::of(data),
             units: data.face_units.clone(),
             seal: data.lip_seal.clone(),
@@ -533,6 +549,7 @@ impl GpuDeform {
             output,
             bind_group,
             positions: pipeline("deform_positions"),
+            faces: pipeline("face_normals"),
             normals: pipeline("deform_normals"),
         }
     }
@@ -572,7 +589,8 @@ impl GpuDeform {
         self.pivot
     }
 
-    /// Records the two dispatches (positions, then normals from the new positions).
+    /// Records the three dispatches (positions, the triangles' normals from the new positions,
+    /// then the vertices' normals from the triangles').
     pub fn encode(&self, encoder: &mut wgpu::CommandEncoder) {
         self.encode_timed(encoder, None);
     }
@@ -591,6 +609,8 @@ impl GpuDeform {
         pass.set_bind_group(0, &self.bind_group, &[]);
         pass.set_pipeline(&self.positions);
         pass.dispatch_workgroups(groups, 1, 1);
+        pass.set_pipeline(&self.faces);
+        pass.dispatch_workgroups((self.triangle_count as u32).div_ceil(64).max(1), 1, 1);
         pass.set_pipeline(&self.normals);
         pass.dispatch_workgroups(groups, 1, 1);
     }

@@ -25,6 +25,14 @@ pub use scene::{head_pivot, Antialias, FrameParams, HeadRenderer};
 pub use text::{format_color, parse_color, parse_size, MAX_SIDE};
 pub use units::FaceUnits;
 
+/// A shader module from WGSL source.
+pub(crate) fn shader_module(device: &wgpu::Device, label: &str, src: &str) -> wgpu::ShaderModule {
+    device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(label),
+        source: wgpu::ShaderSource::Wgsl(src.into()),
+    })
+}
+
 /// Maps a `MAP_READ` buffer after the queue's work, and copies its bytes out.
 pub(crate) fn read_buffer(device: &wgpu::Device, buffer: &wgpu::Buffer) -> Vec<u8> {
     let slice = buffer.slice(..);

@@ -98,7 +98,7 @@ fn material_kind(part: &Part) -> u32 {
 }
 
 /// The triangles, in texture coordinates, of the parts that sample the skin texture.
-fn textured_triangles(clone: &SpeakerClone) -> Vec<[[f32; 2]; 3]> {
+pub fn textured_triangles(clone: &SpeakerClone) -> Vec<[[f32; 2]; 3]> {
     clone
         .mesh
         .parts
@@ -796,10 +796,8 @@ impl Fxaa {
             min_filter: wgpu::FilterMode::Linear,
             ..Default::default()
         });
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("fxaa.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/fxaa.wgsl").into()),
-        });
+        let module =
+            super::shader_module(device, "fxaa.wgsl", include_str!("../../shaders/fxaa.wgsl"));
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("fxaa"),
             bind_group_layouts: &[Some(&layout)],
@@ -912,10 +910,7 @@ fn face_pipelines(
     format: wgpu::TextureFormat,
     samples: u32,
 ) -> FacePipelines {
-    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some("face.wgsl"),
-        source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/face.wgsl").into()),
-    });
+    let module = super::shader_module(device, "face.wgsl", include_str!("../../shaders/face.wgsl"));
     let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
         label: Some("face"),
         bind_group_layouts: &[Some(layout)],
