@@ -1,8 +1,9 @@
 //! The per-frame texture blend (`render::blend`): the blended texture equals the blend
 //! `n + Σ wᵢ (tᵢ − n)` computed on the CPU in linear light, at every mip level, to within the
 //! tolerance; the tiles that are not blended hold the neutral; the texels no face triangle
-//! samples are left out; and the texture returns to the neutral when the weights go back to
-//! zero.
+//! samples are left out; the texture returns to the neutral when the weights go back to zero;
+//! and a texture that follows the weights in small steps, re-blending only the tiles whose
+//! rounded weights change, ends as a blend made at once does, within a level of the exact one.
 
 use image::{Rgba, RgbaImage};
 use talkinghead::model::CloneTextures;
@@ -159,11 +160,12 @@ fn the_blended_texture_is_the_blend_at_every_level() {
     );
 }
 
-/// Weights that change in small steps, as in speech: a tile is blended again only when the
-/// change since its last blend could move it by more than half a level, so some steps leave
-/// tiles as they are, and every texel stays within one level of a blend made at once.
+/// Weights that change in small steps, as in speech: each tile is blended with the weights
+/// rounded to its own steps and blended again only when they change, so some steps leave tiles
+/// as they are; the texture at the end is the one a blend made at once gives, byte for byte,
+/// and where the visemes differ it is within a level of the exact blend.
 #[test]
-fn a_texture_that_follows_small_steps_stays_within_a_level_of_the_blend() {
+fn a_texture_that_follows_small_steps_ends_as_the_blend_made_at_once() {
     let ctx = GpuContext::with_choice(AdapterChoice::Cpu).expect("a software adapter (lavapipe)");
     let tex = textures();
     let mut stepped = TextureBlend::new(&ctx.device, &ctx.queue, &tex, &WHOLE);
@@ -171,8 +173,11 @@ fn a_texture_that_follows_small_steps_stays_within_a_level_of_the_blend() {
     let steps = 400;
     for s in 1..=steps {
         let f = s as f32 / steps as f32;
+        // Past the target and back, as a gesture overshoots.
+        let f = if s % 2 == 0 { f } else { (f * 1.3).min(1.0) };
         stepped.update(&ctx.queue, target.map(|w| w * f));
     }
+    stepped.update(&ctx.queue, target);
     let (tiles, _) = stepped.extent();
     let (blended, _) = stepped.blended();
     assert!(
@@ -181,21 +186,43 @@ fn a_texture_that_follows_small_steps_stays_within_a_level_of_the_blend() {
     );
     let mut direct = TextureBlend::new(&ctx.device, &ctx.queue, &tex, &WHOLE);
     direct.update(&ctx.queue, target);
+    let chains: Vec<Vec<RgbaImage>> = tex.all().iter().map(|t| mip_chain(t)).collect();
     for level in [0u32, 1, 3] {
         let (a, b) = (
             read_level(&ctx, &stepped, level),
             read_level(&ctx, &direct, level),
         );
-        let worst = a
-            .pixels()
-            .zip(b.pixels())
-            .flat_map(|(p, q)| (0..3).map(move |c| p.0[c].abs_diff(q.0[c])))
-            .max()
-            .unwrap_or(0);
-        assert!(
-            worst <= 1,
-            "level {level}: a texel that followed the steps is {worst} levels from the blend"
+        let differing = a.pixels().zip(b.pixels()).filter(|(p, q)| p != q).count();
+        assert_eq!(
+            differing, 0,
+            "level {level}: texels that depend on the steps before the last"
         );
+    }
+    // Where the visemes differ (the corner), the rounded weights keep every texel within a
+    // level of the exact blend, whatever the weights.
+    let mut rng = Xorshift(0x9e37_79b9_7f4a_7c15);
+    for _ in 0..12 {
+        let w = [rng.unit(), rng.unit(), rng.unit()];
+        direct.update(&ctx.queue, w);
+        for level in [0u32, 1, 3] {
+            let got = read_level(&ctx, &direct, level);
+            let (l, side) = (level as usize, got.width());
+            let mut worst = 0u8;
+            for (x, y, p) in got.enumerate_pixels() {
+                if x < 40 * side / SIDE || y >= 24 * side / SIDE {
+                    continue;
+                }
+                let at = |k: usize| chains[k][l].get_pixel(x, y).0;
+                let want = cpu_blend(at(0), [at(1), at(2), at(3)], w);
+                for (got, want) in p.0.iter().zip(want) {
+                    worst = worst.max(got.abs_diff(want));
+                }
+            }
+            assert!(
+                worst <= 1,
+                "weights {w:?}, level {level}: a texel in the corner is {worst} levels from the exact blend"
+            );
+        }
     }
 }
 

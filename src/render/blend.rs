@@ -10,13 +10,14 @@
 //! neutral by more than [`VISEME_TOLERANCE`], and only when the weights change. Every other tile
 //! holds the neutral, which equals the blend there to within that tolerance or is never read.
 //!
-//! Of those tiles a frame blends again only the ones that the weights' change since their last
-//! blend could move by more than [`STALE_LEVELS`] of an 8-bit level (the bound goes by the
-//! tile's largest difference from the neutral and the sRGB curve's slope at its darkest texel),
-//! and uploads the rows between the first and the last of them. Most tiles differ from the
-//! neutral by a few levels only, and follow the weights in steps. In the render bench's motion
-//! 46 % of the default speaker's tiles are blended a frame; at zero weights every tile is the
-//! neutral again, texel for texel.
+//! Each of those tiles is blended with the frame's weights rounded to steps of its own, fine
+//! enough that the rounding moves none of its texels by more than [`STALE_LEVELS`] of an 8-bit
+//! level (the steps go by the tile's largest difference from the neutral and the sRGB curve's
+//! slope at the darkest value the tile can take), and a frame blends again only the tiles whose
+//! rounded weights changed, uploading the rows between the first and the last of them. Most
+//! tiles differ from the neutral by a few levels only, and follow the weights in coarse steps.
+//! A tile's content is a function of the frame's weights alone, so a frame is the same whatever
+//! was drawn before it; at zero weights every tile is the neutral, texel for texel.
 //!
 //! The blend runs on the CPU and its rows are uploaded: on lavapipe, frames ran about a tenth faster than with a compute pass over the
 //! same texels, whose texture loads and stores cost the software GPU more than the arithmetic.
@@ -162,36 +163,49 @@ struct Tile {
     /// Its texels in the band's list, and its rows in the band.
     texels: std::ops::Range<usize>,
     rows: std::ops::Range<u32>,
-    /// The largest difference of each viseme from the neutral (linear light, any texel and
-    /// channel).
-    reach: [f32; 3],
-    /// The weights the tile was last blended with, and the darkest value it got (linear light).
-    weights: [f32; 3],
-    darkest: f32,
+    /// The step each weight is rounded to for this tile (0 for a viseme that does not differ
+    /// from the neutral here): see [`Tile::rounded`].
+    steps: [f32; 3],
+    /// The rounded weights the tile holds the blend of (zero: the neutral).
+    held: [f32; 3],
 }
 
 impl Tile {
-    /// Whether the tile, blended for its weights, may be more than half an 8-bit level from the
-    /// blend for `weights`. No texel's linear value moves by more than `Σ |Δwₖ| reachₖ`, and
-    /// where it moves the sRGB curve rises at most as steeply as at the darkest value it can
-    /// reach.
-    fn is_stale(&self, weights: [f32; 3]) -> bool {
-        if self.weights == weights {
-            return false;
-        }
-        if weights == [0.0; 3] {
-            // At rest the texture is the neutral, texel for texel.
-            return true;
-        }
-        let drift: f32 = (0..3)
-            .map(|k| (weights[k] - self.weights[k]).abs() * self.reach[k])
-            .sum();
-        drift * srgb_slope(self.darkest - drift) > STALE_LEVELS
+    /// The steps for a tile whose texels differ from the neutral by at most `reach` (per
+    /// viseme, linear light) and reach no darker than `darkest` for weights in [0, 1]. A weight
+    /// rounded to its step moves by at most half of it, which moves a texel's linear value by at
+    /// most `step/2 · reach`; where it moves the sRGB curve rises at most as steeply as at
+    /// `darkest`. So each viseme gets a third of [`STALE_LEVELS`].
+    fn steps(reach: [f32; 3], darkest: f32) -> [f32; 3] {
+        let slope = srgb_slope(darkest);
+        reach.map(|r| {
+            if r > 0.0 {
+                2.0 * STALE_LEVELS / 3.0 / (r * slope)
+            } else {
+                0.0
+            }
+        })
+    }
+
+    /// `weights` rounded to the tile's steps: what the tile is blended with. It depends on the
+    /// frame's weights alone, never on earlier frames, so a frame looks the same whatever was
+    /// drawn before it.
+    fn rounded(&self, weights: [f32; 3]) -> [f32; 3] {
+        std::array::from_fn(|k| {
+            let step = self.steps[k];
+            if step > 0.0 {
+                // Within [0, 1] still, and as close to the weight.
+                ((weights[k] / step).round() * step).clamp(0.0, 1.0)
+            } else {
+                0.0
+            }
+        })
     }
 }
 
-/// How far (8-bit levels) a tile may lag the exact blend before it is blended again. With the
-/// rounding to 8 bits a texel is then within one level of the exact blend.
+/// How far (8-bit levels) a tile's rounded weights may move its texels from the blend at the
+/// frame's weights. With the rounding to 8 bits a texel is then within one level of the exact
+/// blend.
 pub const STALE_LEVELS: f32 = 0.5;
 
 /// The slope of the sRGB encoding (8-bit levels per unit of linear light) at `x`, which only
@@ -305,21 +319,25 @@ impl TextureBlend {
                     }
                 }
                 let texels = first..band_texels.len();
+                let tile = &band_texels[texels.clone()];
                 let reach = std::array::from_fn(|k| {
-                    band_texels[texels.clone()]
-                        .iter()
+                    tile.iter()
                         .flat_map(|(_, v)| v[3 * (k + 1)..3 * (k + 2)].iter())
                         .fold(0.0f32, |m, d| m.max(d.abs()))
                 });
+                // The darkest any texel can get with the weights in [0, 1]: each viseme that
+                // darkens it, all the way.
+                let darkest = tile
+                    .iter()
+                    .flat_map(|(_, v)| {
+                        (0..3).map(|c| v[c] + (1..4).map(|k| v[3 * k + c].min(0.0)).sum::<f32>())
+                    })
+                    .fold(f32::INFINITY, f32::min);
                 band_tiles.push(Tile {
-                    darkest: band_texels[texels.clone()]
-                        .iter()
-                        .flat_map(|(_, v)| v[..3].iter())
-                        .fold(f32::INFINITY, |m, &n| m.min(n)),
+                    steps: Tile::steps(reach, darkest),
                     texels,
                     rows: ty - y0..(ty + TILE).min(lh) - y0,
-                    reach,
-                    weights: [0.0; 3],
+                    held: [0.0; 3],
                 });
             }
             texels += band_texels.len();
@@ -354,38 +372,40 @@ impl TextureBlend {
         (self.tiles, self.texels)
     }
 
-    /// How many tiles and texels all the updates so far blended (the others were within
-    /// [`STALE_LEVELS`] of the blend).
+    /// How many tiles and texels all the updates so far blended (the others' rounded weights
+    /// had not changed).
     pub fn blended(&self) -> (u64, u64) {
         self.blended
     }
 
-    /// Blends for `weights` and writes the changed bands to `queue` (they reach the texture
-    /// before the next submission's commands run), unless the texture already holds those
-    /// weights.
+    /// Blends for `weights` (each clamped to [0, 1], as [`crate::model::clone::texture_weights`]
+    /// gives them) and writes the rows of the tiles that changed to `queue` (they reach the
+    /// texture before the next submission's commands run).
     pub fn update(&mut self, queue: &wgpu::Queue, weights: [f32; 3]) {
+        let weights = weights.map(|w| w.clamp(0.0, 1.0));
         if self.current == weights {
             return;
         }
         self.current = weights;
-        let [wu, wa, wi] = weights;
         let steps = u16::MAX as f32;
         let encode = &*ENCODE;
         for band in &mut self.bands {
             // The rows of the tiles blended again, which are uploaded.
             let mut rows: Option<std::ops::Range<u32>> = None;
-            for tile in band.tiles.iter_mut().filter(|t| t.is_stale(weights)) {
-                let mut darkest = f32::INFINITY;
+            for tile in &mut band.tiles {
+                let held = tile.rounded(weights);
+                if held == tile.held {
+                    continue;
+                }
+                let [wu, wa, wi] = held;
                 for (at, v) in &band.texels[tile.texels.clone()] {
                     let at = *at as usize;
                     for c in 0..3 {
                         let x = v[c] + wu * v[3 + c] + wa * v[6 + c] + wi * v[9 + c];
-                        darkest = darkest.min(x);
                         band.bytes[at + c] = encode[(x.clamp(0.0, 1.0) * steps + 0.5) as usize];
                     }
                 }
-                tile.weights = weights;
-                tile.darkest = darkest;
+                tile.held = held;
                 self.blended.0 += 1;
                 self.blended.1 += tile.texels.len() as u64;
                 rows = Some(match rows {
