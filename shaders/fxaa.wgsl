@@ -31,32 +31,16 @@ fn luma(c: vec3<f32>) -> f32 {
     return sqrt(dot(c, vec3<f32>(0.299, 0.587, 0.114)));
 }
 
-// The pixel at `p` (clamped to the target, as the sampler clamps).
-fn pixel(p: vec2<i32>) -> vec3<f32> {
-    let last = vec2<i32>(textureDimensions(color)) - 1;
-    return textureLoad(color, clamp(p, vec2<i32>(0), last), 0).rgb;
-}
-
 @fragment
 fn fs_fxaa(in: Out) -> @location(0) vec4<f32> {
     let texel = 1.0 / vec2<f32>(textureDimensions(color));
     let uv = in.clip.xy * texel;
-    // The pixel and its eight neighbours, loaded once: a bilinear sample half a pixel off along
-    // both axes averages four of them, so these give the diagonal neighbours' lumas.
-    let q = vec2<i32>(floor(in.clip.xy));
-    let c_nw = pixel(q + vec2<i32>(-1, -1));
-    let c_n = pixel(q + vec2<i32>(0, -1));
-    let c_ne = pixel(q + vec2<i32>(1, -1));
-    let c_w = pixel(q + vec2<i32>(-1, 0));
-    let rgb_m = pixel(q);
-    let c_e = pixel(q + vec2<i32>(1, 0));
-    let c_sw = pixel(q + vec2<i32>(-1, 1));
-    let c_s = pixel(q + vec2<i32>(0, 1));
-    let c_se = pixel(q + vec2<i32>(1, 1));
-    let nw = luma(0.25 * (c_nw + c_n + c_w + rgb_m));
-    let ne = luma(0.25 * (c_n + c_ne + rgb_m + c_e));
-    let sw = luma(0.25 * (c_w + rgb_m + c_sw + c_s));
-    let se = luma(0.25 * (rgb_m + c_e + c_s + c_se));
+    let rgb_m = textureSampleLevel(color, linear_clamp, uv, 0.0).rgb;
+    // Diagonal neighbours; with bilinear filtering each averages four pixels.
+    let nw = luma(textureSampleLevel(color, linear_clamp, uv + vec2<f32>(-0.5, -0.5) * texel, 0.0).rgb);
+    let ne = luma(textureSampleLevel(color, linear_clamp, uv + vec2<f32>(0.5, -0.5) * texel, 0.0).rgb);
+    let sw = luma(textureSampleLevel(color, linear_clamp, uv + vec2<f32>(-0.5, 0.5) * texel, 0.0).rgb);
+    let se = luma(textureSampleLevel(color, linear_clamp, uv + vec2<f32>(0.5, 0.5) * texel, 0.0).rgb);
     let m = luma(rgb_m);
     let lo = min(m, min(min(nw, ne), min(sw, se)));
     let hi = max(m, max(max(nw, ne), max(sw, se)));
