@@ -19,14 +19,15 @@
 //! A tile's content is a function of the frame's weights alone, so a frame is the same whatever
 //! was drawn before it; at zero weights every tile is the neutral, texel for texel.
 //!
-//! The blend runs on the CPU and its rows are uploaded: on lavapipe, frames ran about a tenth faster than with a compute pass over the
-//! same texels, whose texture loads and stores cost the software GPU more than the arithmetic.
+//! The blend runs on the CPU and its rows are uploaded: on lavapipe, frames ran about a tenth
+//! faster than with a compute pass over the same texels, whose texture loads and stores cost the
+//! software GPU more than the arithmetic.
 //! The sources are kept in linear light, as the neutral and the three differences, and the
 //! result is encoded to sRGB through a table of 65,536 steps: at weights (0.3, 0.8, 0.5), 0.6 %
 //! of the default speaker's texels come out one level from the exact blend (44 % did from the
 //! compute pass, whose power function lavapipe approximates).
 
-use super::offscreen::srgb_to_linear;
+use super::offscreen::{linear_to_srgb, srgb_to_linear};
 use crate::model::CloneTextures;
 
 /// Viseme texels within this many 8-bit levels of the neutral count as equal to it. One level
@@ -235,19 +236,12 @@ pub struct TextureBlend {
 /// Linear light in [0, 1], at 65,536 steps, to the sRGB byte (made once, for every blend).
 static ENCODE: std::sync::LazyLock<Vec<u8>> = std::sync::LazyLock::new(|| {
     (0..=u16::MAX)
-        .map(|i| linear_to_srgb(i as f64 / u16::MAX as f64))
+        .map(|i| {
+            let s = linear_to_srgb(i as f64 / u16::MAX as f64);
+            (s * 255.0).round().clamp(0.0, 255.0) as u8
+        })
         .collect()
 });
-
-/// Linear light in [0, 1] as the nearest sRGB byte.
-fn linear_to_srgb(c: f64) -> u8 {
-    let s = if c <= 0.0031308 {
-        12.92 * c
-    } else {
-        1.055 * c.powf(1.0 / 2.4) - 0.055
-    };
-    (s * 255.0).round().clamp(0.0, 255.0) as u8
-}
 
 impl TextureBlend {
     /// Uploads the neutral (with its mip chain) as the blended texture and prepares the blend.

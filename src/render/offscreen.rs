@@ -508,6 +508,15 @@ pub fn render_image(
     Ok(FrameRenderer::new(clone, view, size, background)?.frame(params))
 }
 
+/// The sRGB transfer function: linear light in [0, 1] to the encoded value in [0, 1].
+pub fn linear_to_srgb(c: f64) -> f64 {
+    if c <= 0.0031308 {
+        12.92 * c
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    }
+}
+
 /// An sRGB colour (`#rrggbb` bytes) as the linear RGBA the renderer clears with.
 pub fn srgb_to_linear([r, g, b]: [u8; 3]) -> [f32; 4] {
     let f = |c: u8| {

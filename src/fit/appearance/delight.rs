@@ -77,13 +77,7 @@ fn to_linear(v: f32) -> f64 {
 }
 
 fn to_srgb(l: f64) -> f32 {
-    let l = l.clamp(0.0, 1.0);
-    let c = if l <= 0.003_130_8 {
-        12.92 * l
-    } else {
-        1.055 * l.powf(1.0 / 2.4) - 0.055
-    };
-    (c * 255.0) as f32
+    (crate::render::offscreen::linear_to_srgb(l.clamp(0.0, 1.0)) * 255.0) as f32
 }
 
 /// The fitted lighting: per channel, the shading `S(n) = Σ c_j Y_j(n)` in the photo's linear
