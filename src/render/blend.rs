@@ -227,8 +227,6 @@ pub struct TextureBlend {
     bands: Vec<Band>,
     /// The weights the texture holds now (all zero: the neutral it starts as).
     current: [f32; 3],
-    tiles: usize,
-    texels: usize,
     /// Tiles and texels blended so far, over all updates.
     blended: (u64, u64),
 }
@@ -277,7 +275,6 @@ impl TextureBlend {
             write_rows(queue, &texture, level as u32, 0, img.width(), img.as_raw());
         }
         let mut bands = Vec::new();
-        let (mut tiles, mut texels) = (0, 0);
         for (level, neutral) in chains[0].iter().enumerate() {
             let visemes: Vec<&image::RgbaImage> = chains[1..].iter().map(|c| &c[level]).collect();
             let (lw, lh) = neutral.dimensions();
@@ -289,7 +286,6 @@ impl TextureBlend {
             ) else {
                 continue;
             };
-            tiles += level_tiles.len();
             let mut band_texels = Vec::new();
             let mut band_tiles = Vec::new();
             for &[tx, ty] in &level_tiles {
@@ -334,7 +330,6 @@ impl TextureBlend {
                     held: [0.0; 3],
                 });
             }
-            texels += band_texels.len();
             bands.push(Band {
                 level: level as u32,
                 width: lw,
@@ -350,8 +345,6 @@ impl TextureBlend {
             view,
             bands,
             current: [0.0; 3],
-            tiles,
-            texels,
             blended: (0, 0),
         }
     }
@@ -363,7 +356,9 @@ impl TextureBlend {
 
     /// How many tiles and texels (over all mip levels) a blend may update.
     pub fn extent(&self) -> (usize, usize) {
-        (self.tiles, self.texels)
+        self.bands.iter().fold((0, 0), |(tiles, texels), b| {
+            (tiles + b.tiles.len(), texels + b.texels.len())
+        })
     }
 
     /// How many tiles and texels all the updates so far blended (the others' rounded weights

@@ -446,7 +446,7 @@ impl GpuDeform {
         let graph: Vec<u32> = (data.offsets.iter().map(|&o| o + base))
             .chain(data.adjacency.iter().copied())
             .collect();
-        let graph = storage("deform adjacency", bytemuck::cast_slice(&graph));
+        let graph = storage("deform graph", bytemuck::cast_slice(&graph));
         let indices = storage("deform indices", bytemuck::cast_slice(&data.indices));
         let units = storage("deform units", bytemuck::cast_slice(&data.units));
         let seal = storage("deform seal", bytemuck::cast_slice(&data.seal));
