@@ -20,7 +20,7 @@ struct Weights {
     seal_count: u32,
     // The seal units' weights (from the six parameters: the lips brought together across the
     // mouth once they meet at the middle).
-    s: array<vec4<f32>, 5>,
+    s: array<vec4<f32>, 15>,
 }
 
 struct Vertex {

@@ -20,11 +20,11 @@ use talkinghead::phonetics::{Alphabet, ParamSource, SpeakerModel};
 
 const SPEAKERS: [&str; 4] = ["default", "f2", "m1", "m2"];
 
-/// Largest inner-lip gap (mm) of a closure, at the midline and at every inner-lip pair across
-/// the mouth, and the largest lower-lip-to-incisor distance of a labiodental, said alone and at
-/// 5.5 syllables a second: the goals. Measured on the shipped speakers: closures 0.00 mm in both,
-/// across the mouth too (with the lip seal; up to 2.9 mm to the sides without it);
-/// labiodentals up to 0.11 mm alone and 0.13 mm in running speech.
+/// Largest inner-lip gap (mm) of a closure, at the midline and at every pair of the lips' seam
+/// across the mouth, and the largest lower-lip-to-incisor distance of a labiodental, said alone
+/// and at 5.5 syllables a second: the goals. Measured on the shipped speakers: closures −0.20 mm
+/// at the midline and at most −0.20 mm across the mouth (the lip seal presses them together),
+/// alone and in running speech; labiodentals up to 0.06 mm in both.
 const CLOSED_MM: f64 = 0.3;
 const LABIODENTAL_MM: f64 = 1.0;
 
@@ -585,11 +585,11 @@ fn phonemes_said_alone_match_the_true_clones() {
             PHONEMES.len(),
             table.join(", ")
         );
-        // Measured with the anatomy prior (largest |Δ|, mm): jaw opening 0.81–1.89 (default
-        // [p]), mouth width 1.78–4.36 (f2 [v]), protrusion 0.50–1.86 (default [b]), inner-lip
-        // gap 1.06–2.00 (m2 [u]), lip to incisors 0.01–0.13 (both clones touch). The bounds are
-        // about 1.25× the worst of the four, so that a fit whose phonemes drift from the
-        // speaker's fails here; at the labiodentals, 0.5 mm: the contact is what counts.
+        // Measured (largest |Δ|, mm): jaw opening 0.58–2.21 (m2 [p]), mouth width 3.30–4.99 (m2
+        // [v]), protrusion 0.48–2.08 (m2 [m]), inner-lip gap 1.18–2.13 (default [i]), lip to
+        // incisors 0.01–0.05 (both clones touch). The bounds were set at about 1.25× the worst
+        // of the four, so that a fit whose phonemes drift from the speaker's fails here; at the
+        // labiodentals, 0.5 mm: the contact is what counts.
         let bounds = [2.4, 5.5, 2.3, 2.5, 0.5];
         for k in 0..5 {
             if worst[k].0 > bounds[k] {
@@ -597,6 +597,166 @@ fn phonemes_said_alone_match_the_true_clones() {
                     "{name} [{}]: {} {:.2} mm from the true clone's (at most {})",
                     worst[k].1, WHAT[k], worst[k].0, bounds[k]
                 ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// What a viewer sees of the teeth and tongue between closed lips: the mouth of `mesh` at `a`
+/// (deformed as the renderer does, with the lip seal), projected by the renderer's camera for
+/// `view`, and sampled on a grid of about 0.1 mm over the lips; each sample takes the
+/// front-facing triangle nearest the eye, as the depth test does. Returns the samples where a
+/// tooth or the tongue is in front, the furthest of them from the midline (mm), and how many
+/// samples make half of one pixel of a 1280×720 frame (less than a viewer can see).
+fn teeth_seen_between_the_lips(
+    clone: &talkinghead::model::SpeakerClone,
+    contacts: &talkinghead::model::mouth::ContactModel,
+    view: talkinghead::render::View,
+    a: &Params,
+) -> (usize, f32, usize) {
+    use glam::{Vec3, Vec4Swizzles};
+    let mesh = &clone.mesh;
+    let rig = &contacts.rig;
+    let cam = talkinghead::render::Camera::framing(view, clone.framing_bounds());
+    let view_proj = cam.view_proj(1.0);
+    let project = |p: [f32; 3]| {
+        let c = view_proj * Vec3::from(p).extend(1.0);
+        c.xyz() / c.w
+    };
+    let skin_part = mesh.part("skin").unwrap();
+    let skin = talkinghead::model::seal::deform_sealed(contacts.seal.as_ref(), skin_part, a);
+    let mut parts = vec![(false, skin.clone(), &skin_part.indices)];
+    for name in ["upper_teeth", "lower_teeth", "tongue"] {
+        if let Some(p) = mesh.part(name) {
+            parts.push((true, deform(p, a), &p.indices));
+        }
+    }
+    // The lips' box on screen: from corner to corner, 5 mm above and below the slit.
+    let mm = 2.0 * (cam.fov_y * 0.5).tan() * cam.distance / 2.0;
+    let (c0, c1) = (skin[rig.corners[0]], skin[rig.corners[1]]);
+    let mid = skin[rig.upper_mid];
+    let corners = [c0, c1, mid].map(project);
+    let lo = corners.iter().fold(Vec3::INFINITY, |m, p| m.min(*p)) - Vec3::splat(5.0 / mm);
+    let hi = corners.iter().fold(Vec3::NEG_INFINITY, |m, p| m.max(*p)) + Vec3::splat(5.0 / mm);
+    // Front-facing triangles in the box, binned by screen column.
+    const BINS: usize = 64;
+    let bin = |x: f32| (((x - lo.x) / (hi.x - lo.x) * BINS as f32) as usize).min(BINS - 1);
+    let mut bins: Vec<Vec<(bool, [Vec3; 3])>> = vec![Vec::new(); BINS];
+    for (inside, pos, idx) in &parts {
+        for t in idx.chunks_exact(3) {
+            let q = [0, 1, 2].map(|k| project(pos[t[k] as usize]));
+            let area =
+                (q[1].x - q[0].x) * (q[2].y - q[0].y) - (q[1].y - q[0].y) * (q[2].x - q[0].x);
+            let (x0, x1) = (
+                q.iter().map(|p| p.x).fold(f32::INFINITY, f32::min),
+                q.iter().map(|p| p.x).fold(f32::NEG_INFINITY, f32::max),
+            );
+            let (y0, y1) = (
+                q.iter().map(|p| p.y).fold(f32::INFINITY, f32::min),
+                q.iter().map(|p| p.y).fold(f32::NEG_INFINITY, f32::max),
+            );
+            if area <= 0.0 || x1 < lo.x || x0 > hi.x || y1 < lo.y || y0 > hi.y {
+                continue;
+            }
+            for b in &mut bins[bin(x0.max(lo.x))..=bin(x1.min(hi.x))] {
+                b.push((*inside, q));
+            }
+        }
+    }
+    let step = 0.1 / mm;
+    let (mut seen, mut furthest) = (0, 0.0f32);
+    let mut x = lo.x;
+    while x < hi.x {
+        let mut y = lo.y;
+        while y < hi.y {
+            let mut nearest: Option<(f32, bool)> = None;
+            for (inside, q) in &bins[bin(x)] {
+                let (a, b, c) = (q[0], q[1], q[2]);
+                let d = (b.y - c.y) * (a.x - c.x) + (c.x - b.x) * (a.y - c.y);
+                let w0 = ((b.y - c.y) * (x - c.x) + (c.x - b.x) * (y - c.y)) / d;
+                let w1 = ((c.y - a.y) * (x - c.x) + (a.x - c.x) * (y - c.y)) / d;
+                let w2 = 1.0 - w0 - w1;
+                if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+                    continue;
+                }
+                let z = w0 * a.z + w1 * b.z + w2 * c.z;
+                if nearest.is_none_or(|(nz, _)| z < nz) {
+                    nearest = Some((z, *inside));
+                }
+            }
+            if let Some((_, true)) = nearest {
+                seen += 1;
+                furthest = furthest.max(((x - project(mid).x) * mm).abs());
+            }
+            y += step;
+        }
+        x += step;
+    }
+    let pixel_mm = 2.0 * mm / 720.0;
+    (seen, furthest, (0.5 * (pixel_mm / 0.1).powi(2)) as usize)
+}
+
+/// Closed lips hide the teeth: at every bilabial, said alone and in running speech, seen from
+/// the front and at three-quarters as the renderer's cameras see them, no tooth and no part of
+/// the tongue shows between the lips.
+#[test]
+fn closed_lips_hide_the_teeth() {
+    use talkinghead::render::View;
+    let (c, v) = (0.07, 0.11);
+    let running = script(
+        &[
+            ("_", 0.3),
+            ("p", c),
+            ("a", v),
+            ("m", c),
+            ("a", v),
+            ("b", c),
+            ("i", v),
+            ("p", c),
+            ("u", v),
+            ("_", 0.3),
+        ],
+        "fr",
+    );
+    let mut failures = Vec::new();
+    for name in SPEAKERS {
+        let clone =
+            talkinghead::model::SpeakerClone::load(&assets_dir().join("speakers").join(name))
+                .unwrap();
+        let (model, _, _) = speaker(name);
+        let contacts = model.contacts.as_deref().unwrap();
+        let traj = model.trajectory(&running, false).unwrap();
+        let mut closures: Vec<(String, Params)> = ["p", "b", "m"]
+            .iter()
+            .map(|ph| (format!("[{ph}] alone"), realise(&model, ph).unwrap()))
+            .collect();
+        for ph in running
+            .phones
+            .iter()
+            .filter(|p| matches!(p.phone.as_str(), "p" | "b" | "m"))
+        {
+            closures.push((
+                format!("[{}] at {:.2} s", ph.phone, ph.centre()),
+                traj.at(ph.centre()),
+            ));
+        }
+        for (what, a) in &closures {
+            for view in [View::Front, View::ThreeQuarter] {
+                let (seen, furthest, allowed) =
+                    teeth_seen_between_the_lips(&clone, contacts, view, a);
+                println!(
+                    "{name} {what} {}: {seen} samples of teeth (0.1 mm; {allowed} allowed), out to {furthest:.1} mm",
+                    view.name()
+                );
+                // Measured: none, except 5 samples at one closure of f2 in running speech (a
+                // speck 16 mm from the midline, a third of a pixel at 1280×720); 990-1,830 (a
+                // line of teeth across the mouth) in front view and 560-1,030 at three-quarters
+                // when the seal closed pairs whose two vertices, each picked on its own, lay
+                // up to 5 mm apart across the mouth.
+                if seen > allowed {
+                    failures.push(format!("{name} {what} {}: {seen} samples show a tooth, out to {furthest:.1} mm from the midline", view.name()));
+                }
             }
         }
     }

@@ -17,8 +17,6 @@
 //! **Regression (§3.4).** Every vertex coordinate of every part is regressed on `[1, a]` over the
 //! configurations (least squares): the intercept is `M_s`, the slopes the six morph targets.
 
-use std::collections::HashMap;
-
 use super::rigid::rigid;
 use super::sparse::SpdSystem;
 use crate::params::{Params, N_PARAMS};
@@ -41,18 +39,7 @@ pub enum ArticulateError {
     Singular,
 }
 
-/// Vertices at the same position (UV seams) share one unknown: `unique[v]` and the count.
-pub fn weld(positions: &[[f64; 3]]) -> (Vec<usize>, usize) {
-    let mut map: HashMap<[i64; 3], usize> = HashMap::new();
-    let mut unique = Vec::with_capacity(positions.len());
-    for p in positions {
-        let key = p.map(|v| (v * 1e4).round() as i64);
-        let n = map.len();
-        unique.push(*map.entry(key).or_insert(n));
-    }
-    let n = map.len();
-    (unique, n)
-}
+pub use crate::model::mesh::weld;
 
 /// The skin's displacement interpolator: factorised once, one solve per coordinate and
 /// configuration.

@@ -188,75 +188,14 @@ fn subsets(al: &Aligned) -> Result<Vec<Subset>, String> {
     ])
 }
 
-/// Which lip each skin vertex of the generic head lies on: +1 the upper, −1 the lower, 0 neither
-/// (more than 10 mm from both lips' inner edges, as
-/// [`MouthRig::lip_sides`](crate::model::mouth::MouthRig::lip_sides) tells). The lip is
-/// the one whose inner edge is nearer along the surface: the inside of a lip curls in towards the
-/// other lip and, on a head whose lips nearly meet, lies nearer in space to the other lip's
-/// edge, across the mouth slit, than to its own; along the surface the other lip is reached only
-/// round the mouth corners.
-fn lip_sides_along(rig: &crate::model::mouth::MouthRig, skin: &Part) -> Vec<i8> {
-    use std::cmp::Reverse;
-    use std::collections::BinaryHeap;
-    let near = rig.lip_sides(&skin.positions);
-    let positions: Vec<[f64; 3]> = skin.positions.iter().map(|p| p.map(f64::from)).collect();
-    let (unique, n) = super::articulate::weld(&positions);
-    let mut neighbours: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
-    for t in skin.indices.chunks_exact(3) {
-        for e in 0..3 {
-            let (a, b) = (t[e] as usize, t[(e + 1) % 3] as usize);
-            let (ua, ub) = (unique[a], unique[b]);
-            if ua != ub {
-                let d = (0..3)
-                    .map(|k| (positions[a][k] - positions[b][k]).powi(2))
-                    .sum::<f64>()
-                    .sqrt();
-                neighbours[ua].push((ub, d));
-                neighbours[ub].push((ua, d));
-            }
-        }
-    }
-    // Distances along the edges from the nearest source (Dijkstra; non-negative f64s order as
-    // their bits do).
-    let along = |sources: &mut dyn Iterator<Item = usize>| -> Vec<f64> {
-        let mut dist = vec![f64::INFINITY; n];
-        let mut heap = BinaryHeap::new();
-        for s in sources {
-            dist[unique[s]] = 0.0;
-            heap.push(Reverse((0u64, unique[s])));
-        }
-        while let Some(Reverse((bits, v))) = heap.pop() {
-            let d = f64::from_bits(bits);
-            if d > dist[v] {
-                continue;
-            }
-            for &(u, w) in &neighbours[v] {
-                if d + w < dist[u] {
-                    dist[u] = d + w;
-                    heap.push(Reverse(((d + w).to_bits(), u)));
-                }
-            }
-        }
-        dist
-    };
-    let upper = along(&mut rig.pairs.iter().map(|&(a, _)| a));
-    let lower = along(&mut rig.pairs.iter().map(|&(_, b)| b));
-    near.iter()
-        .enumerate()
-        .map(|(v, &side)| match side {
-            0 => 0,
-            _ if upper[unique[v]] < lower[unique[v]] => 1,
-            _ => -1,
-        })
-        .collect()
-}
-
 /// Lip fleshpoints anchored on their own lip. Where the neutral rests with the lips closed, a
 /// marker on one lip may lie closest to the other lip's surface; anchored there, it would drag
 /// the wrong lip when the mouth opens. A marker's lip is told by how it moves: in the
 /// configuration where the lower teeth drop most, a lower-lip marker drops with them and an
 /// upper-lip marker does not. A marker anchored on the other lip is projected again onto its
-/// own lip's triangles ([`lip_sides_along`] on the generic head).
+/// own lip's triangles
+/// ([`MouthRig::lip_sides_along`](crate::model::mouth::MouthRig::lip_sides_along) on the
+/// generic head).
 fn lip_sided(
     al: &Aligned,
     generic: &GenericHead,
@@ -269,7 +208,7 @@ fn lip_sided(
         return anchors;
     };
     let skin = &generic.mesh.parts[si];
-    let sides = lip_sides_along(&rig, skin);
+    let sides = rig.lip_sides_along(&skin.positions, &skin.indices, &rig.pairs);
     let teeth = al.indices(|g| g == Group::LowerTeeth);
     if teeth.is_empty() {
         return anchors;

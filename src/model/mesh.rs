@@ -144,3 +144,16 @@ pub fn deform(part: &Part, a: &Params) -> Vec<[f32; 3]> {
     }
     out
 }
+
+/// Vertices at the same position (UV seams) share one unknown: `unique[v]` and the count.
+pub fn weld(positions: &[[f64; 3]]) -> (Vec<usize>, usize) {
+    let mut map: std::collections::HashMap<[i64; 3], usize> = std::collections::HashMap::new();
+    let mut unique = Vec::with_capacity(positions.len());
+    for p in positions {
+        let key = p.map(|v| (v * 1e4).round() as i64);
+        let n = map.len();
+        unique.push(*map.entry(key).or_insert(n));
+    }
+    let n = map.len();
+    (unique, n)
+}

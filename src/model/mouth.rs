@@ -9,8 +9,13 @@
 //! 2.2 and 2.3 (inner lip, upper and lower midpoints), 8.3 and 8.4 (mouth corners) and 8.1, 8.2
 //! (outer lip midpoints). The mouth slit is the parabola through the corners and the middle of
 //! 2.2–2.3. At a few stations across the mouth width, the *inner-lip pair* is the upper-lip
-//! vertex just above the slit and the lower-lip vertex just below it; the signed gap of a pair is
-//! `y(upper) − y(lower)`, so a negative gap is lips crossed (or compressed, when small). The
+//! vertex just above the slit and the lower-lip vertex just below it, each picked on its own
+//! (they mark which lip a vertex belongs to). The *seam* is denser and is what a viewer sees
+//! meet: at each of its stations the upper lip's vertex nearest the slit, and the lower lip's
+//! vertex nearest the slit and that upper vertex across the mouth. The signed gap of a seam pair
+//! is the upper vertex's height above the lower's along the slit ([`slit_gap`]), so a negative
+//! gap is lips crossed (or compressed, when small); the lips' gaps and crossings are measured
+//! and kept on the seam. The
 //! upper incisors' edge is the polyline through the lowest vertex of each column of the front
 //! teeth, across the mouth (the teeth mesh is coarse: one column per tooth).
 //!
@@ -19,7 +24,7 @@
 //! parameters. [`ContactModel`] holds those functions for the mouth's vertices and solves the
 //! contacts in closed form: the smallest change of `a` (in a metric that lets the lips move
 //! freely, the jaw a little and nothing else) that closes the midline gap or brings the lower lip
-//! onto the incisors' edge while no inner-lip pair crosses (a small quadratic programme with the
+//! onto the incisors' edge while no pair of the seam crosses (a small quadratic programme with the
 //! pairs as inequalities), or that lifts every crossed pair back to contact. The trajectory applies
 //! these corrections, so what the screen shows is also what a trajectory CSV, a FAP stream or a
 //! glTF animation of the same script carries: the clone itself stays linear.
@@ -46,6 +51,13 @@ pub const LOWER_FACE_RADIUS_MM: f64 = 45.0;
 /// Where, across the mouth, inner-lip pairs are taken: fractions of the half-width from the
 /// middle towards each corner.
 pub const STATIONS: [f64; 9] = [-0.75, -0.55, -0.35, -0.15, 0.0, 0.15, 0.35, 0.55, 0.75];
+
+/// Where, across the mouth, the [seam](MouthRig::seam) is taken: fractions of the half-width
+/// from the middle towards each corner, close enough together that the lips cannot bow open
+/// between two of them, and out to where the corners begin.
+pub const SEAM_STATIONS: [f64; 15] = [
+    -0.95, -0.85, -0.75, -0.6, -0.45, -0.3, -0.15, 0.0, 0.15, 0.3, 0.45, 0.6, 0.75, 0.85, 0.95,
+];
 
 /// How far below zero a pair's gap may go: lips in contact press into each other.
 pub const COMPRESSION_MM: f64 = 0.5;
@@ -85,6 +97,15 @@ pub struct MouthRig {
     pub outer: [usize; 2],
     /// Inner-lip pairs (upper, lower skin vertex) at [`STATIONS`].
     pub pairs: Vec<(usize, usize)>,
+    /// The seam where the lips meet: at each of [`SEAM_STATIONS`], the upper lip's vertex
+    /// nearest the slit and the station, and the lower lip's vertex nearest the slit and that
+    /// upper vertex across the mouth (at the midline, FDP 2.2 and 2.3), with the slit's slope
+    /// (dy/dx) there. The [`pairs`](Self::pairs), each vertex picked on its own, lie up to 5 mm
+    /// apart across the mouth, and not always on the lip's edge; the seam's pairs are what a
+    /// viewer in front sees meet, so the lips' gaps and crossings are measured on them (along
+    /// the slit, [`slit_gap`]), and the lip seal closes them.
+    pub seam: Vec<(usize, usize)>,
+    pub seam_slopes: Vec<f64>,
     /// Lower-lip skin vertices near the midline that can meet the upper incisors.
     pub lower_lip: Vec<usize>,
     /// Upper-teeth vertices along the incisors' edge, in order across the mouth.
@@ -104,7 +125,7 @@ pub struct Measures {
     /// Signed distance between FDP 2.2 and 2.3 in the midsagittal plane (y and z; negative:
     /// upper below lower).
     pub inner_gap: f64,
-    /// Smallest and largest signed gap of the inner-lip pairs.
+    /// Smallest and largest signed gap of the seam's pairs.
     pub min_pair_gap: f64,
     pub max_pair_gap: f64,
     /// Distance between the mouth corners.
@@ -129,20 +150,27 @@ fn fdp(fp: &BTreeMap<String, u32>, name: &'static str, count: usize) -> Result<u
     Ok(index as usize)
 }
 
+/// The signed gap of a seam pair: how far the upper vertex `u` lies above the lower `l`,
+/// measured along a slit of slope `slope` (dy/dx), so that two vertices a little apart across
+/// the mouth on a slanting slit have no gap when both lie on it.
+pub fn slit_gap(u: [f64; 3], l: [f64; 3], slope: f64) -> f64 {
+    (u[1] - slope * u[0]) - (l[1] - slope * l[0])
+}
+
 fn f64s(p: [f32; 3]) -> [f64; 3] {
     [p[0] as f64, p[1] as f64, p[2] as f64]
 }
 
 /// The mouth slit: y and z as parabolas in x through the two corners and the middle point.
-struct Slit {
+pub(crate) struct Slit {
     mid: [f64; 3],
-    half_width: f64,
+    pub(crate) half_width: f64,
     cy: [f64; 2],
     cz: [f64; 2],
 }
 
 impl Slit {
-    fn new(left: [f64; 3], right: [f64; 3], mid: [f64; 3]) -> Slit {
+    pub(crate) fn new(left: [f64; 3], right: [f64; 3], mid: [f64; 3]) -> Slit {
         let half_width = 0.5 * (left[0] - right[0]).abs().max(1.0);
         // y(x) = mid_y + b·u + c·u², u = (x − mid_x) / half_width, through both corners.
         let (ul, ur) = (
@@ -169,13 +197,67 @@ impl Slit {
         }
     }
 
-    fn at(&self, u: f64) -> [f64; 3] {
+    /// dy/dx at `u`.
+    pub(crate) fn slope(&self, u: f64) -> f64 {
+        (self.cy[0] + 2.0 * self.cy[1] * u) / self.half_width
+    }
+
+    pub(crate) fn at(&self, u: f64) -> [f64; 3] {
         [
             self.mid[0] + u * self.half_width,
             self.mid[1] + self.cy[0] * u + self.cy[1] * u * u,
             self.mid[2] + self.cz[0] * u + self.cz[1] * u * u,
         ]
     }
+}
+
+/// The [seam](MouthRig::seam)'s pairs on `skin`, whose lips are apart around `slit`.
+fn seam_pairs(
+    skin: &Part,
+    slit: &Slit,
+    upper_mid: usize,
+    lower_mid: usize,
+) -> Result<Vec<(usize, usize)>, MouthError> {
+    let p = |v: usize| f64s(skin.positions[v]);
+    let (mid_x, half) = (slit.mid[0], slit.half_width);
+    // Each vertex's place across the mouth (fraction of the half-width) and its offset from the
+    // slit in height and depth.
+    let place: Vec<(f64, f64, f64)> = (0..skin.vertex_count())
+        .map(|v| {
+            let q = p(v);
+            let s = (q[0] - mid_x) / half;
+            let c = slit.at(s);
+            (s, q[1] - c[1], q[2] - c[2])
+        })
+        .collect();
+    let pick = |station: f64, above: bool, near_x: f64| -> Option<usize> {
+        (0..place.len())
+            .filter_map(|v| {
+                let (s, dy, dz) = place[v];
+                let within =
+                    (s - station).abs() < 0.12 && s.abs() < 1.0 && dy.abs() < 8.0 && dz.abs() < 4.0;
+                (within && (dy > 0.0) == above).then(|| {
+                    (
+                        v,
+                        dy.abs() + 0.3 * dz.abs() + 1.0 * (p(v)[0] - near_x).abs(),
+                    )
+                })
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(v, _)| v)
+    };
+    SEAM_STATIONS
+        .iter()
+        .map(|&f| {
+            if f == 0.0 {
+                return Ok((upper_mid, lower_mid));
+            }
+            let missing = |side| MouthError::NoLipVertex { side, fraction: f };
+            let up = pick(f, true, mid_x + f * half).ok_or(missing("upper"))?;
+            let lo = pick(f, false, p(up)[0]).ok_or(missing("lower"))?;
+            Ok((up, lo))
+        })
+        .collect()
 }
 
 impl MouthRig {
@@ -238,6 +320,8 @@ impl MouthRig {
             })?;
             pairs.push((up, lo));
         }
+        let seam = seam_pairs(skin, &slit, upper_mid, lower_mid)?;
+        let seam_slopes = SEAM_STATIONS.iter().map(|&f| slit.slope(f)).collect();
         // The upper incisors: front upper-teeth vertices within 5 mm of the midline; their edge
         // is the lowest of them in each 1 mm slab of x.
         let teeth: Vec<[f64; 3]> = upper_teeth.positions.iter().map(|&q| f64s(q)).collect();
@@ -304,12 +388,14 @@ impl MouthRig {
             })
             .map(|t| [t[0], t[1], t[2]])
             .collect();
-        Ok(MouthRig {
+        let mut rig = MouthRig {
             upper_mid,
             lower_mid,
             corners,
             outer,
             pairs,
+            seam,
+            seam_slopes,
             lower_lip,
             incisor_edge,
             lower_incisor,
@@ -319,7 +405,13 @@ impl MouthRig {
                 upper_teeth.vertex_count(),
                 lower_teeth.vertex_count(),
             ],
-        })
+        };
+        // The box above also takes in the inside of the upper lip where it curls down behind
+        // the lower one: only the lower lip's own vertices (told along the surface) meet the
+        // incisors at a labiodental.
+        let sides = rig.lip_sides_along(&skin.positions, &skin.indices, &rig.seam);
+        rig.lower_lip.retain(|&v| sides[v] != 1);
+        Ok(rig)
     }
 
     /// Finds the mouth on a mesh set's skin and teeth.
@@ -345,7 +437,12 @@ impl MouthRig {
         // across the face is no opening.
         let d = (u[1] - l[1]).hypot(u[2] - l[2]);
         let inner_gap = if u[1] >= l[1] { d } else { -d };
-        let gaps: Vec<f64> = self.pairs.iter().map(|&(a, b)| s(a)[1] - s(b)[1]).collect();
+        let gaps: Vec<f64> = self
+            .seam
+            .iter()
+            .zip(&self.seam_slopes)
+            .map(|(&(a, b), &k)| slit_gap(s(a), s(b), k))
+            .collect();
         let edge: Vec<[f64; 3]> = self.incisor_edge.iter().map(|&v| f64s(upper[v])).collect();
         let lip_to_incisor = self
             .lower_lip
@@ -596,10 +693,77 @@ impl MouthRig {
     }
 }
 
+impl MouthRig {
+    /// Which lip each skin vertex lies on: +1 the upper, −1 the lower, 0 neither (more than
+    /// 10 mm from both lips' inner edges, as [`MouthRig::lip_sides`] tells). The lip is the one
+    /// whose inner edge (the upper and the lower vertices of `pairs`) is nearer along the
+    /// surface: the inside of a lip curls in towards the other lip and, on a head whose lips
+    /// nearly meet, lies nearer in space (and sometimes higher or lower) than the other lip's
+    /// edge than to its own; along the surface the other lip is reached only round the mouth
+    /// corners. `positions` and `indices` are a skin of the rig's topology, lips apart.
+    pub fn lip_sides_along(
+        &self,
+        positions: &[[f32; 3]],
+        indices: &[u32],
+        pairs: &[(usize, usize)],
+    ) -> Vec<i8> {
+        use std::cmp::Reverse;
+        use std::collections::BinaryHeap;
+        let near = self.lip_sides(positions);
+        let positions: Vec<[f64; 3]> = positions.iter().map(|p| p.map(f64::from)).collect();
+        let (unique, n) = super::mesh::weld(&positions);
+        let mut neighbours: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+        for t in indices.chunks_exact(3) {
+            for e in 0..3 {
+                let (a, b) = (t[e] as usize, t[(e + 1) % 3] as usize);
+                let (ua, ub) = (unique[a], unique[b]);
+                if ua != ub {
+                    let d = DVec3::from(positions[a]).distance(positions[b].into());
+                    neighbours[ua].push((ub, d));
+                    neighbours[ub].push((ua, d));
+                }
+            }
+        }
+        // Distances along the edges from the nearest source (Dijkstra; non-negative f64s order
+        // as their bits do).
+        let along = |sources: &mut dyn Iterator<Item = usize>| -> Vec<f64> {
+            let mut dist = vec![f64::INFINITY; n];
+            let mut heap = BinaryHeap::new();
+            for s in sources {
+                dist[unique[s]] = 0.0;
+                heap.push(Reverse((0u64, unique[s])));
+            }
+            while let Some(Reverse((bits, v))) = heap.pop() {
+                let d = f64::from_bits(bits);
+                if d > dist[v] {
+                    continue;
+                }
+                for &(u, w) in &neighbours[v] {
+                    if d + w < dist[u] {
+                        dist[u] = d + w;
+                        heap.push(Reverse(((d + w).to_bits(), u)));
+                    }
+                }
+            }
+            dist
+        };
+        let upper = along(&mut pairs.iter().map(|&(a, _)| a));
+        let lower = along(&mut pairs.iter().map(|&(_, b)| b));
+        near.iter()
+            .enumerate()
+            .map(|(v, &side)| match side {
+                0 => 0,
+                _ if upper[unique[v]] < lower[unique[v]] => 1,
+                _ => -1,
+            })
+            .collect()
+    }
+}
+
 /// The closest point to `p` of the incisors' edge, the polyline through `edge` (its points in
 /// order across the mouth), and its distance: a curve, so that how densely the teeth are
 /// sampled along it does not count as distance.
-fn closest_on_edge(edge: &[[f64; 3]], p: [f64; 3]) -> ([f64; 3], f64) {
+pub(crate) fn closest_on_edge(edge: &[[f64; 3]], p: [f64; 3]) -> ([f64; 3], f64) {
     let p = DVec3::from(p);
     let mut best = (edge[0], p.distance(edge[0].into()));
     for w in edge.windows(2) {
@@ -746,7 +910,8 @@ pub struct ContactModel {
     pub rig: MouthRig,
     upper_mid: Affine3,
     lower_mid: Affine3,
-    pairs: Vec<(Affine3, Affine3)>,
+    /// The seam's pairs with the slit's slope at each.
+    pairs: Vec<(Affine3, Affine3, f64)>,
     lower_lip: Vec<Affine3>,
     edge: Vec<[f64; 3]>,
     /// The skin, and what must stay inside it (teeth, tongue), with their six targets.
@@ -776,7 +941,12 @@ impl ContactModel {
             .part("upper_teeth")
             .ok_or(MouthError::MissingPart("upper_teeth"))?;
         let a = |v: usize| Affine3::of(skin, v);
-        let pairs = rig.pairs.iter().map(|&(u, l)| (a(u), a(l))).collect();
+        let pairs = rig
+            .seam
+            .iter()
+            .zip(&rig.seam_slopes)
+            .map(|(&(u, l), &k)| (a(u), a(l), k))
+            .collect();
         let lower_lip = rig.lower_lip.iter().map(|&v| a(v)).collect();
         let edge = rig
             .incisor_edge
@@ -808,12 +978,18 @@ impl ContactModel {
         self.upper_mid.at(a)[1] - self.lower_mid.at(a)[1]
     }
 
-    /// The signed vertical gaps of the inner-lip pairs.
+    /// The signed gaps of the seam's pairs, along the slit ([`slit_gap`]).
     pub fn pair_gaps(&self, a: &Params) -> Vec<f64> {
         self.pairs
             .iter()
-            .map(|(u, l)| u.at(a)[1] - l.at(a)[1])
+            .map(|(u, l, k)| slit_gap(u.at(a), l.at(a), *k))
             .collect()
+    }
+
+    /// The gradient of a pair's [`slit_gap`].
+    fn pair_grad(u: &Affine3, l: &Affine3, slope: f64) -> Params {
+        let (gy, gx) = (Self::diff_grad(u, l, 1), Self::diff_grad(u, l, 0));
+        std::array::from_fn(|k| gy[k] - slope * gx[k])
     }
 
     /// The smallest change `δ` (metric [`FREEDOM`]) with `g·(a + δ) = g·a + r`.
@@ -882,7 +1058,7 @@ impl ContactModel {
     }
 
     /// The smallest change `δ` (metric [`FREEDOM`], lightly damped) that meets the equations
-    /// `g·δ = r` of `eqs` and keeps every inner-lip pair of `a` from crossing (gap ≥
+    /// `g·δ = r` of `eqs` and keeps every seam pair of `a` from crossing (gap ≥
     /// −[`COMPRESSION_MM`]): a small quadratic programme, solved by active sets. The model is
     /// linear, so this is exact: no alternation between the contact and the pairs that it
     /// would push through each other.
@@ -891,7 +1067,12 @@ impl ContactModel {
         let ineqs: Vec<(Params, f64)> = self
             .pairs
             .iter()
-            .map(|(u, l)| (Self::diff_grad(u, l, 1), limit - (u.at(a)[1] - l.at(a)[1])))
+            .map(|(u, l, k)| {
+                (
+                    Self::pair_grad(u, l, *k),
+                    limit - slit_gap(u.at(a), l.at(a), *k),
+                )
+            })
             .collect();
         let mut active: Vec<usize> = Vec::new();
         let mut delta = [0.0; N_PARAMS];
@@ -929,7 +1110,7 @@ impl ContactModel {
         delta
     }
 
-    /// `a` moved a fraction `k` of the way to a closure that keeps every inner-lip pair from
+    /// `a` moved a fraction `k` of the way to a closure that keeps every seam pair from
     /// crossing: FDP 2.2 onto 2.3 (vertical gap [`CLOSURE_GAP_MM`], no offset in depth), the
     /// rest of the lips following, pressed together at most by [`COMPRESSION_MM`].
     pub fn close_lips_uncrossed(&self, a: &Params, k: f64) -> Params {
@@ -982,7 +1163,7 @@ impl ContactModel {
         self.labiodental_pair(a).map_or(f64::INFINITY, |b| b.2)
     }
 
-    /// `a` with every crossed inner-lip pair lifted back to contact (gap ≥ −[`COMPRESSION_MM`]):
+    /// `a` with every crossed seam pair lifted back to contact (gap ≥ −[`COMPRESSION_MM`]):
     /// cyclic projections onto the violated half-spaces, which converge to a point that
     /// satisfies them all.
     pub fn uncross(&self, a: &Params) -> Params {
@@ -990,10 +1171,10 @@ impl ContactModel {
         let limit = -COMPRESSION_MM + 0.05;
         for _ in 0..8 {
             let mut moved = false;
-            for (u, l) in &self.pairs {
-                let gap = u.at(&x)[1] - l.at(&x)[1];
+            for (u, l, k) in &self.pairs {
+                let gap = slit_gap(u.at(&x), l.at(&x), *k);
                 if gap < -COMPRESSION_MM {
-                    let d = Self::step(&Self::diff_grad(u, l, 1), limit - gap);
+                    let d = Self::step(&Self::pair_grad(u, l, *k), limit - gap);
                     (0..N_PARAMS).for_each(|j| x[j] += d[j]);
                     moved = true;
                 }

@@ -201,6 +201,10 @@ fn add_welded_adjacency(part: &Part, first_vertex: u32, first_index: u32, lists:
 
 /// The six weights, the channel units' weights and the head's rotation as the shader's uniform
 /// expects them.
+/// Room for the seal units' weights in the uniform (`s` in `deform.wgsl`: 15 `vec4`s).
+const SEAL_SLOTS: usize = 60;
+const _: () = assert!(N_SEAL <= SEAL_SLOTS);
+
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 struct WeightsUniform {
@@ -216,7 +220,7 @@ struct WeightsUniform {
     /// 0 without a lip seal, else [`N_SEAL`].
     seal_count: u32,
     /// The seal units' weights.
-    s: [f32; 20],
+    s: [f32; SEAL_SLOTS],
 }
 
 /// The head's rotation for `head_deg` (pitch up, yaw left, roll left, degrees) about `pivot`.
@@ -240,7 +244,7 @@ fn weights_uniform(
     pivot: [f32; 3],
     vertex_count: usize,
 ) -> WeightsUniform {
-    let mut sw = [0.0f32; 20];
+    let mut sw = [0.0f32; SEAL_SLOTS];
     if let Some(seal) = seal {
         sw[..N_SEAL].copy_from_slice(&seal.weights(params));
     }
@@ -360,10 +364,19 @@ pub fn deform_cpu_posed(
 
 /// How far the lip seal and the channel units can take the vertices: for each unit the largest
 /// length of its deltas (mm).
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 struct Reach {
     units: [f32; 12],
-    seal: [f32; 20],
+    seal: [f32; SEAL_SLOTS],
+}
+
+impl Default for Reach {
+    fn default() -> Reach {
+        Reach {
+            units: [0.0; 12],
+            seal: [0.0; SEAL_SLOTS],
+        }
+    }
 }
 
 impl Reach {

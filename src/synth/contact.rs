@@ -4,14 +4,14 @@
 //!
 //! The lips are found with [`MouthRig`] on the neutral. Every skin vertex near the mouth gets
 //! a weight for the upper lip and one for the lower lip (a Gaussian of its distance to that
-//! lip's inner edge, on its side of the mouth slit). A crossing of the inner-lip pairs is then
-//! undone by moving each lip half of the overlap away from the other, interpolated across the
+//! lip's inner edge, on its side of the mouth slit). A crossing of the pairs of the rig's
+//! [seam](MouthRig::seam) is then undone by moving each lip half of the overlap away from the other, interpolated across the
 //! mouth, so both edges end on a common contact line; the skin that this squeezes bulges through
 //! the compression term of [`super::truth`]. Lip vertices that were in front of the incisors in
 //! the neutral and end up behind their front surface are pushed back in front of it.
 
 use crate::model::mesh::Part;
-use crate::model::mouth::{MouthRig, STATIONS};
+use crate::model::mouth::{slit_gap, MouthRig, SEAM_STATIONS};
 
 /// Radius (mm) of a lip's weight around its inner edge.
 const LIP_RADIUS_MM: f64 = 6.0;
@@ -90,8 +90,8 @@ impl Lips {
         let (u, l) = (p(rig.upper_mid), p(rig.lower_mid));
         let mid_x = 0.5 * (u[0] + l[0]);
         let half_width = 0.5 * (p(rig.corners[0])[0] - p(rig.corners[1])[0]).abs().max(1.0);
-        let edge_upper: Vec<[f32; 3]> = rig.pairs.iter().map(|&(a, _)| p(a)).collect();
-        let edge_lower: Vec<[f32; 3]> = rig.pairs.iter().map(|&(_, b)| p(b)).collect();
+        let edge_upper: Vec<[f32; 3]> = rig.seam.iter().map(|&(a, _)| p(a)).collect();
+        let edge_lower: Vec<[f32; 3]> = rig.seam.iter().map(|&(_, b)| p(b)).collect();
         let n = skin.vertex_count();
         let (mut upper_w, mut lower_w, mut station_u) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         let d2 = |a: [f32; 3], b: [f32; 3]| -> f32 { (0..3).map(|k| (a[k] - b[k]).powi(2)).sum() };
@@ -119,7 +119,7 @@ impl Lips {
                 lower_w[v] = (-dl / r2).exp() * fade;
             }
         }
-        for &(a, b) in &rig.pairs {
+        for &(a, b) in &rig.seam {
             upper_w[a] = upper_w[a].max(1.0 - 0.0);
             lower_w[b] = lower_w[b].max(1.0 - 0.0);
         }
@@ -145,19 +145,21 @@ impl Lips {
         }
     }
 
-    /// The signed gaps of the inner-lip pairs in `pos`.
+    /// The signed gaps of the seam's pairs in `pos`, along the slit.
     pub fn gaps(&self, pos: &[[f32; 3]]) -> Vec<f32> {
+        let f = |q: [f32; 3]| q.map(f64::from);
         self.rig
-            .pairs
+            .seam
             .iter()
-            .map(|&(a, b)| pos[a][1] - pos[b][1])
+            .zip(&self.rig.seam_slopes)
+            .map(|(&(a, b), &k)| slit_gap(f(pos[a]), f(pos[b]), k) as f32)
             .collect()
     }
 
     /// `values` (one per station) interpolated at station coordinate `u`, fading to 0 past the
     /// outermost stations towards the corners.
     fn across(values: &[f32], u: f32) -> f32 {
-        let s: Vec<f32> = STATIONS.iter().map(|&x| x as f32).collect();
+        let s: Vec<f32> = SEAM_STATIONS.iter().map(|&x| x as f32).collect();
         let (first, last) = (s[0], s[s.len() - 1]);
         if u <= first {
             let t = ((first - u) / (1.0 + first)).clamp(0.0, 1.0);
@@ -172,7 +174,7 @@ impl Lips {
         values[i - 1] * (1.0 - t) + values[i] * t
     }
 
-    /// Moves the lips of `pos` so that no inner-lip pair is closer than `gap` (mm): each lip
+    /// Moves the lips of `pos` so that no seam pair is closer than `gap` (mm): each lip
     /// takes half of the difference, spread over its weight. Pairs that this leaves in contact
     /// also meet in depth (the lips press face to face, neither slides behind the other).
     pub fn part_to(&self, pos: &mut [[f32; 3]], gap: f32) {
@@ -183,7 +185,7 @@ impl Lips {
         }
         let depth: Vec<f32> = self
             .rig
-            .pairs
+            .seam
             .iter()
             .zip(&need)
             .map(|(&(a, b), &o)| if o > 0.0 { pos[b][2] - pos[a][2] } else { 0.0 })
@@ -206,17 +208,24 @@ impl Lips {
         }
     }
 
-    /// Moves the lips of `pos` towards each other until every inner-lip pair is at most `gap`
-    /// apart and the pairs meet in depth (a neutral resting lightly closed).
+    /// Moves the lips of `pos` towards each other until every seam pair is at most `gap`
+    /// apart and the pairs meet in depth (a neutral resting lightly closed). A few passes: a
+    /// station's move, interpolated across the mouth, reaches its neighbours' pairs too, which
+    /// lie near but not on their stations.
     pub fn close_to(&self, pos: &mut [[f32; 3]], gap: f32) {
-        let closing: Vec<f32> = self.gaps(pos).iter().map(|g| -(g - gap).max(0.0)).collect();
-        let depth: Vec<f32> = self
-            .rig
-            .pairs
-            .iter()
-            .map(|&(a, b)| pos[b][2] - pos[a][2])
-            .collect();
-        self.move_lips(pos, &closing, &depth);
+        for _ in 0..6 {
+            let closing: Vec<f32> = self.gaps(pos).iter().map(|g| -(g - gap).max(0.0)).collect();
+            if closing.iter().all(|&c| c > -0.02) {
+                break;
+            }
+            let depth: Vec<f32> = self
+                .rig
+                .seam
+                .iter()
+                .map(|&(a, b)| pos[b][2] - pos[a][2])
+                .collect();
+            self.move_lips(pos, &closing, &depth);
+        }
     }
 
     /// [`Lips::part_to`] repeated until the pairs settle (each pass's interpolation across the
