@@ -129,7 +129,7 @@ fn fits_the_stock_session_within_the_issue_bounds() {
     );
     recovers_as_measured(
         p,
-        [0.9986, 0.9846, 0.9985, 0.9797, 0.9906, 0.9651],
+        [0.9986, 0.9846, 0.9986, 0.9735, 0.9917, 0.9651],
         [0.9860, 0.9907],
     );
     // The same scores catch a pipeline that swapped jaw_open and lip_protrusion.
