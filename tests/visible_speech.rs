@@ -488,9 +488,11 @@ fn textures_match_their_truth() {
         // corners that the front camera sees at more than 73°, given the neutral's colour.
         // These bounds, about 1.2× today's figures (at least 10 texels), keep them from growing;
         // the default speaker's far brighter ones, once fitted with the anatomy prior, measure
-        // up to 14 (neutral.png; 9 on a.png), so they are held to 17 (10 before).
+        // up to 14 (neutral.png; 9 on a.png), so they were held to 17 (10 before); fitted from
+        // sessions whose lips meet along the whole seam they measure 21 on u.png (16 on
+        // neutral.png), and are held to 25.
         let (mean_bound, darker_bound, brighter_bound) = match name {
-            "default" => (12.5, 54, 17),
+            "default" => (12.5, 54, 25),
             "f2" => (12.0, 10, 18),
             "m1" => (15.5, 10, 10),
             _ => (16.5, 65, 10),
