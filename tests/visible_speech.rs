@@ -366,9 +366,9 @@ fn said_sentences_close_at_bilabials_in_the_rendered_frames() {
             script.phones
         );
         let narrowest = open.iter().map(|o| o.2).min().unwrap_or(0);
-        // Closed lips still leave a few dark pixels: the lip line and the shaded corners.
-        // Measured at most 6 against the narrowest open vowel's 98; 20 before the lip seal
-        // closed the sides of the mouth.
+        // Closed lips may leave a few dark pixels: the lip line and the shaded corners.
+        // Measured 0 against the narrowest open vowel's 53 since the seal closes the lips along
+        // their whole seam; up to 6 when it closed the rig's nine pairs, 20 before the seal.
         for (ph, t, n, _) in &closed {
             if 5 * n > narrowest {
                 failures.push(format!(
@@ -376,11 +376,10 @@ fn said_sentences_close_at_bilabials_in_the_rendered_frames() {
                 ));
             }
         }
-        // The truth shows 42–76 dark pixels at these vowels (the [a] of "Babette", between two
-        // [b], is the narrowest), so an absolute floor would fail the true speaker too. Fitted
-        // without the anatomy prior the default speaker showed 98–124 (its tongue sat 1.8 mm
-        // lower than the truth's); with the prior 50–79, at least 0.80 of the truth's at each
-        // vowel.
+        // The truth shows 39–63 dark pixels at these vowels, so an absolute floor would fail the
+        // true speaker too. Fitted without the anatomy prior (on the sessions before their lips
+        // met along the whole seam) the default speaker showed 98–124, its tongue 1.8 mm lower
+        // than the truth's; with the prior 53–78, at least 1.04 of the truth's at each vowel.
         for (ph, t, n, truth) in &open {
             if 10 * n < 7 * truth {
                 failures.push(format!(
@@ -478,10 +477,10 @@ fn textures_match_their_truth() {
         let scores = texture_scores(&ours, &session.join("truth"), skin).unwrap();
         // Measured on the shipped speakers, fitted with the anatomy prior from photos of the
         // moving head with the photos' lighting taken out, over the 52,397 texels outside the
-        // mouth: mean |Δ| 8.4–14.0 levels (default 8.8–10.4, f2 8.4–9.8, m1 11.3–12.7, m2
-        // 12.6–14.0); far darker 4–60 texels (default 35–45, f2 4–5, m1 4–6, m2 35–60); far
-        // brighter 0–16 (default 9–14, f2 0–16, m1 0–3, m2 0–2). Fitted without the prior: mean
-        // |Δ| 9.0–14.5, far darker 0–73 (m1 65–73), far brighter 0–15 (default at most 10).
+        // mouth: mean |Δ| 8.3–13.9 levels (default 9.2–10.9, f2 8.3–9.7, m1 11.5–12.8, m2
+        // 12.5–13.9); far darker 3–39 texels (default 32–39, f2 3–4, m1 5–7, m2 24–35); far
+        // brighter 0–21 (default 7–21, f2 6–14, m1 0–8, m2 0–2). Fitted without the prior, on the
+        // sessions before their lips met along the whole seam: mean |Δ| 9.0–14.5, far darker 0–73 (m1 65–73), far brighter 0–15 (default at most 10).
         // While the textures kept the photos' shading (the truth is the bare skin) the means
         // were 19.7–30.8 and up to 10,606 texels were far darker. Without the crease model the
         // [a] textures had 386–1,511 texels far brighter: a crease beside the open mouth's
