@@ -39,7 +39,7 @@ pub enum ArticulateError {
     Singular,
 }
 
-pub use crate::model::mesh::weld;
+use crate::model::mesh::weld;
 
 /// The skin's displacement interpolator: factorised once, one solve per coordinate and
 /// configuration.

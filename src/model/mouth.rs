@@ -162,15 +162,15 @@ fn f64s(p: [f32; 3]) -> [f64; 3] {
 }
 
 /// The mouth slit: y and z as parabolas in x through the two corners and the middle point.
-pub(crate) struct Slit {
+struct Slit {
     mid: [f64; 3],
-    pub(crate) half_width: f64,
+    half_width: f64,
     cy: [f64; 2],
     cz: [f64; 2],
 }
 
 impl Slit {
-    pub(crate) fn new(left: [f64; 3], right: [f64; 3], mid: [f64; 3]) -> Slit {
+    fn new(left: [f64; 3], right: [f64; 3], mid: [f64; 3]) -> Slit {
         let half_width = 0.5 * (left[0] - right[0]).abs().max(1.0);
         // y(x) = mid_y + b·u + c·u², u = (x − mid_x) / half_width, through both corners.
         let (ul, ur) = (
@@ -198,11 +198,11 @@ impl Slit {
     }
 
     /// dy/dx at `u`.
-    pub(crate) fn slope(&self, u: f64) -> f64 {
+    fn slope(&self, u: f64) -> f64 {
         (self.cy[0] + 2.0 * self.cy[1] * u) / self.half_width
     }
 
-    pub(crate) fn at(&self, u: f64) -> [f64; 3] {
+    fn at(&self, u: f64) -> [f64; 3] {
         [
             self.mid[0] + u * self.half_width,
             self.mid[1] + self.cy[0] * u + self.cy[1] * u * u,
@@ -236,12 +236,8 @@ fn seam_pairs(
                 let (s, dy, dz) = place[v];
                 let within =
                     (s - station).abs() < 0.12 && s.abs() < 1.0 && dy.abs() < 8.0 && dz.abs() < 4.0;
-                (within && (dy > 0.0) == above).then(|| {
-                    (
-                        v,
-                        dy.abs() + 0.3 * dz.abs() + 1.0 * (p(v)[0] - near_x).abs(),
-                    )
-                })
+                (within && (dy > 0.0) == above)
+                    .then(|| (v, dy.abs() + 0.3 * dz.abs() + (p(v)[0] - near_x).abs()))
             })
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(v, _)| v)
@@ -691,16 +687,14 @@ impl MouthRig {
             })
             .collect()
     }
-}
 
-impl MouthRig {
     /// Which lip each skin vertex lies on: +1 the upper, −1 the lower, 0 neither (more than
     /// 10 mm from both lips' inner edges, as [`MouthRig::lip_sides`] tells). The lip is the one
     /// whose inner edge (the upper and the lower vertices of `pairs`) is nearer along the
     /// surface: the inside of a lip curls in towards the other lip and, on a head whose lips
-    /// nearly meet, lies nearer in space (and sometimes higher or lower) than the other lip's
-    /// edge than to its own; along the surface the other lip is reached only round the mouth
-    /// corners. `positions` and `indices` are a skin of the rig's topology, lips apart.
+    /// nearly meet, lies nearer in space to the other lip's edge than to its own (and may lie on
+    /// the other lip's side of the slit); along the surface the other lip is reached only round
+    /// the mouth corners. `positions` and `indices` are a skin of the rig's topology, lips apart.
     pub fn lip_sides_along(
         &self,
         positions: &[[f32; 3]],

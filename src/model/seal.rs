@@ -11,14 +11,15 @@
 //! near one corner to near the other, the two vertices where a viewer in front sees the lips
 //! meet, their gap measured along the slit's slope. When the midline gap (in the midsagittal
 //! plane) is within [`SEAL_FULL_MM`], every pair is closed until the lips overlap by
-//! [`OVERLAP_MM`] (by [`MIDLINE_OVERLAP_MM`] at the midline), each lip moving half the way, and
-//! brought to one depth, the upper lip pressed onto the lower (which the jaw and the teeth
-//! hold); every move is spread over the lip as far as [`LIP_RADIUS_MM`] from its inner edge. The
-//! seal fades out as the midline opens to [`SEAL_NONE_MM`]; an open mouth is untouched, and
-//! pairs whose lips already overlap are left as they are.
+//! [`OVERLAP_MM`] (by [`MIDLINE_OVERLAP_MM`] at the midline) and brought to one depth, each lip
+//! moving half the way; a lower lip that rests on the upper incisors' edge (within
+//! [`ON_TEETH_MM`]) stays there and the upper lip does all the moving. Every move is spread over
+//! the lip as far as [`LIP_RADIUS_MM`] from its inner edge. The seal fades out as the midline
+//! opens to [`SEAL_NONE_MM`]; an open mouth is untouched, and pairs whose lips already overlap
+//! are left as they are.
 //!
-//! It is linear in its own weights: 2 × [`SEAM_STATIONS`] displacement fields ("seal units", one
-//! per station for the vertical and one for depth), each interpolated across the mouth between
+//! It is linear in its own weights: 4 × [`SEAM_STATIONS`] displacement fields ("seal units": per
+//! station, each lip's vertical and depth move), each interpolated across the mouth between
 //! neighbouring stations and weighted per frame. The GPU pass adds them like targets;
 //! [`LipSeal::apply`] is the same on the CPU. Viewers that only read the glTF's six morph targets
 //! show the midline contact without the lateral seal.
@@ -26,7 +27,7 @@
 use glam::Vec3;
 
 use super::mesh::{MeshSet, Part};
-use super::mouth::{slit_gap, Affine3, MouthRig, Slit, SEAM_STATIONS};
+use super::mouth::{closest_on_edge, slit_gap, Affine3, MouthRig, SEAM_STATIONS};
 use crate::params::Params;
 
 /// Radius (mm) of a lip's share of the seal around its inner edge.
@@ -104,22 +105,15 @@ impl LipSeal {
         let upper_teeth = mesh.part("upper_teeth")?;
         let n = skin.vertex_count();
         let p = |v: usize| Vec3::from(open[v]);
-        let f64s = |v: Vec3| [v.x as f64, v.y as f64, v.z as f64];
         let (u, l) = (p(rig.upper_mid), p(rig.lower_mid));
-        let slit = Slit::new(
-            f64s(p(rig.corners[0])),
-            f64s(p(rig.corners[1])),
-            f64s(0.5 * (u + l)),
-        );
-        let half = slit.half_width as f32;
         let mid_x = 0.5 * (u.x + l.x);
+        let half = 0.5 * (p(rig.corners[0]).x - p(rig.corners[1]).x).abs().max(1.0);
         // Each vertex's place across the mouth (a fraction of the half-width) and its lip, told
         // along the surface from the seam's two edges.
         let across = |q: Vec3| (q.x - mid_x) / half;
         let sides = rig.lip_sides_along(open, &skin.indices, &rig.seam);
-        let members = &rig.seam;
-        let upper_edge: Vec<Vec3> = members.iter().map(|m| p(m.0)).collect();
-        let lower_edge: Vec<Vec3> = members.iter().map(|m| p(m.1)).collect();
+        let upper_edge: Vec<Vec3> = rig.seam.iter().map(|m| p(m.0)).collect();
+        let lower_edge: Vec<Vec3> = rig.seam.iter().map(|m| p(m.1)).collect();
         let r2 = LIP_RADIUS_MM * LIP_RADIUS_MM;
         let mut share = vec![0.0f32; n];
         let mut stations = vec![([0, 0], [0.0, 0.0]); n];
@@ -139,18 +133,18 @@ impl LipSeal {
             let fade = 1.0 - ((s.abs() - 0.9) / 0.4).clamp(0.0, 1.0);
             share[v] = sign * (-d2 / r2).exp() * fade;
         }
-        for &(up, lo) in members {
+        for &(up, lo) in &rig.seam {
             share[up] = 1.0;
             share[lo] = -1.0;
         }
-        // How far unit s moves pair i's gap: half through each of its two vertices.
+        // How far station st's units move pair i: the mean of its two vertices' weights there.
         let m = SEAM_STATIONS.len();
         let weight_at = |v: usize, st: usize| -> f64 {
             let (idx, t) = stations[v];
             (0..2).filter(|&i| idx[i] == st).map(|i| t[i] as f64).sum()
         };
         let mut mix = vec![0.0; m * m];
-        for (i, &(up, lo)) in members.iter().enumerate() {
+        for (i, &(up, lo)) in rig.seam.iter().enumerate() {
             for st in 0..m {
                 mix[i * m + st] = 0.5 * (weight_at(up, st) + weight_at(lo, st));
             }
@@ -164,7 +158,8 @@ impl LipSeal {
             }
         }
         let a = |v: usize| Affine3::of(skin, v);
-        let pairs = members
+        let pairs = rig
+            .seam
             .iter()
             .zip(&rig.seam_slopes)
             .map(|(&(up, lo), &slope)| Pair {
@@ -208,8 +203,9 @@ impl LipSeal {
     }
 
     /// The seal units' weights at `a`: those that close every open pair until the lips overlap
-    /// by [`OVERLAP_MM`] ([`MIDLINE_OVERLAP_MM`] at the midline; vertically) and bring each pair to one depth, times the strength,
-    /// leaving overlapping pairs as they are; all zero with the mouth open.
+    /// by [`OVERLAP_MM`] ([`MIDLINE_OVERLAP_MM`] at the midline) and bring each pair to one
+    /// depth, times the strength, leaving overlapping pairs as they are; all zero with the mouth
+    /// open.
     pub fn weights(&self, a: &Params) -> [f32; N_SEAL] {
         let mut w = [0.0f32; N_SEAL];
         let k = self.strength(a);
@@ -232,7 +228,7 @@ impl LipSeal {
         let on_teeth = self
             .lower_lip
             .iter()
-            .map(|v| super::mouth::closest_on_edge(&self.incisor_edge, v.at(a)).1)
+            .map(|v| closest_on_edge(&self.incisor_edge, v.at(a)).1)
             .fold(f64::INFINITY, f64::min);
         let lower = 0.5 * ((on_teeth - ON_TEETH_MM) / (OFF_TEETH_MM - ON_TEETH_MM)).clamp(0.0, 1.0);
         let apply = |r: usize, by: &[f64], share: f64| -> f32 {

@@ -199,12 +199,12 @@ fn add_welded_adjacency(part: &Part, first_vertex: u32, first_index: u32, lists:
     }
 }
 
-/// The six weights, the channel units' weights and the head's rotation as the shader's uniform
-/// expects them.
 /// Room for the seal units' weights in the uniform (`s` in `deform.wgsl`: 15 `vec4`s).
 const SEAL_SLOTS: usize = 60;
 const _: () = assert!(N_SEAL <= SEAL_SLOTS);
 
+/// The six weights, the channel units' weights and the head's rotation as the shader's uniform
+/// expects them.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 struct WeightsUniform {

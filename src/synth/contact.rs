@@ -5,10 +5,11 @@
 //! The lips are found with [`MouthRig`] on the neutral. Every skin vertex near the mouth gets
 //! a weight for the upper lip and one for the lower lip (a Gaussian of its distance to that
 //! lip's inner edge, on its side of the mouth slit). A crossing of the pairs of the rig's
-//! [seam](MouthRig::seam) is then undone by moving each lip half of the overlap away from the other, interpolated across the
-//! mouth, so both edges end on a common contact line; the skin that this squeezes bulges through
-//! the compression term of [`super::truth`]. Lip vertices that were in front of the incisors in
-//! the neutral and end up behind their front surface are pushed back in front of it.
+//! [seam](MouthRig::seam) is then undone by moving each lip half of the overlap away from the
+//! other, interpolated across the mouth, so both edges end on a common contact line; the skin
+//! that this squeezes bulges through the compression term of [`super::truth`]. Lip vertices that
+//! were in front of the incisors in the neutral and end up behind their front surface are pushed
+//! back in front of it.
 
 use crate::model::mesh::Part;
 use crate::model::mouth::{slit_gap, MouthRig, SEAM_STATIONS};
