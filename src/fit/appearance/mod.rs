@@ -18,7 +18,9 @@
 //!    against the neutral's ([`STRAIN_GATE`]); elsewhere it takes the neutral's. Where a
 //!    configuration's photo did not see a texel, it takes the neutral's colour darkened by the
 //!    texel's compression, at the rate the seen creases show. The inside of the mouth that no
-//!    neutral photo saw takes the lips' colour (or [`MUCOSA`]).
+//!    neutral photo saw takes the lips' colour (or [`MUCOSA`]). A lip texel at the edge of what
+//!    a photo saw that is much lighter than the lip around it ([`LIP_LIGHTER`]) took a pixel of
+//!    the other lip or a tooth where the lips meet, and counts as unseen.
 //! 2. **Linear model.** Per texel, RGB (8-bit sRGB values, as the textures are stored and as the
 //!    synthetic truth blends them) is regressed on `[1, a]` — seven textures `T₀ + Σ a_k G_k` —
 //!    by weighted least squares: weight 1 where the configuration saw the texel, 10⁻³ where it was
@@ -616,6 +618,56 @@ fn mucosa_colour(
     }
 }
 
+/// How much lighter than the seen lip around it, in 8-bit levels of luminance, a lip texel at
+/// the edge of what a photo saw may be before it counts as not the lip's own colour; the lip
+/// around it is the median of the seen lip texels within [`LIP_WINDOW`] texels each way.
+pub const LIP_LIGHTER: f32 = 15.0;
+pub const LIP_WINDOW: usize = 3;
+
+/// Marks unseen the lip texels at the edge of what a photo saw (next to an unseen lip texel) that
+/// it saw much lighter than the lip around them. Where the lips meet, such a texel faces away from
+/// the camera at a grazing angle; a millimetre of error in the matched surface takes it to a pixel
+/// of the other lip's lit rim or of a tooth, and taking the lighting out multiplies that further,
+/// since its own normal faces away from the light. Filled from the seen lip beside it instead, it
+/// no longer shows as a pale fleck where the closed lips press together. Returns how many were
+/// dropped.
+fn drop_light_lip_texels(texture: &mut ShapeFree, lips: &[bool], size: usize) -> usize {
+    let around = |k: usize, reach: usize| {
+        let (r, c) = (k / size, k % size);
+        let rows = r.saturating_sub(reach)..(r + reach + 1).min(size);
+        rows.flat_map(move |rr| {
+            (c.saturating_sub(reach)..(c + reach + 1).min(size)).map(move |cc| rr * size + cc)
+        })
+    };
+    let lum: Vec<f32> = texture.rgb.iter().map(luminance).collect();
+    let seen = |k: usize| lips[k] && texture.visible[k];
+    let mut dropped = Vec::new();
+    let mut window = Vec::new();
+    for k in (0..lips.len()).filter(|&k| seen(k)) {
+        if !around(k, 1).any(|j| lips[j] && !texture.visible[j]) {
+            continue;
+        }
+        window.clear();
+        window.extend(
+            around(k, LIP_WINDOW)
+                .filter(|&j| j != k && seen(j))
+                .map(|j| lum[j]),
+        );
+        if window.len() < 6 {
+            continue;
+        }
+        window.sort_by(f32::total_cmp);
+        if lum[k] > window[window.len() / 2] + LIP_LIGHTER {
+            dropped.push(k);
+        }
+    }
+    for &k in &dropped {
+        texture.visible[k] = false;
+        texture.rgb[k] = [0.0; 3];
+    }
+    dropped.len()
+}
+
 /// The inside of the mouth, in 8-bit sRGB levels, when nothing better is known: a lip red.
 pub const MUCOSA: [f32; 3] = [175.0, 95.0, 100.0];
 
@@ -746,6 +798,13 @@ pub fn build_appearance(
     } else {
         None
     };
+    // Where the lips meet, what a photo saw at the edge of the seen lip may be the other lip's
+    // lit rim or a tooth, not this lip.
+    if let Some(lips) = lips.as_deref() {
+        for t in textures.iter_mut() {
+            drop_light_lip_texels(t, lips, size);
+        }
+    }
     // The neutral: mean of the neutral configurations where seen, push-pull elsewhere.
     let mut neutral = vec![[0.0f32; 3]; size * size];
     let mut neutral_seen = vec![false; size * size];

@@ -448,3 +448,41 @@ fn bad_inputs_are_clear_errors() {
         "{e}"
     );
 }
+
+/// A 16×16 texture of lip red with an unseen band (rows 7 and 8) where the lips meet.
+fn lips_meeting() -> (ShapeFree, Vec<bool>) {
+    let size = 16;
+    let mut t = ShapeFree {
+        rgb: vec![[180.0, 90.0, 105.0]; size * size],
+        visible: vec![true; size * size],
+        oblique: vec![false; size * size],
+    };
+    for c in 0..size {
+        for r in [7, 8] {
+            t.visible[r * size + c] = false;
+            t.rgb[r * size + c] = [0.0; 3];
+        }
+    }
+    (t, vec![true; size * size])
+}
+
+#[test]
+fn light_lip_texels_at_the_seen_edge_are_dropped() {
+    let size = 16;
+    let (mut t, lips) = lips_meeting();
+    // Beside the band: a tooth's pixel, and one only a little lighter than the lip.
+    t.rgb[6 * size + 4] = [225.0, 193.0, 193.0];
+    t.rgb[9 * size + 10] = [190.0, 100.0, 112.0];
+    // Away from the band, a highlight that the photo did see on the lip.
+    t.rgb[2 * size + 4] = [225.0, 193.0, 193.0];
+    assert_eq!(drop_light_lip_texels(&mut t, &lips, size), 1);
+    assert!(!t.visible[6 * size + 4], "the tooth's pixel was kept");
+    assert!(t.visible[9 * size + 10] && t.visible[2 * size + 4]);
+    // Outside the lip mask nothing is dropped.
+    let (mut t, _) = lips_meeting();
+    t.rgb[6 * size + 4] = [225.0, 193.0, 193.0];
+    assert_eq!(
+        drop_light_lip_texels(&mut t, &vec![false; size * size], size),
+        0
+    );
+}
