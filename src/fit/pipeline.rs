@@ -188,6 +188,48 @@ fn subsets(al: &Aligned) -> Result<Vec<Subset>, String> {
     ])
 }
 
+/// Takes the jaw's arc out of the lower-teeth markers of `x` (configurations × 3·markers), so
+/// that the guided PCA sees the rotation's tangent, as the linear model moves the teeth. The jaw
+/// turns about its condyles: each configuration's lower-teeth markers are the neutral's turned
+/// about the x axis through `pivot` and shifted (a rigid fit in the sagittal plane), and a
+/// turn by θ moves a marker at r from the pivot by (R(θ) − I)·r, whose part beyond the tangent
+/// θ·J·r grows with θ². Left in, that curvature would drive the jaw's advance at wide openings.
+/// Each marker keeps what the rigid motion does not explain (noise, a loose marker). Nothing is
+/// done with fewer than two lower-teeth markers.
+fn linearise_jaw(x: &mut [Vec<f64>], teeth: &[usize], neutral: usize, pivot: [f64; 3]) {
+    if teeth.len() < 2 {
+        return;
+    }
+    let yz = |row: &[f64], i: usize| [row[3 * i + 1] - pivot[1], row[3 * i + 2] - pivot[2]];
+    let rest: Vec<[f64; 2]> = teeth.iter().map(|&i| yz(&x[neutral], i)).collect();
+    let n = teeth.len() as f64;
+    let centroid = |p: &[[f64; 2]]| {
+        let s = p.iter().fold([0.0, 0.0], |a, q| [a[0] + q[0], a[1] + q[1]]);
+        [s[0] / n, s[1] / n]
+    };
+    let c0 = centroid(&rest);
+    for row in x.iter_mut() {
+        let now: Vec<[f64; 2]> = teeth.iter().map(|&i| yz(row, i)).collect();
+        let c1 = centroid(&now);
+        // The rotation that best turns the neutral's centred markers onto these (2-D Procrustes).
+        let (mut cross, mut dot) = (0.0, 0.0);
+        for (q, p) in rest.iter().zip(&now) {
+            let (a, b) = ([q[0] - c0[0], q[1] - c0[1]], [p[0] - c1[0], p[1] - c1[1]]);
+            cross += a[0] * b[1] - a[1] * b[0];
+            dot += a[0] * b[0] + a[1] * b[1];
+        }
+        let theta = cross.atan2(dot);
+        let (sin, cos) = theta.sin_cos();
+        for (&i, q) in teeth.iter().zip(&rest) {
+            // (R(θ) − I − θJ)·r, with J·(y, z) = (−z, y) as the rotation's tangent.
+            let turned = [cos * q[0] - sin * q[1], sin * q[0] + cos * q[1]];
+            let tangent = [q[0] - theta * q[1], q[1] + theta * q[0]];
+            row[3 * i + 1] -= turned[0] - tangent[0];
+            row[3 * i + 2] -= turned[1] - tangent[1];
+        }
+    }
+}
+
 /// Lip fleshpoints anchored on their own lip. Where the neutral rests with the lips closed, a
 /// marker on one lip may lie closest to the other lip's surface; anchored there, it would drag
 /// the wrong lip when the mouth opens. A marker's lip is told by how it moves: in the
@@ -615,15 +657,22 @@ pub fn fit(
     stage("align", &mut lap);
 
     progress(Progress::Stage("guided PCA"));
+    let generic = GenericHead::load(&opts.generic)?;
     let sub = subsets(&al).map_err(|what| FitError::Session2 {
         path: session_path.clone(),
         what,
     })?;
-    let x: Vec<Vec<f64>> = al
+    let mut x: Vec<Vec<f64>> = al
         .configurations
         .iter()
         .map(|c| c.markers.iter().flatten().copied().collect())
         .collect();
+    linearise_jaw(
+        &mut x,
+        &al.indices(|g| g == Group::LowerTeeth),
+        al.neutral,
+        generic.file.jaw_pivot,
+    );
     let gp: GuidedPca = guided_pca(&x, &sub, al.neutral).map_err(|source| FitError::Gpca {
         path: session_path.clone(),
         source,
@@ -631,7 +680,6 @@ pub fn fit(
     stage("guided_pca", &mut lap);
 
     // The neutral match.
-    let generic = GenericHead::load(&opts.generic)?;
     let (mut input, paired, si) = match_input(&generic, &al, &session_path, &opts.generic)?;
     let part_index = |name: &str| part_of(&generic, name);
     let mut history = Vec::new();
@@ -901,4 +949,63 @@ pub fn write_clone(
     let text =
         ron::ser::to_string_pretty(file, cfg).map_err(|e| werr(sp.clone(), e.to_string()))?;
     std::fs::write(&sp, text).map_err(|e| werr(sp.clone(), e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Three markers on a jaw turned by `theta` about the x axis through `pivot` and shifted by
+    /// `shift`, and one marker elsewhere that the jaw does not carry.
+    fn jaw_row(theta: f64, shift: [f64; 2], pivot: [f64; 3]) -> Vec<f64> {
+        let rest = [
+            [1.0, -10.0, 5.0],
+            [-12.0, -14.0, -10.0],
+            [12.0, -13.0, -11.0],
+        ];
+        let mut row = Vec::new();
+        for p in rest {
+            let (y, z) = (p[1] - pivot[1], p[2] - pivot[2]);
+            let (s, c) = theta.sin_cos();
+            row.extend([
+                p[0],
+                pivot[1] + c * y - s * z + shift[0],
+                pivot[2] + s * y + c * z + shift[1],
+            ]);
+        }
+        row.extend([0.0, 30.0, 10.0 + theta]);
+        row
+    }
+
+    #[test]
+    fn the_jaws_arc_becomes_its_tangent() {
+        let pivot = [0.0, 8.0, -87.0];
+        let cases = [(0.0, [0.0, 0.0]), (0.25, [0.5, 2.0]), (-0.1, [-1.0, 0.3])];
+        let mut x: Vec<Vec<f64>> = cases.iter().map(|&(t, s)| jaw_row(t, s, pivot)).collect();
+        let original = x.clone();
+        linearise_jaw(&mut x, &[0, 1, 2], 0, pivot);
+        let rest = &original[0];
+        for ((theta, shift), row) in cases.iter().zip(&x) {
+            for i in 0..3 {
+                let (y, z) = (rest[3 * i + 1] - pivot[1], rest[3 * i + 2] - pivot[2]);
+                let tangent = [
+                    rest[3 * i],
+                    rest[3 * i + 1] - theta * z + shift[0],
+                    rest[3 * i + 2] + theta * y + shift[1],
+                ];
+                for c in 0..3 {
+                    assert!((row[3 * i + c] - tangent[c]).abs() < 1e-9, "{row:?}");
+                }
+            }
+        }
+        // The marker the jaw does not carry, and the neutral, are left as they were.
+        for (a, b) in x.iter().zip(&original) {
+            assert_eq!(a[9..], b[9..]);
+        }
+        assert_eq!(x[0], original[0]);
+        // One lower-teeth marker cannot tell a turn from a shift.
+        let mut one = original.clone();
+        linearise_jaw(&mut one, &[0], 0, pivot);
+        assert_eq!(one, original);
+    }
 }
