@@ -585,7 +585,8 @@ fn the_shape_prior_keeps_the_upper_lip_off_the_jaw() {
 /// points 2.39 mm mean against 1.5, with the markers stuck 1–2 mm off their landmarks;
 /// articulated skin 0.533 mm mean; R² jaw_open 0.999, jaw_advance 0.943 against 0.95,
 /// lip_protrusion 0.998, lip_opening 0.990, lip_raise 0.991, larynx 0.996; correlation jaw_open
-/// 0.997, lip_protrusion 0.981. Without the prior: 0.558 / 2.93, 2.17, 2.30 and 0.571 mm, the
+/// 0.997, lip_protrusion 0.981 (0.973 since the jaw's arc is taken out of the lower-teeth
+/// markers). Without the prior: 0.558 / 2.93, 2.17, 2.30 and 0.571 mm, the
 /// same parameter figures).
 #[test]
 fn a_held_out_harder_session_stays_near_its_measured_accuracy() {
@@ -639,7 +640,10 @@ fn a_held_out_harder_session_stays_near_its_measured_accuracy() {
     recovers_as_measured(
         p,
         [0.999, 0.943, 0.998, 0.990, 0.991, 0.996],
-        [0.997, 0.981],
+        // lip_protrusion's correlation measured 0.9726 once the jaw's arc was taken out of
+        // the lower-teeth markers (0.981 before): a purer jaw_advance takes less of the lips'
+        // forward motion with it; R² of lip_protrusion stays 0.9987.
+        [0.997, 0.9726],
     );
 }
 
