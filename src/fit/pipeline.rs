@@ -188,6 +188,10 @@ fn subsets(al: &Aligned) -> Result<Vec<Subset>, String> {
     ])
 }
 
+/// The RMS distance of the lower-teeth markers from their centroid in the sagittal plane (mm)
+/// below which the jaw's turn is not estimated from them.
+pub const MIN_JAW_SPREAD_MM: f64 = 3.0;
+
 /// Takes the jaw's arc out of the lower-teeth markers of `x` (configurations × 3·markers), so
 /// that the guided PCA sees the rotation's tangent, as the linear model moves the teeth. The jaw
 /// turns about its condyles: each configuration's lower-teeth markers are the neutral's turned
@@ -195,7 +199,9 @@ fn subsets(al: &Aligned) -> Result<Vec<Subset>, String> {
 /// turn by θ moves a marker at r from the pivot by (R(θ) − I)·r, whose part beyond the tangent
 /// θ·J·r grows with θ². Left in, that curvature would drive the jaw's advance at wide openings.
 /// Each marker keeps what the rigid motion does not explain (noise, a loose marker). Nothing is
-/// done with fewer than two lower-teeth markers.
+/// done unless the neutral's lower-teeth markers spread at least [`MIN_JAW_SPREAD_MM`] in the
+/// sagittal plane: markers along the incisors' edge alone, one behind the other seen from the
+/// side, cannot tell a turn from their noise.
 fn linearise_jaw(x: &mut [Vec<f64>], teeth: &[usize], neutral: usize, pivot: [f64; 3]) {
     if teeth.len() < 2 {
         return;
@@ -208,6 +214,15 @@ fn linearise_jaw(x: &mut [Vec<f64>], teeth: &[usize], neutral: usize, pivot: [f6
         [s[0] / n, s[1] / n]
     };
     let c0 = centroid(&rest);
+    let spread = (rest
+        .iter()
+        .map(|q| (q[0] - c0[0]).powi(2) + (q[1] - c0[1]).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    if spread < MIN_JAW_SPREAD_MM {
+        return;
+    }
     for row in x.iter_mut() {
         let now: Vec<[f64; 2]> = teeth.iter().map(|&i| yz(row, i)).collect();
         let c1 = centroid(&now);
@@ -1007,5 +1022,20 @@ mod tests {
         let mut one = original.clone();
         linearise_jaw(&mut one, &[0], 0, pivot);
         assert_eq!(one, original);
+        // Nor can markers that lie one behind the other seen from the side (the second is the
+        // first moved 20 mm across the mouth, and 1 mm down).
+        let mut along: Vec<Vec<f64>> = original
+            .iter()
+            .map(|row| {
+                let mut r = row[..6].to_vec();
+                r[3] = row[0] + 20.0;
+                r[4] = row[1] - 1.0;
+                r[5] = row[2];
+                r
+            })
+            .collect();
+        let before = along.clone();
+        linearise_jaw(&mut along, &[0, 1], 0, pivot);
+        assert_eq!(along, before);
     }
 }
