@@ -427,6 +427,25 @@ fn check_lists_what_is_missing_before_fitting() {
 }
 
 #[test]
+fn check_warns_when_the_lower_teeth_markers_cannot_give_the_jaws_turn() {
+    // In this session LT02 and LT03 sit on either side of the lower teeth, 46 mm apart across
+    // the mouth and within 0.4 mm of each other seen from the side.
+    let dir = broken("check-teeth", &|s| {
+        s.teeth = vec!["LT02".into(), "LT03".into()];
+    });
+    let (ok, text) = talkinghead(&["fit", "--check", dir.to_str().unwrap()]);
+    assert!(ok, "{text}");
+    assert!(
+        text.contains("warning: `teeth`: the lower-teeth markers spread")
+            && text.contains("the jaw's turn cannot be told from their noise"),
+        "{text}"
+    );
+    // The stock session's six spread enough.
+    let (_, text) = talkinghead(&["fit", "--check", session().to_str().unwrap()]);
+    assert!(!text.contains("`teeth`"), "{text}");
+}
+
+#[test]
 fn the_skin_lies_one_bead_radius_behind_the_centres() {
     // f1 with 1.5 mm beads (centres off the skin along the normal) and feature-point markers
     // stuck 1–2 mm off their landmarks; no photos.

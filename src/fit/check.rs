@@ -360,7 +360,22 @@ pub fn check(path: &Path, generic: &Path) -> Vec<Finding> {
                         );
                     }
                 }
-                let teeth = al.indices(|g| g == Group::LowerTeeth).len();
+                let lower = al.indices(|g| g == Group::LowerTeeth);
+                let q0 = al.neutral_markers();
+                let side: Vec<[f64; 2]> = lower.iter().map(|&i| [q0[i][1], q0[i][2]]).collect();
+                let spread = super::pipeline::sagittal_spread(&side);
+                if lower.len() >= 2 && spread < super::pipeline::MIN_JAW_SPREAD_MM {
+                    push(
+                        &mut out,
+                        Severity::Warning,
+                        "teeth",
+                        format!(
+                            "the lower-teeth markers spread {spread:.1} mm seen from the side (under {} mm): the jaw's turn cannot be told from their noise, so its arc is left in the jaw parameters; a marker on a lower canine or premolar, behind the incisors' edge, gives it",
+                            super::pipeline::MIN_JAW_SPREAD_MM
+                        ),
+                    );
+                }
+                let teeth = lower.len();
                 push(
                     &mut out,
                     Severity::Note,

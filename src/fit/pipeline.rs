@@ -192,6 +192,24 @@ fn subsets(al: &Aligned) -> Result<Vec<Subset>, String> {
 /// below which the jaw's turn is not estimated from them.
 pub const MIN_JAW_SPREAD_MM: f64 = 3.0;
 
+/// The RMS distance of points (y, z) from their centroid (mm): how far a set of markers spreads
+/// in the sagittal plane.
+pub fn sagittal_spread(points: &[[f64; 2]]) -> f64 {
+    if points.is_empty() {
+        return 0.0;
+    }
+    let n = points.len() as f64;
+    let c = points
+        .iter()
+        .fold([0.0, 0.0], |a, q| [a[0] + q[0] / n, a[1] + q[1] / n]);
+    (points
+        .iter()
+        .map(|q| (q[0] - c[0]).powi(2) + (q[1] - c[1]).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt()
+}
+
 /// Takes the jaw's arc out of the lower-teeth markers of `x` (configurations × 3·markers), so
 /// that the guided PCA sees the rotation's tangent, as the linear model moves the teeth. The jaw
 /// turns about its condyles: each configuration's lower-teeth markers are the neutral's turned
@@ -214,13 +232,7 @@ fn linearise_jaw(x: &mut [Vec<f64>], teeth: &[usize], neutral: usize, pivot: [f6
         [s[0] / n, s[1] / n]
     };
     let c0 = centroid(&rest);
-    let spread = (rest
-        .iter()
-        .map(|q| (q[0] - c0[0]).powi(2) + (q[1] - c0[1]).powi(2))
-        .sum::<f64>()
-        / n)
-        .sqrt();
-    if spread < MIN_JAW_SPREAD_MM {
+    if sagittal_spread(&rest) < MIN_JAW_SPREAD_MM {
         return;
     }
     for row in x.iter_mut() {
