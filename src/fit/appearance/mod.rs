@@ -639,7 +639,7 @@ fn drop_light_lip_texels(texture: &mut ShapeFree, lips: &[bool], size: usize) ->
             (c.saturating_sub(reach)..(c + reach + 1).min(size)).map(move |cc| rr * size + cc)
         })
     };
-    let lum: Vec<f32> = texture.rgb.iter().map(luminance).collect();
+    let lum = |k: usize| luminance(&texture.rgb[k]);
     let seen = |k: usize| lips[k] && texture.visible[k];
     let mut dropped = Vec::new();
     let mut window = Vec::new();
@@ -651,13 +651,13 @@ fn drop_light_lip_texels(texture: &mut ShapeFree, lips: &[bool], size: usize) ->
         window.extend(
             around(k, LIP_WINDOW)
                 .filter(|&j| j != k && seen(j))
-                .map(|j| lum[j]),
+                .map(lum),
         );
         if window.len() < 6 {
             continue;
         }
         window.sort_by(f32::total_cmp);
-        if lum[k] > window[window.len() / 2] + LIP_LIGHTER {
+        if lum(k) > window[window.len() / 2] + LIP_LIGHTER {
             dropped.push(k);
         }
     }
