@@ -1,16 +1,16 @@
 // The clone's deformation, every frame: P = M + sum_k a_k A_k for every vertex, then the lip
-// seal's units (a clone of the generic head), then the channel
-// Face Units (eyelids, eye rotation) with their weights, then the head's rotation about a pivot;
+// seal's units (a clone of the generic head), then the channel Face Units (eyelids, eye
+// rotation) with their weights, each vertex over its nonzero deltas only, then the head's
+// rotation about a pivot;
 // then smooth normals from the deformed triangles: each triangle's normal (times twice its area)
 // first, then at each vertex the sum of its triangles'. All parts share one vertex array; a part
 // without targets has zero deltas and no adjacency, so it keeps its neutral position and normal
 // (turned with the head).
 
 struct Weights {
-    // a_0..a_3 and a_4, a_5 (the six parameters).
-    a: array<vec4<f32>, 2>,
-    // The channel units' weights, unit_count of them.
-    u: array<vec4<f32>, 3>,
+    // One array of weights, by slot: the six parameters at 0..6, the channel units' at 8..20,
+    // the lip seal's units' at 20..80 (deform.rs's PARAM_SLOT, UNIT_SLOT and SEAL_SLOT).
+    w: array<vec4<f32>, 20>,
     // The head's rotation about its pivot, applied when `rotate` is 1.
     head: mat4x4<f32>,
     vertex_count: u32,
@@ -18,9 +18,6 @@ struct Weights {
     unit_count: u32,
     // 0 without a lip seal, else the number of seal units.
     seal_count: u32,
-    // The seal units' weights (from the six parameters: the lips brought together across the
-    // mouth once they meet at the middle).
-    s: array<vec4<f32>, 15>,
 }
 
 struct Vertex {
@@ -30,30 +27,23 @@ struct Vertex {
 
 @group(0) @binding(0) var<uniform> weights: Weights;
 @group(0) @binding(1) var<storage, read> neutral: array<Vertex>;
-// Target-major: the delta of vertex v for parameter k is targets[k * vertex_count + v].
-@group(0) @binding(2) var<storage, read> targets: array<vec4<f32>>;
+// The nonzero deltas of the seal's units and the channel units at every vertex (the seal's
+// first): the delta in xyz, the slot of its weight in w (the bits of a u32). Those of
+// vertex v are deltas[ranges[v] .. ranges[v + 1]].
+@group(0) @binding(2) var<storage, read> deltas: array<vec4<f32>>;
 // CSR adjacency: the triangles around vertex v (and around its welded duplicates) are
 // graph[graph[v] .. graph[v + 1]], each the index of its first corner in `indices`.
 @group(0) @binding(3) var<storage, read> graph: array<u32>;
 @group(0) @binding(4) var<storage, read> indices: array<u32>;
 @group(0) @binding(5) var<storage, read_write> deformed: array<Vertex>;
-// Unit-major, as `targets`: the delta of vertex v for channel unit j is units[j * vertex_count + v].
-@group(0) @binding(6) var<storage, read> units: array<vec4<f32>>;
-// Unit-major, as `targets`: the delta of vertex v for seal unit j is seal[j * vertex_count + v].
-@group(0) @binding(7) var<storage, read> seal: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read> ranges: array<u32>;
 // One per triangle of `indices`: its normal times twice its area (w unused).
-@group(0) @binding(8) var<storage, read_write> faces: array<vec4<f32>>;
+@group(0) @binding(7) var<storage, read_write> faces: array<vec4<f32>>;
+// Target-major: the delta of vertex v for parameter k is targets[k * vertex_count + v].
+@group(0) @binding(8) var<storage, read> targets: array<vec4<f32>>;
 
-fn weight(k: u32) -> f32 {
-    return weights.a[k / 4u][k % 4u];
-}
-
-fn unit_weight(j: u32) -> f32 {
-    return weights.u[j / 4u][j % 4u];
-}
-
-fn seal_weight(j: u32) -> f32 {
-    return weights.s[j / 4u][j % 4u];
+fn weight(slot: u32) -> f32 {
+    return weights.w[slot / 4u][slot % 4u];
 }
 
 @compute @workgroup_size(64)
@@ -67,17 +57,9 @@ fn deform_positions(@builtin(global_invocation_id) id: vec3<u32>) {
     for (var k = 0u; k < 6u; k = k + 1u) {
         p = p + weight(k) * targets[k * n + v].xyz;
     }
-    for (var j = 0u; j < weights.seal_count; j = j + 1u) {
-        let w = seal_weight(j);
-        if (w != 0.0) {
-            p = p + w * seal[j * n + v].xyz;
-        }
-    }
-    for (var j = 0u; j < weights.unit_count; j = j + 1u) {
-        let w = unit_weight(j);
-        if (w != 0.0) {
-            p = p + w * units[j * n + v].xyz;
-        }
+    for (var e = ranges[v]; e < ranges[v + 1u]; e = e + 1u) {
+        let d = deltas[e];
+        p = p + weight(bitcast<u32>(d.w)) * d.xyz;
     }
     if (weights.rotate != 0u) {
         p = (weights.head * vec4<f32>(p, 1.0)).xyz;

@@ -199,17 +199,26 @@ fn add_welded_adjacency(part: &Part, first_vertex: u32, first_index: u32, lists:
     }
 }
 
-/// Room for the seal units' weights in the uniform (`s` in `deform.wgsl`: 15 `vec4`s).
+/// Room for the seal units' weights in the uniform (`s`, after `a` and `u`: the shader reads the
+/// three as one array of 80 weights).
 const SEAL_SLOTS: usize = 60;
 const _: () = assert!(N_SEAL <= SEAL_SLOTS);
 
-/// The six weights, the channel units' weights and the head's rotation as the shader's uniform
-/// expects them.
+/// Where the channel units' and the seal's weights start in the uniform's one array of weights
+/// (`deform.wgsl`'s `weights.w`; the six parameters' at 0), which the sparse deltas name by slot.
+const UNIT_SLOT: u32 = 8;
+const SEAL_SLOT: u32 = 20;
+const _: () = assert!(N_PARAMS <= 8 && N_UNITS <= 12);
+
+/// The six weights, the channel units' and the lip seal's weights and the head's rotation as the
+/// shader's uniform expects them.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 struct WeightsUniform {
     a: [f32; 8],
     u: [f32; 12],
+    /// The seal units' weights.
+    s: [f32; SEAL_SLOTS],
     /// Column-major: the head's rotation about the pivot.
     head: [[f32; 4]; 4],
     vertex_count: u32,
@@ -219,8 +228,42 @@ struct WeightsUniform {
     unit_count: u32,
     /// 0 without a lip seal, else [`N_SEAL`].
     seal_count: u32,
-    /// The seal units' weights.
-    s: [f32; SEAL_SLOTS],
+}
+
+/// The lip seal's and the channel units' deltas as the compute pass reads them: for each vertex
+/// only its nonzero ones, in the order the CPU reference adds them (the seal's units, then the
+/// channels'), each a `vec4` with the delta in xyz and its weight's slot in w (the bits of a
+/// `u32`); `ranges[v] .. ranges[v + 1]` are vertex v's. The 70 units move the lips and the eyes
+/// only (on the default speaker 7,159 nonzero deltas of 353,150), and on a software GPU each
+/// load costs more than the arithmetic. The six parameters' deltas stay dense: they move most
+/// vertices.
+fn sparse_deltas(data: &DeformData) -> (Vec<[f32; 4]>, Vec<u32>) {
+    let n = data.vertex_count();
+    let mut entries = Vec::new();
+    let mut ranges = Vec::with_capacity(n + 1);
+    ranges.push(0u32);
+    let seal = if data.lip_seal.is_some() { N_SEAL } else { 0 };
+    let units = if data.face_units.is_some() {
+        N_UNITS
+    } else {
+        0
+    };
+    for v in 0..n {
+        for (deltas, count, slot) in [
+            (&data.seal, seal, SEAL_SLOT),
+            (&data.units, units, UNIT_SLOT),
+        ] {
+            for j in 0..count {
+                let d = deltas[j * n + v];
+                if d[..3] != [0.0; 3] {
+                    let w = f32::from_bits(slot + j as u32);
+                    entries.push([d[0], d[1], d[2], w]);
+                }
+            }
+        }
+        ranges.push(entries.len() as u32);
+    }
+    (entries, ranges)
 }
 
 /// The head's rotation for `head_deg` (pitch up, yaw left, roll left, degrees) about `pivot`.
@@ -265,6 +308,7 @@ fn weights_uniform(
     WeightsUniform {
         a,
         u,
+        s: sw,
         head: head.to_cols_array_2d(),
         vertex_count: vertex_count as u32,
         rotate: rotate as u32,
@@ -274,7 +318,6 @@ fn weights_uniform(
             0
         },
         seal_count: if seal.is_some() { N_SEAL as u32 } else { 0 },
-        s: sw,
     }
 }
 
@@ -453,6 +496,9 @@ impl GpuDeform {
         };
         let neutral = storage("deform neutral", bytemuck::cast_slice(&data.neutral));
         let targets = storage("deform targets", bytemuck::cast_slice(&data.targets));
+        let (deltas, ranges) = sparse_deltas(data);
+        let deltas = storage("deform deltas", bytemuck::cast_slice(&deltas));
+        let ranges = storage("deform delta ranges", bytemuck::cast_slice(&ranges));
         // The CSR offsets and the adjacency in one buffer (a shader stage may bind at most eight
         // storage buffers): the offsets first, counted from the buffer's start.
         let base = data.offsets.len() as u32;
@@ -461,8 +507,6 @@ impl GpuDeform {
             .collect();
         let graph = storage("deform graph", bytemuck::cast_slice(&graph));
         let indices = storage("deform indices", bytemuck::cast_slice(&data.indices));
-        let units = storage("deform units", bytemuck::cast_slice(&data.units));
-        let seal = storage("deform seal", bytemuck::cast_slice(&data.seal));
         let triangles = data.indices.len() / 3;
         let faces = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("deformed triangle normals"),
@@ -511,12 +555,12 @@ impl GpuDeform {
                 entry(4, read),
                 entry(5, wgpu::BufferBindingType::Storage { read_only: false }),
                 entry(6, read),
-                entry(7, read),
-                entry(8, wgpu::BufferBindingType::Storage { read_only: false }),
+                entry(7, wgpu::BufferBindingType::Storage { read_only: false }),
+                entry(8, read),
             ],
         });
         let buffers = [
-            &weights, &neutral, &targets, &graph, &indices, &output, &units, &seal, &faces,
+            &weights, &neutral, &deltas, &graph, &indices, &output, &ranges, &faces, &targets,
         ];
         let entries: Vec<wgpu::BindGroupEntry> = buffers
             .iter()
@@ -662,5 +706,60 @@ impl GpuDeform {
         let mut out: Vec<GpuVertex> = bytemuck::cast_slice(&data).to_vec();
         out.truncate(self.vertex_count);
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The sparse deltas hold every nonzero delta of the seal's and the units' dense arrays, at
+    /// its slot, and nothing else: scattered back, they give the dense arrays.
+    #[test]
+    fn sparse_deltas_scatter_back_to_the_dense_ones() {
+        let dir = crate::model::default_speaker_dir();
+        let clone = crate::model::SpeakerClone::load(&dir).expect("the default speaker loads");
+        let units = crate::utterance::face_units(&clone).expect("the speaker's face units");
+        let data = DeformData::with_units(&clone.mesh, Some(&units));
+        assert!(
+            data.lip_seal.is_some(),
+            "the default speaker has a lip seal"
+        );
+        let n = data.vertex_count();
+        let (entries, ranges) = sparse_deltas(&data);
+        assert_eq!(ranges.len(), n + 1);
+        let mut seal = vec![[0.0f32; 4]; N_SEAL * n];
+        let mut unit_deltas = vec![[0.0f32; 4]; N_UNITS * n];
+        for v in 0..n {
+            let mut last = None;
+            for e in &entries[ranges[v] as usize..ranges[v + 1] as usize] {
+                let slot = e[3].to_bits();
+                // The seal's units, then the channels': the order the CPU reference adds them in.
+                let order = if slot >= SEAL_SLOT {
+                    slot - SEAL_SLOT
+                } else {
+                    slot + 100
+                };
+                assert!(
+                    last.is_none_or(|l| l < order),
+                    "vertex {v}: slots out of order"
+                );
+                last = Some(order);
+                let d = [e[0], e[1], e[2], 0.0];
+                assert_ne!(&d[..3], &[0.0; 3], "vertex {v}: a zero delta was kept");
+                if slot >= SEAL_SLOT {
+                    seal[(slot - SEAL_SLOT) as usize * n + v] = d;
+                } else {
+                    assert!(
+                        (UNIT_SLOT..SEAL_SLOT).contains(&slot),
+                        "vertex {v}: slot {slot}"
+                    );
+                    unit_deltas[(slot - UNIT_SLOT) as usize * n + v] = d;
+                }
+            }
+        }
+        assert!(seal == data.seal, "the lip seal's deltas");
+        assert!(unit_deltas == data.units, "the channel units' deltas");
+        assert!(entries.len() < (N_SEAL + N_UNITS) * n / 10);
     }
 }
