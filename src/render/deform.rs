@@ -719,7 +719,26 @@ mod tests {
     fn sparse_deltas_scatter_back_to_the_dense_ones() {
         let dir = crate::model::default_speaker_dir();
         let clone = crate::model::SpeakerClone::load(&dir).expect("the default speaker loads");
-        let units = crate::utterance::face_units(&clone).expect("the speaker's face units");
+        // Two eyelid units moving every seventh skin vertex, the others none.
+        let skin = clone.mesh.part("skin").expect("the speaker has a skin");
+        let lid = |j: usize| -> Vec<[f32; 3]> {
+            (0..skin.vertex_count())
+                .map(|v| {
+                    if v % 7 == j {
+                        [0.1, -0.2, 0.3]
+                    } else {
+                        [0.0; 3]
+                    }
+                })
+                .collect()
+        };
+        let mut per_unit: crate::render::units::PartUnits = vec![None; N_UNITS];
+        per_unit[0] = Some(lid(0));
+        per_unit[1] = Some(lid(3));
+        let units = FaceUnits {
+            parts: vec![("skin".into(), per_unit)],
+            look: None,
+        };
         let data = DeformData::with_units(&clone.mesh, Some(&units));
         assert!(
             data.lip_seal.is_some(),
