@@ -293,8 +293,10 @@ impl LipSeal {
 }
 
 /// The two stations around station coordinate `s` (fraction of the half-width from the middle)
-/// and their weights; past the outermost stations the weight fades to 0 at the corners.
-fn basis(s: f32) -> ([usize; 2], [f32; 2]) {
+/// and their weights; past the outermost stations the weight fades to 0 at the corners. What is
+/// given per station is interpolated across the mouth with these weights (the seal's units here,
+/// the synthetic speakers' lip contact in `synth`).
+pub fn basis(s: f32) -> ([usize; 2], [f32; 2]) {
     let st: Vec<f32> = SEAM_STATIONS.iter().map(|&x| x as f32).collect();
     let last = st.len() - 1;
     if s <= st[0] {

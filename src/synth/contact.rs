@@ -12,7 +12,7 @@
 //! back in front of it.
 
 use crate::model::mesh::Part;
-use crate::model::mouth::{slit_gap, MouthRig, SEAM_STATIONS};
+use crate::model::mouth::{slit_gap, MouthRig};
 
 /// Radius (mm) of a lip's weight around its inner edge.
 const LIP_RADIUS_MM: f64 = 6.0;
@@ -160,19 +160,8 @@ impl Lips {
     /// `values` (one per station) interpolated at station coordinate `u`, fading to 0 past the
     /// outermost stations towards the corners.
     fn across(values: &[f32], u: f32) -> f32 {
-        let s: Vec<f32> = SEAM_STATIONS.iter().map(|&x| x as f32).collect();
-        let (first, last) = (s[0], s[s.len() - 1]);
-        if u <= first {
-            let t = ((first - u) / (1.0 + first)).clamp(0.0, 1.0);
-            return values[0] * (1.0 - t);
-        }
-        if u >= last {
-            let t = ((u - last) / (1.0 - last)).clamp(0.0, 1.0);
-            return values[values.len() - 1] * (1.0 - t);
-        }
-        let i = s.partition_point(|&x| x <= u).clamp(1, s.len() - 1);
-        let t = (u - s[i - 1]) / (s[i] - s[i - 1]);
-        values[i - 1] * (1.0 - t) + values[i] * t
+        let ([i, j], [wi, wj]) = crate::model::seal::basis(u);
+        values[i] * wi + values[j] * wj
     }
 
     /// Moves the lips of `pos` so that no seam pair is closer than `gap` (mm): each lip
