@@ -9,14 +9,15 @@
 
 struct Weights {
     // One array of weights, by slot: the six parameters at 0..6, the channel units' at 8..20,
-    // the lip seal's units' at 20..80 (deform.rs's PARAM_SLOT, UNIT_SLOT and SEAL_SLOT).
+    // the lip seal's units' at 20..80 (deform.rs's UNIT_SLOT and SEAL_SLOT).
     w: array<vec4<f32>, 20>,
     // The head's rotation about its pivot, applied when `rotate` is 1.
     head: mat4x4<f32>,
     vertex_count: u32,
     rotate: u32,
+    // The numbers of channel and seal units, which the CPU reference reads; the sparse deltas
+    // name only the units a mesh has.
     unit_count: u32,
-    // 0 without a lip seal, else the number of seal units.
     seal_count: u32,
 }
 

@@ -199,15 +199,22 @@ pub fn sagittal_spread(points: &[[f64; 2]]) -> f64 {
         return 0.0;
     }
     let n = points.len() as f64;
-    let c = points
-        .iter()
-        .fold([0.0, 0.0], |a, q| [a[0] + q[0] / n, a[1] + q[1] / n]);
+    let c = centroid_2d(points);
     (points
         .iter()
         .map(|q| (q[0] - c[0]).powi(2) + (q[1] - c[1]).powi(2))
         .sum::<f64>()
         / n)
         .sqrt()
+}
+
+/// The centroid of points in a plane.
+fn centroid_2d(points: &[[f64; 2]]) -> [f64; 2] {
+    let n = points.len() as f64;
+    let s = points
+        .iter()
+        .fold([0.0, 0.0], |a, q| [a[0] + q[0], a[1] + q[1]]);
+    [s[0] / n, s[1] / n]
 }
 
 /// Takes the jaw's arc out of the lower-teeth markers of `x` (configurations × 3·markers), so
@@ -226,18 +233,13 @@ fn linearise_jaw(x: &mut [Vec<f64>], teeth: &[usize], neutral: usize, pivot: [f6
     }
     let yz = |row: &[f64], i: usize| [row[3 * i + 1] - pivot[1], row[3 * i + 2] - pivot[2]];
     let rest: Vec<[f64; 2]> = teeth.iter().map(|&i| yz(&x[neutral], i)).collect();
-    let n = teeth.len() as f64;
-    let centroid = |p: &[[f64; 2]]| {
-        let s = p.iter().fold([0.0, 0.0], |a, q| [a[0] + q[0], a[1] + q[1]]);
-        [s[0] / n, s[1] / n]
-    };
-    let c0 = centroid(&rest);
+    let c0 = centroid_2d(&rest);
     if sagittal_spread(&rest) < MIN_JAW_SPREAD_MM {
         return;
     }
     for row in x.iter_mut() {
         let now: Vec<[f64; 2]> = teeth.iter().map(|&i| yz(row, i)).collect();
-        let c1 = centroid(&now);
+        let c1 = centroid_2d(&now);
         // The rotation that best turns the neutral's centred markers onto these (2-D Procrustes).
         let (mut cross, mut dot) = (0.0, 0.0);
         for (q, p) in rest.iter().zip(&now) {

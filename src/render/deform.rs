@@ -206,9 +206,13 @@ const _: () = assert!(N_SEAL <= SEAL_SLOTS);
 
 /// Where the channel units' and the seal's weights start in the uniform's one array of weights
 /// (`deform.wgsl`'s `weights.w`; the six parameters' at 0), which the sparse deltas name by slot.
-const UNIT_SLOT: u32 = 8;
-const SEAL_SLOT: u32 = 20;
-const _: () = assert!(N_PARAMS <= 8 && N_UNITS <= 12);
+const UNIT_SLOT: u32 = (std::mem::offset_of!(WeightsUniform, u) / 4) as u32;
+const SEAL_SLOT: u32 = (std::mem::offset_of!(WeightsUniform, s) / 4) as u32;
+const _: () = assert!(N_PARAMS as u32 <= UNIT_SLOT && UNIT_SLOT + N_UNITS as u32 <= SEAL_SLOT);
+const _: () = assert!(
+    UNIT_SLOT == 8 && SEAL_SLOT == 20,
+    "deform.wgsl's layout of `w`"
+);
 
 /// The six weights, the channel units' and the lip seal's weights and the head's rotation as the
 /// shader's uniform expects them.
