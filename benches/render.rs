@@ -1,6 +1,8 @@
 //! Rendering speed: frames per second offscreen (render + readback) at 640×480, 512² and
 //! 1280×720, one frame at a time and pipelined, each with its time per stage (FXAA, the default;
-//! `TH_BENCH_AA=msaa4,off` adds those cases); the
+//! `TH_BENCH_AA=msaa4,off` adds those cases), by the default renderer (the CPU renderer on a
+//! software GPU, the GPU's passes on a real one: the plain case names) and by the other one
+//! (named `gpu` or `cpu` after the size); the
 //! deformation pass alone for the clone and for the clone subdivided on the CPU (4× and 16× the
 //! triangles), and the time from process start to the first frame of `talkinghead frame`.
 //!
@@ -15,7 +17,9 @@ use talkinghead::model::test_clone::write_test_clone;
 use talkinghead::model::{default_speaker_dir, MeshSet, Part, SpeakerClone};
 use talkinghead::render::blend::TextureBlend;
 use talkinghead::render::offscreen::StageTimes;
-use talkinghead::render::{Antialias, DeformData, FrameRenderer, GpuContext, GpuDeform, View};
+use talkinghead::render::{
+    Antialias, DeformData, FrameRenderer, GpuContext, GpuDeform, Raster, View,
+};
 
 fn clone() -> SpeakerClone {
     let dir = default_speaker_dir();
@@ -131,22 +135,43 @@ fn bench_frames(c: &mut Criterion) {
     group
         .sample_size(20)
         .measurement_time(Duration::from_secs(4));
-    for ((w, h), aa) in sizes()
-        .into_iter()
-        .flat_map(|s| antialiasing().into_iter().map(move |aa| (s, aa)))
-    {
+    // The default renderer (the CPU one on a software GPU), then the other one, named.
+    let cases = sizes().into_iter().flat_map(|s| {
+        antialiasing().into_iter().flat_map(move |aa| {
+            [
+                (s, aa, Raster::Auto),
+                (s, aa, Raster::Gpu),
+                (s, aa, Raster::Cpu),
+            ]
+        })
+    });
+    for ((w, h), aa, raster) in cases {
+        let ctx = GpuContext::new_headless().unwrap();
+        let resolved = Raster::Auto.resolve(&ctx);
+        if raster == resolved {
+            // Auto has run it under the plain name.
+            continue;
+        }
+        let bg = [0.05, 0.05, 0.06, 1.0];
         let mut r =
-            FrameRenderer::new(&clone, View::Front, (w, h), [0.05, 0.05, 0.06, 1.0]).unwrap();
+            FrameRenderer::with_raster(ctx, &clone, None, View::Front, (w, h), bg, raster).unwrap();
         r.set_antialias(aa);
-        eprintln!("adapter: {}", r.ctx.adapter_description());
+        eprintln!(
+            "adapter: {}; renderer: {}",
+            r.ctx.adapter_description(),
+            r.raster().name()
+        );
         let (tiles, texels) = r.renderer.blend_extent();
         eprintln!("texture blend: {tiles} tiles, {texels} texels over all mip levels");
         // The default keeps the plain size as its name.
-        let name = match aa {
+        let mut name = match aa {
             Antialias::Fxaa => format!("{w}x{h}"),
             Antialias::Msaa4 => format!("{w}x{h} msaa4"),
             Antialias::Off => format!("{w}x{h} no antialiasing"),
         };
+        if raster != Raster::Auto {
+            name = format!("{name} {}", raster.name());
+        }
         let mut i = 0;
         // One frame at a time: draw, wait, read back.
         let since = r.stage_times();

@@ -12,6 +12,11 @@ use clap::{Parser, Subcommand};
     after_help = "Parameters, in order: jaw_open, jaw_advance, lip_protrusion, lip_opening, lip_raise, larynx.\n0 is the speaker's neutral face; 1 is one standard deviation of the speaker's movement.\nRun `talkinghead <command> --help` for the options of a command."
 )]
 struct Cli {
+    /// Which renderer draws offscreen frames (render, experiment, frame, say): the CPU
+    /// renderer where the GPU is a software one (lavapipe, llvmpipe), the GPU elsewhere; or
+    /// the one named. Both draw the same image.
+    #[arg(long, global = true, value_enum, default_value_t = talkinghead::render::Raster::Auto)]
+    raster: talkinghead::render::Raster,
     #[command(subcommand)]
     command: Command,
 }
@@ -45,6 +50,7 @@ fn main() {
         .format_timestamp(None)
         .init();
     let cli = Cli::parse();
+    talkinghead::render::set_default_raster(cli.raster);
     let result = match cli.command {
         #[cfg(feature = "espeak")]
         Command::Say(args) => cli::say::run(args),

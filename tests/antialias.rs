@@ -12,7 +12,7 @@ use talkinghead::channels::Pose;
 use talkinghead::model::{default_speaker_dir, SpeakerClone};
 use talkinghead::params::Params;
 use talkinghead::render::offscreen::srgb_to_linear;
-use talkinghead::render::{AdapterChoice, Antialias, FrameRenderer, GpuContext, View};
+use talkinghead::render::{AdapterChoice, Antialias, FrameRenderer, GpuContext, Raster, View};
 
 const SIZE: (u32, u32) = (640, 480);
 const BACKGROUND: [f32; 4] = [0.05, 0.05, 0.06, 1.0];
@@ -25,7 +25,8 @@ const FXAA_OVER_MSAA: f32 = 1.3;
 
 fn renderer(clone: &SpeakerClone, view: View, size: (u32, u32), aa: Antialias) -> FrameRenderer {
     let ctx = GpuContext::with_choice(AdapterChoice::Cpu).expect("a software adapter (lavapipe)");
-    let mut r = FrameRenderer::with_context(ctx, clone, view, size, BACKGROUND).unwrap();
+    let mut r =
+        FrameRenderer::with_raster(ctx, clone, None, view, size, BACKGROUND, Raster::Gpu).unwrap();
     r.set_antialias(aa);
     r
 }
@@ -152,9 +153,16 @@ fn fxaa_in_the_head_bands_equals_fxaa_everywhere() {
         ),
     ];
     for (k, (view, params, pose)) in cases.into_iter().enumerate() {
-        let mut r =
-            FrameRenderer::with_units(ctx(), &clone, units.as_ref(), view, SIZE, BACKGROUND)
-                .unwrap();
+        let mut r = FrameRenderer::with_raster(
+            ctx(),
+            &clone,
+            units.as_ref(),
+            view,
+            SIZE,
+            BACKGROUND,
+            Raster::Gpu,
+        )
+        .unwrap();
         let banded = r.frame_posed(&params, &pose);
         r.renderer.set_fxaa_whole_target(true);
         let whole = r.frame_posed(&params, &pose);

@@ -327,8 +327,11 @@ fn a_lost_gpu_device_is_an_error_of_the_stimulus_not_a_panic() {
     use talkinghead::experiment::{ExperimentError, FrameSource};
     let d = workdir("lost");
     let clone = talkinghead::model::clone::SpeakerClone::load(&d.join("clone")).unwrap();
-    // The software adapter, as the CLI tests ask for it.
+    // The software adapter, as the CLI tests ask for it, drawn by the GPU's passes (the CPU
+    // renderer, the default there, has no device to lose). No other test of this binary
+    // renders in its own process.
     std::env::set_var("TALKINGHEAD_ADAPTER", "cpu");
+    talkinghead::render::set_default_raster(talkinghead::render::Raster::Gpu);
     let source = GpuSource::new(clone, talkinghead::render::View::Front, (32, 32), [0, 0, 0]);
     let mut g = Guarded::new(source.unwrap());
     let neutral = talkinghead::params::NEUTRAL;

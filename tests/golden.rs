@@ -1,4 +1,5 @@
-//! Golden images: frames of the default speaker (`tests/golden/*.png`) and of the synthetic test
+//! Golden images, drawn by the GPU's passes (`tests/cpu_raster.rs` holds the CPU renderer to
+//! the GPU's frames): frames of the default speaker (`tests/golden/*.png`) and of the synthetic test
 //! clone (`tests/golden/test-clone/*.png`), 256×256, compared with FLIP after the pixels that
 //! differ from their golden by one level at most (rounding, which differs between machines) are
 //! taken as equal.
@@ -27,7 +28,7 @@ use serde::{Deserialize, Serialize};
 use talkinghead::model::test_clone::write_test_clone;
 use talkinghead::model::{default_speaker_dir, SpeakerClone};
 use talkinghead::params::{Params, NAMES};
-use talkinghead::render::{AdapterChoice, Camera, FrameRenderer, GpuContext, View};
+use talkinghead::render::{AdapterChoice, Camera, FrameRenderer, GpuContext, Raster, View};
 
 const SIZE: (u32, u32) = (256, 256);
 const BACKGROUND: [f32; 4] = [0.03, 0.035, 0.045, 1.0];
@@ -236,14 +237,29 @@ fn speakers() -> &'static Mutex<Speakers> {
         write_test_clone(&dir).expect("write the test clone");
         let test_clone_data = SpeakerClone::load(&dir).expect("the test clone loads");
         let ctx = || GpuContext::with_choice(AdapterChoice::Cpu).expect("a GPU adapter (lavapipe)");
-        let test_clone =
-            FrameRenderer::with_context(ctx(), &test_clone_data, View::Front, SIZE, BACKGROUND)
-                .unwrap();
+        let test_clone = FrameRenderer::with_raster(
+            ctx(),
+            &test_clone_data,
+            None,
+            View::Front,
+            SIZE,
+            BACKGROUND,
+            Raster::Gpu,
+        )
+        .unwrap();
         let default_dir = default_speaker_dir();
         let default = if default_dir.join("speaker.ron").is_file() {
             let clone = SpeakerClone::load(&default_dir).expect("the default speaker loads");
-            let r =
-                FrameRenderer::with_context(ctx(), &clone, View::Front, SIZE, BACKGROUND).unwrap();
+            let r = FrameRenderer::with_raster(
+                ctx(),
+                &clone,
+                None,
+                View::Front,
+                SIZE,
+                BACKGROUND,
+                Raster::Gpu,
+            )
+            .unwrap();
             Some((r, clone))
         } else {
             None

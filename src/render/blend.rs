@@ -219,16 +219,31 @@ fn srgb_slope(x: f32) -> f32 {
     }
 }
 
-/// The blended skin texture of one clone, and what the CPU needs to update it.
+/// The blended skin texture of one clone on the GPU: a [`TexelBlend`] whose changed rows are
+/// uploaded.
 pub struct TextureBlend {
     texture: wgpu::Texture,
     /// sRGB view of the blended texture, all mip levels: what the face pass samples.
     view: wgpu::TextureView,
+    texels: TexelBlend,
+}
+
+/// The blend on the CPU: which tiles of which mip levels follow the weights, the rows it
+/// rewrites, and the weights each tile holds. It hands the rows that change to a writer: the
+/// GPU texture's upload, or the CPU renderer's copy of the mip chain.
+pub struct TexelBlend {
     bands: Vec<Band>,
-    /// The weights the texture holds now (all zero: the neutral it starts as).
-    current: [f32; 3],
+    /// The weights the texture holds now (all zero: the neutral it starts as), from this mip
+    /// level on (the levels above it may hold older weights).
+    current: ([f32; 3], u32),
     /// Tiles and texels blended so far, over all updates.
     blended: (u64, u64),
+}
+
+/// The sRGB byte of a linear value in [0, 1] (clamped), through the blend's table of 65,536
+/// steps.
+pub(crate) fn encode_srgb(x: f32) -> u8 {
+    ENCODE[(x.clamp(0.0, 1.0) * u16::MAX as f32 + 0.5) as usize]
 }
 
 /// Linear light in [0, 1], at 65,536 steps, to the sRGB byte (made once, for every blend).
@@ -274,6 +289,46 @@ impl TextureBlend {
         for (level, img) in chains[0].iter().enumerate() {
             write_rows(queue, &texture, level as u32, 0, img.width(), img.as_raw());
         }
+        let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+        TextureBlend {
+            texture,
+            view,
+            texels: TexelBlend::new(&chains, sampled_by),
+        }
+    }
+
+    /// The blended texture (sRGB, all mip levels) for the face pass to sample.
+    pub fn view(&self) -> &wgpu::TextureView {
+        &self.view
+    }
+
+    /// How many tiles and texels (over all mip levels) a blend may update.
+    pub fn extent(&self) -> (usize, usize) {
+        self.texels.extent()
+    }
+
+    /// How many tiles and texels all the updates so far blended (the others' rounded weights
+    /// had not changed).
+    pub fn blended(&self) -> (u64, u64) {
+        self.texels.blended()
+    }
+
+    /// Blends for `weights` (each clamped to [0, 1], as [`crate::model::clone::texture_weights`]
+    /// gives them) and writes the rows of the tiles that changed to `queue` (they reach the
+    /// texture before the next submission's commands run).
+    pub fn update(&mut self, queue: &wgpu::Queue, weights: [f32; 3]) {
+        let texture = &self.texture;
+        self.texels.update(weights, |level, y0, width, bytes| {
+            write_rows(queue, texture, level, y0, width, bytes)
+        });
+    }
+}
+
+impl TexelBlend {
+    /// Prepares the blend of the mip `chains` of the neutral and the \[u\], \[a\], \[i\]
+    /// textures, in that order (sRGB bytes, [`mip_chain`]); it holds the neutral at first.
+    /// `sampled_by` as for [`TextureBlend::new`].
+    pub fn new(chains: &[Vec<image::RgbaImage>], sampled_by: &[[[f32; 2]; 3]]) -> Self {
         let mut bands = Vec::new();
         for (level, neutral) in chains[0].iter().enumerate() {
             let visemes: Vec<&image::RgbaImage> = chains[1..].iter().map(|c| &c[level]).collect();
@@ -339,19 +394,11 @@ impl TextureBlend {
                 tiles: band_tiles,
             });
         }
-        let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
-        TextureBlend {
-            texture,
-            view,
+        TexelBlend {
             bands,
-            current: [0.0; 3],
+            current: ([0.0; 3], 0),
             blended: (0, 0),
         }
-    }
-
-    /// The blended texture (sRGB, all mip levels) for the face pass to sample.
-    pub fn view(&self) -> &wgpu::TextureView {
-        &self.view
     }
 
     /// How many tiles and texels (over all mip levels) a blend may update.
@@ -368,19 +415,43 @@ impl TextureBlend {
     }
 
     /// Blends for `weights` (each clamped to [0, 1], as [`crate::model::clone::texture_weights`]
-    /// gives them) and writes the rows of the tiles that changed to `queue` (they reach the
-    /// texture before the next submission's commands run).
-    pub fn update(&mut self, queue: &wgpu::Queue, weights: [f32; 3]) {
+    /// gives them) and hands the rows of the tiles that changed to `write` as (mip level, first
+    /// row, width, the rows' RGBA8 sRGB bytes).
+    pub fn update(&mut self, weights: [f32; 3], mut write: impl FnMut(u32, u32, u32, &[u8])) {
+        self.blend(weights, 0, &mut |_, _, _| {}, &mut write);
+    }
+
+    /// As [`TexelBlend::update`], but hands each texel blended again to `texel` as (mip level,
+    /// its index in the level, its sRGB bytes), for mip levels `first_level` and smaller only:
+    /// the levels above keep what they hold until an update asks for them.
+    pub fn update_texels(
+        &mut self,
+        weights: [f32; 3],
+        first_level: u32,
+        mut texel: impl FnMut(u32, usize, [u8; 3]),
+    ) {
+        self.blend(weights, first_level, &mut texel, &mut |_, _, _, _| {});
+    }
+
+    fn blend(
+        &mut self,
+        weights: [f32; 3],
+        first_level: u32,
+        texel: &mut impl FnMut(u32, usize, [u8; 3]),
+        write: &mut impl FnMut(u32, u32, u32, &[u8]),
+    ) {
         let weights = weights.map(|w| w.clamp(0.0, 1.0));
-        if self.current == weights {
+        let (held, from) = self.current;
+        if held == weights && from <= first_level {
             return;
         }
-        self.current = weights;
+        self.current = (weights, first_level);
         let steps = u16::MAX as f32;
         let encode = &*ENCODE;
-        for band in &mut self.bands {
+        for band in self.bands.iter_mut().filter(|b| b.level >= first_level) {
             // The rows of the tiles blended again, which are uploaded.
             let mut rows: Option<std::ops::Range<u32>> = None;
+            let first_texel = band.y0 as usize * band.width as usize;
             for tile in &mut band.tiles {
                 let held = tile.rounded(weights);
                 if held == tile.held {
@@ -389,10 +460,12 @@ impl TextureBlend {
                 let [wu, wa, wi] = held;
                 for (at, v) in &band.texels[tile.texels.clone()] {
                     let at = *at as usize;
-                    for c in 0..3 {
+                    let rgb: [u8; 3] = std::array::from_fn(|c| {
                         let x = v[c] + wu * v[3 + c] + wa * v[6 + c] + wi * v[9 + c];
-                        band.bytes[at + c] = encode[(x.clamp(0.0, 1.0) * steps + 0.5) as usize];
-                    }
+                        encode[(x.clamp(0.0, 1.0) * steps + 0.5) as usize]
+                    });
+                    band.bytes[at..at + 3].copy_from_slice(&rgb);
+                    texel(band.level, first_texel + at / 4, rgb);
                 }
                 tile.held = held;
                 self.blended.0 += 1;
@@ -406,9 +479,7 @@ impl TextureBlend {
                 continue;
             };
             let row_bytes = 4 * band.width as usize;
-            write_rows(
-                queue,
-                &self.texture,
+            write(
                 band.level,
                 band.y0 + rows.start,
                 band.width,

@@ -241,7 +241,7 @@ struct WeightsUniform {
 /// only (on the default speaker 7,159 nonzero deltas of 353,150), and on a software GPU each
 /// load costs more than the arithmetic. The six parameters' deltas stay dense: they move most
 /// vertices.
-fn sparse_deltas(data: &DeformData) -> (Vec<[f32; 4]>, Vec<u32>) {
+pub(crate) fn sparse_deltas(data: &DeformData) -> (Vec<[f32; 4]>, Vec<u32>) {
     let n = data.vertex_count();
     let mut entries = Vec::new();
     let mut ranges = Vec::with_capacity(n + 1);
@@ -281,6 +281,26 @@ pub fn head_matrix(head_deg: [f32; 3], pivot: [f32; 3]) -> Mat4 {
         * Mat4::from_rotation_x(-pitch)
         * Mat4::from_rotation_z(-roll)
         * Mat4::from_translation(-p)
+}
+
+/// A frame's weights by slot, as the shader's one array `w` holds them (the six parameters at 0,
+/// the channel units' at [`UNIT_SLOT`], the seal's at [`SEAL_SLOT`]; the sparse deltas name
+/// these slots), and the head's rotation about `pivot` (None with the head still): what the
+/// CPU renderer's deformation reads.
+pub(crate) fn slot_weights(
+    params: &Params,
+    pose: &Pose,
+    units: Option<&FaceUnits>,
+    seal: Option<&LipSeal>,
+    pivot: [f32; 3],
+) -> (Vec<f32>, Option<Mat4>) {
+    let uni = weights_uniform(params, pose, units, seal, pivot, 0);
+    let mut w = Vec::with_capacity(SEAL_SLOT as usize + SEAL_SLOTS);
+    w.extend_from_slice(&uni.a);
+    w.extend_from_slice(&uni.u);
+    w.extend_from_slice(&uni.s);
+    let head = (uni.rotate != 0).then(|| Mat4::from_cols_array_2d(&uni.head));
+    (w, head)
 }
 
 fn weights_uniform(

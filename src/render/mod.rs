@@ -14,14 +14,19 @@ mod layout;
 pub mod offscreen;
 pub mod scene;
 pub mod sheet;
+pub mod soft;
 mod text;
 pub mod units;
 
 pub use camera::{Camera, View};
 pub use context::{AdapterChoice, ContextError, GpuContext};
 pub use deform::{deform_cpu, deform_cpu_posed, DeformData, GpuDeform, GpuVertex};
-pub use offscreen::{render_image, FrameRenderer, Offscreen, RenderError, StageTimes};
+pub use offscreen::{
+    default_raster, render_image, set_default_raster, FrameRenderer, Offscreen, Raster,
+    RenderError, StageTimes,
+};
 pub use scene::{head_pivot, Antialias, FrameParams, HeadRenderer};
+pub use soft::SoftRenderer;
 pub use text::{format_color, parse_color, parse_size, MAX_SIDE};
 pub use units::FaceUnits;
 

@@ -7,6 +7,7 @@ use image::RgbaImage;
 use super::camera::{Camera, View};
 use super::context::{ContextError, GpuContext};
 use super::scene::{Antialias, FrameParams, HeadRenderer};
+use super::soft::{SoftRenderer, SoftTimes};
 use super::units::FaceUnits;
 use crate::channels::Pose;
 use crate::model::SpeakerClone;
@@ -240,6 +241,9 @@ pub struct StageTimes {
     pub deform: Option<f64>,
     /// Device time of the face pass: raster, shading and MSAA resolve (None without queries).
     pub draw: Option<f64>,
+    /// With the CPU renderer ([`Raster::Cpu`]) its stages instead; the GPU's figures above
+    /// are then zero or None.
+    pub cpu: Option<SoftTimes>,
 }
 
 impl StageTimes {
@@ -253,6 +257,7 @@ impl StageTimes {
             readback: self.readback - earlier.readback,
             deform: d(self.deform, earlier.deform),
             draw: d(self.draw, earlier.draw),
+            cpu: self.cpu.map(|c| c.since(&earlier.cpu.unwrap_or_default())),
         }
     }
 
@@ -260,6 +265,16 @@ impl StageTimes {
     pub fn per_frame_ms(&self) -> String {
         let n = self.frames.max(1) as f64;
         let ms = |s: f64| s * 1e3 / n;
+        if let Some(c) = &self.cpu {
+            return format!(
+                "CPU renderer: deform {:.2} ms, visibility {:.2} ms, shading {:.2} ms, antialiasing {:.2} ms, per frame over {} frames",
+                ms(c.deform),
+                ms(c.visible),
+                ms(c.shade),
+                ms(c.antialias),
+                self.frames
+            );
+        }
         let gpu = match (self.deform, self.draw) {
             (Some(d), Some(r)) => {
                 format!("deform {:.2} ms, draw {:.2} ms (device), ", ms(d), ms(r))
@@ -284,10 +299,67 @@ struct Timestamps {
     period: f64,
 }
 
+/// Which renderer draws the frames.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Raster {
+    /// The CPU renderer where the GPU is a software one (lavapipe, llvmpipe), the GPU
+    /// elsewhere.
+    #[default]
+    Auto,
+    /// The wgpu passes, on whatever adapter was chosen.
+    Gpu,
+    /// The CPU renderer ([`SoftRenderer`]): the same image, on the CPU's threads.
+    Cpu,
+}
+
+impl Raster {
+    /// The name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Raster::Auto => "auto",
+            Raster::Gpu => "gpu",
+            Raster::Cpu => "cpu",
+        }
+    }
+
+    /// `Gpu` or `Cpu`: what `Auto` means on `ctx`'s adapter.
+    pub fn resolve(self, ctx: &GpuContext) -> Raster {
+        match self {
+            Raster::Auto if ctx.adapter.get_info().device_type == wgpu::DeviceType::Cpu => {
+                Raster::Cpu
+            }
+            Raster::Auto => Raster::Gpu,
+            other => other,
+        }
+    }
+}
+
+/// The renderer the offscreen renderers of this process use unless told otherwise
+/// (`--raster`; [`Raster::Auto`] at first).
+static DEFAULT_RASTER: std::sync::Mutex<Raster> = std::sync::Mutex::new(Raster::Auto);
+
+/// Sets the renderer that [`FrameRenderer`]s made from now on use.
+pub fn set_default_raster(raster: Raster) {
+    *DEFAULT_RASTER.lock().unwrap_or_else(|e| e.into_inner()) = raster;
+}
+
+/// The renderer that new [`FrameRenderer`]s use.
+pub fn default_raster() -> Raster {
+    *DEFAULT_RASTER.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// Everything needed to render frames of one clone offscreen, created once.
 pub struct FrameRenderer {
     pub ctx: GpuContext,
     pub renderer: HeadRenderer,
+    /// The CPU renderer, when it may draw the frames instead of `renderer`, and its frames
+    /// not yet taken.
+    soft: Option<SoftRenderer>,
+    /// What was asked for, and the antialiasing: with [`Raster::Auto`] 4× MSAA goes to the
+    /// GPU's passes, since the CPU renderer's four samples are each shaded (supersampling).
+    requested: Raster,
+    antialias: Antialias,
+    soft_frames: std::collections::VecDeque<RgbaImage>,
     pub offscreen: Offscreen,
     pub camera: Camera,
     /// Linear RGBA.
@@ -327,15 +399,31 @@ impl FrameRenderer {
         Self::with_units(ctx, clone, None, view, size, background)
     }
 
-    /// As [`FrameRenderer::with_context`], with the channel Face Units that poses move.
+    /// As [`FrameRenderer::with_context`], with the channel Face Units that poses move, on
+    /// the process's [`default_raster`].
     pub fn with_units(
+        ctx: GpuContext,
+        clone: &SpeakerClone,
+        units: Option<&FaceUnits>,
+        view: View,
+        size: (u32, u32),
+        background: [f32; 4],
+    ) -> Result<FrameRenderer, RenderError> {
+        Self::with_raster(ctx, clone, units, view, size, background, default_raster())
+    }
+
+    /// As [`FrameRenderer::with_units`], drawn by `raster`.
+    pub fn with_raster(
         ctx: GpuContext,
         clone: &SpeakerClone,
         units: Option<&FaceUnits>,
         view: View,
         (width, height): (u32, u32),
         background: [f32; 4],
+        raster: Raster,
     ) -> Result<FrameRenderer, RenderError> {
+        let soft = (raster.resolve(&ctx) == Raster::Cpu)
+            .then(|| SoftRenderer::new(clone, units, Antialias::default()));
         let offscreen = Offscreen::new(&ctx, width, height)?;
         let renderer = HeadRenderer::with_units(
             &ctx.device,
@@ -370,6 +458,10 @@ impl FrameRenderer {
         Ok(FrameRenderer {
             ctx,
             renderer,
+            soft,
+            soft_frames: Default::default(),
+            requested: raster,
+            antialias: Antialias::default(),
             offscreen,
             camera: Camera::framing(view, bounds),
             background,
@@ -382,12 +474,38 @@ impl FrameRenderer {
 
     /// Switches the antialiasing of the next frames (default [`Antialias::Fxaa`]).
     pub fn set_antialias(&mut self, antialias: Antialias) {
+        assert!(
+            self.in_flight() == 0,
+            "FrameRenderer::set_antialias with frames in flight: pop them first"
+        );
         self.renderer.set_antialias(&self.ctx.device, antialias);
+        if let Some(soft) = &mut self.soft {
+            soft.set_antialias(antialias);
+        }
+        self.antialias = antialias;
+    }
+
+    /// Which renderer draws the frames: [`Raster::Gpu`] or [`Raster::Cpu`].
+    pub fn raster(&self) -> Raster {
+        if self.cpu().is_some() {
+            Raster::Cpu
+        } else {
+            Raster::Gpu
+        }
+    }
+
+    /// The CPU renderer when it draws the next frames.
+    fn cpu(&self) -> Option<&SoftRenderer> {
+        let msaa_to_gpu = self.requested == Raster::Auto && self.antialias == Antialias::Msaa4;
+        self.soft.as_ref().filter(|_| !msaa_to_gpu)
     }
 
     /// Replaces the texture-blend matrix B of `speaker.ron` for the next frames.
     pub fn set_texture_blend(&mut self, blend: [[f64; 7]; 3]) {
         self.renderer.set_texture_blend(blend);
+        if let Some(soft) = &mut self.soft {
+            soft.set_texture_blend(blend);
+        }
     }
 
     /// Renders the clone for `params` and reads the frame back.
@@ -398,7 +516,7 @@ impl FrameRenderer {
     /// Renders the clone for `params` with the channels' `pose` and reads the frame back.
     pub fn frame_posed(&mut self, params: &Params, pose: &Pose) -> RgbaImage {
         assert!(
-            self.in_flight.is_empty(),
+            self.in_flight() == 0,
             "FrameRenderer::frame called with pipelined frames in flight: pop them first"
         );
         self.submit(params, pose);
@@ -414,7 +532,7 @@ impl FrameRenderer {
 
     /// As [`FrameRenderer::push`], with the channels' `pose`.
     pub fn push_posed(&mut self, params: &Params, pose: &Pose) -> Option<RgbaImage> {
-        let out = (self.in_flight.len() >= self.offscreen.depth())
+        let out = (self.in_flight() >= self.offscreen.depth())
             .then(|| self.pop())
             .flatten();
         self.submit(params, pose);
@@ -423,6 +541,9 @@ impl FrameRenderer {
 
     /// Waits for the oldest frame in flight and returns it; `None` when none is in flight.
     pub fn pop(&mut self) -> Option<RgbaImage> {
+        if let Some(img) = self.soft_frames.pop_front() {
+            return Some(img);
+        }
         let slot = self.in_flight.pop_front()?;
         let mut ticks = [0u64; 4];
         let want_ticks = self.timestamps.is_some();
@@ -443,16 +564,36 @@ impl FrameRenderer {
 
     /// Frames in flight (pushed, not yet popped).
     pub fn in_flight(&self) -> usize {
-        self.in_flight.len()
+        self.in_flight.len() + self.soft_frames.len()
     }
 
     /// Where the time of the frames so far went.
     pub fn stage_times(&self) -> StageTimes {
-        self.times
+        match self.cpu() {
+            Some(soft) => StageTimes {
+                frames: soft.times().frames,
+                cpu: Some(soft.times()),
+                ..Default::default()
+            },
+            None => self.times,
+        }
     }
 
-    /// Records, submits and starts reading back one frame into the next free buffer.
+    /// Records, submits and starts reading back one frame into the next free buffer (or has
+    /// the CPU renderer draw it).
     fn submit(&mut self, params: &Params, pose: &Pose) {
+        if self.cpu().is_some() {
+            let soft = self.soft.as_mut().expect("the CPU renderer");
+            let frame = FrameParams {
+                params: *params,
+                pose: *pose,
+                camera: self.camera,
+                background: self.background,
+            };
+            let size = (self.offscreen.width, self.offscreen.height);
+            self.soft_frames.push_back(soft.render(&frame, size));
+            return;
+        }
         let t0 = std::time::Instant::now();
         let slot = self.next_slot;
         self.next_slot = (slot + 1) % self.offscreen.depth();

@@ -77,17 +77,17 @@ struct StaticVertex {
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct SceneUniform {
-    view_proj: [[f32; 4]; 4],
-    eye: [f32; 4],
-    key_dir: [f32; 4],
-    fill_dir: [f32; 4],
-    rim_dir: [f32; 4],
-    tex_weights: [f32; 4],
+pub(super) struct SceneUniform {
+    pub view_proj: [[f32; 4]; 4],
+    pub eye: [f32; 4],
+    pub key_dir: [f32; 4],
+    pub fill_dir: [f32; 4],
+    pub rim_dir: [f32; 4],
+    pub tex_weights: [f32; 4],
 }
 
 /// Material kinds (face.wgsl's constants).
-fn material_kind(part: &Part) -> u32 {
+pub(super) fn material_kind(part: &Part) -> u32 {
     match part.name.as_str() {
         SKIN if !part.uvs.is_empty() => 0,
         "upper_teeth" | "lower_teeth" | "teeth" => 1,
@@ -298,7 +298,7 @@ fn screen_of(view_proj: Mat4, (w, h): (u32, u32)) -> impl Fn(Vec3) -> Option<gla
 /// The open edges of `triangles`: edges that one triangle alone uses once the corners are welded
 /// by position (UV seams repeat a position in several vertices), as pairs of welded corners, in
 /// order.
-fn open_edges(data: &DeformData, triangles: &[[u32; 3]]) -> Vec<(u32, u32)> {
+pub(super) fn open_edges(data: &DeformData, triangles: &[[u32; 3]]) -> Vec<(u32, u32)> {
     let positions: Vec<[f32; 3]> = data
         .neutral
         .iter()
@@ -322,7 +322,7 @@ fn open_edges(data: &DeformData, triangles: &[[u32; 3]]) -> Vec<(u32, u32)> {
 }
 
 /// The vertices on the open edges of `triangles` ([`open_edges`]).
-fn open_edge_vertices(data: &DeformData, triangles: &[[u32; 3]]) -> Vec<u32> {
+pub(super) fn open_edge_vertices(data: &DeformData, triangles: &[[u32; 3]]) -> Vec<u32> {
     let rim: std::collections::BTreeSet<u32> = open_edges(data, triangles)
         .into_iter()
         .flat_map(|(a, b)| [a, b])
@@ -334,7 +334,7 @@ fn open_edge_vertices(data: &DeformData, triangles: &[[u32; 3]]) -> Vec<u32> {
 /// screen: one triangle from a fixed corner to each open edge of the skin. A pixel inside the
 /// outline of the open edges, as projected, lies in an odd number of them, one outside in an
 /// even number, whatever the outline's shape.
-fn opening_fan(data: &DeformData) -> Vec<u32> {
+pub(super) fn opening_fan(data: &DeformData) -> Vec<u32> {
     let Some(skin) = data.parts.iter().find(|p| p.name == SKIN) else {
         return Vec::new();
     };
@@ -694,23 +694,34 @@ impl HeadRenderer {
     }
 
     fn scene_uniform(&self, frame: &FrameParams, aspect: f32) -> SceneUniform {
-        let cam = &frame.camera;
-        let (right, up, back) = cam.axes();
-        let dir = |v: Vec3| {
-            let v = v.normalize();
-            [v.x, v.y, v.z, 0.0]
-        };
-        let w = texture_weights(&self.texture_blend, &frame.params);
-        let eye = cam.eye();
-        SceneUniform {
-            view_proj: cam.view_proj(aspect).to_cols_array_2d(),
-            eye: [eye.x, eye.y, eye.z, 1.0],
-            // Key from the upper right of the camera, fill from its left, rim from behind above.
-            key_dir: dir(right * 0.55 + up * 0.6 + back * 0.75),
-            fill_dir: dir(-right * 0.8 + up * 0.1 + back * 0.6),
-            rim_dir: dir(-back * 0.7 + up * 0.6 - right * 0.3),
-            tex_weights: [w[0] as f32, w[1] as f32, w[2] as f32, 0.0],
-        }
+        scene_uniform(&self.texture_blend, frame, aspect)
+    }
+}
+
+/// The face pass's uniform for `frame` on a target of `aspect` (width / height), with the
+/// texture-blend matrix `blend`: the camera, the lights (which follow the camera) and the
+/// viseme textures' weights.
+pub(super) fn scene_uniform(
+    blend: &[[f64; 7]; 3],
+    frame: &FrameParams,
+    aspect: f32,
+) -> SceneUniform {
+    let cam = &frame.camera;
+    let (right, up, back) = cam.axes();
+    let dir = |v: Vec3| {
+        let v = v.normalize();
+        [v.x, v.y, v.z, 0.0]
+    };
+    let w = texture_weights(blend, &frame.params);
+    let eye = cam.eye();
+    SceneUniform {
+        view_proj: cam.view_proj(aspect).to_cols_array_2d(),
+        eye: [eye.x, eye.y, eye.z, 1.0],
+        // Key from the upper right of the camera, fill from its left, rim from behind above.
+        key_dir: dir(right * 0.55 + up * 0.6 + back * 0.75),
+        fill_dir: dir(-right * 0.8 + up * 0.1 + back * 0.6),
+        rim_dir: dir(-back * 0.7 + up * 0.6 - right * 0.3),
+        tex_weights: [w[0] as f32, w[1] as f32, w[2] as f32, 0.0],
     }
 }
 

@@ -13,7 +13,7 @@ use crate::model::speaker::SpeakerFile;
 use crate::model::SpeakerClone;
 use crate::render::offscreen::{srgb_to_linear, FORMAT};
 use crate::render::scene::Antialias;
-use crate::render::{Camera, FrameRenderer, GpuContext, HeadRenderer, RenderError, View};
+use crate::render::{Camera, FrameRenderer, GpuContext, HeadRenderer, Raster, RenderError, View};
 use crate::session::CameraCalibration;
 
 /// The renderer's front camera over `bounds`, and its pinhole calibration at `size`.
@@ -57,12 +57,16 @@ impl PhotoRenderer {
             textures: textures.clone(),
         };
         let ctx = GpuContext::new_headless()?;
-        let mut frame = FrameRenderer::with_context(
+        // The GPU's passes: each photo swaps in a renderer of its own mesh (and the sessions
+        // stay the same file for file whatever renderer the process prefers).
+        let mut frame = FrameRenderer::with_raster(
             ctx,
             &clone,
+            None,
             View::Front,
             size,
             srgb_to_linear([40, 40, 48]),
+            Raster::Gpu,
         )?;
         frame.camera = camera;
         Ok(PhotoRenderer { frame })
