@@ -12,9 +12,9 @@ use clap::{Parser, Subcommand};
     after_help = "Parameters, in order: jaw_open, jaw_advance, lip_protrusion, lip_opening, lip_raise, larynx.\n0 is the speaker's neutral face; 1 is one standard deviation of the speaker's movement.\nRun `talkinghead <command> --help` for the options of a command."
 )]
 struct Cli {
-    /// Which renderer draws offscreen frames (render, experiment, frame, say): the CPU
-    /// renderer where the GPU is a software one (lavapipe, llvmpipe), the GPU elsewhere; or
-    /// the one named. Both draw the same image.
+    /// Which renderer draws the frames (play, say, render, experiment, frame): the CPU
+    /// renderer where the GPU is a software one (lavapipe, llvmpipe), except with
+    /// --antialias msaa4, the GPU elsewhere; or the one named. Both draw the same image.
     #[arg(long, global = true, value_enum, default_value_t = talkinghead::render::Raster::Auto)]
     raster: talkinghead::render::Raster,
     #[command(subcommand)]

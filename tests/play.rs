@@ -11,7 +11,7 @@ use talkinghead::model::test_clone::write_test_clone;
 use talkinghead::model::SpeakerClone;
 use talkinghead::params::NAMES;
 use talkinghead::player::scene::BACKGROUND;
-use talkinghead::render::{AdapterChoice, FrameRenderer, GpuContext, Raster, View};
+use talkinghead::render::{AdapterChoice, FrameRenderer, GpuContext, View};
 use talkinghead::sound::Sound;
 
 const BIN: &str = env!("CARGO_BIN_EXE_talkinghead");
@@ -81,17 +81,8 @@ fn clone_in(dir: &Path) -> PathBuf {
 fn offscreen_of(clone_dir: &Path, params: [f64; 6], size: (u32, u32)) -> image::RgbaImage {
     let clone = SpeakerClone::load(clone_dir).unwrap();
     let ctx = GpuContext::with_choice(AdapterChoice::Cpu).expect("a software adapter");
-    // The window draws with the GPU's passes; so does its offscreen counterpart here.
-    let mut r = FrameRenderer::with_raster(
-        ctx,
-        &clone,
-        None,
-        View::Front,
-        size,
-        BACKGROUND,
-        Raster::Gpu,
-    )
-    .unwrap();
+    // The renderer the window picks too (on lavapipe the CPU one).
+    let mut r = FrameRenderer::with_context(ctx, &clone, View::Front, size, BACKGROUND).unwrap();
     r.set_texture_blend(clone.file.texture_blend);
     r.frame(&params)
 }

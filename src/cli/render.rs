@@ -190,7 +190,15 @@ fn stage_report(t: &StimulusTimes, frames: u64) -> String {
     let n = frames.max(1) as f64;
     let ms = |s: f64| format!("{:.2} ms", s * 1e3 / n);
     let mut parts = Vec::new();
-    if let Some(r) = &t.render {
+    if let Some(c) = t.render.as_ref().and_then(|r| r.cpu) {
+        parts.push(format!(
+            "CPU renderer: deform {}, visibility {}, shading {}, antialiasing {}",
+            ms(c.deform),
+            ms(c.visible),
+            ms(c.shade),
+            ms(c.antialias)
+        ));
+    } else if let Some(r) = &t.render {
         match (r.deform, r.draw) {
             (Some(d), Some(w)) => parts.push(format!("deform {}, draw {} (device)", ms(d), ms(w))),
             _ => parts.push("deform, draw: no timestamp queries on this adapter".into()),

@@ -3,9 +3,11 @@
 //! views.
 
 use crate::model::clone::SpeakerClone;
-use crate::render::{Antialias, Camera, FaceUnits, FrameParams, HeadRenderer};
+use crate::render::{
+    Antialias, Camera, FaceUnits, FrameParams, HeadRenderer, Raster, SoftRenderer,
+};
 
-use super::window::{CameraControl, FrameState, Scene, SceneFactory};
+use super::window::{CameraControl, FrameState, Scene, SceneFactory, SurfaceInfo};
 
 /// Background of the player and of `say -o`, linear RGBA (the `frame` command's #303338).
 pub const BACKGROUND: [f32; 4] = [0.029556, 0.033105, 0.039546, 1.0];
@@ -35,23 +37,120 @@ impl HeadScene {
         }
     }
 
-    /// A factory for the window, which knows the surface format only once it is open; `units`
-    /// are the Face Units the poses' blinks and gaze move.
+    /// A factory for the window, which knows the surface only once it is open; `units` are
+    /// the Face Units the poses' blinks and gaze move. It draws with the CPU renderer
+    /// ([`CpuScene`]) where the process's [`Raster`] asks for it (by default on a software
+    /// GPU, except with 4× MSAA) and the surface takes copies in an sRGB format of 8-bit
+    /// channels; else with the GPU's passes.
     pub fn factory(
         clone: SpeakerClone,
         units: Option<FaceUnits>,
         antialias: Antialias,
     ) -> SceneFactory {
-        Box::new(move |device, queue, format| {
+        Box::new(move |device, queue, info: SurfaceInfo| {
+            let wanted = match crate::render::default_raster() {
+                Raster::Auto => {
+                    info.device_type == wgpu::DeviceType::Cpu && antialias != Antialias::Msaa4
+                }
+                Raster::Cpu => true,
+                Raster::Gpu => false,
+            };
+            if wanted && info.writable {
+                if let Some(scene) = CpuScene::new(&clone, units.as_ref(), info.format, antialias) {
+                    return Ok(Box::new(scene) as Box<dyn Scene>);
+                }
+            }
+            if wanted {
+                log::warn!(
+                    "the window's surface ({:?}) takes no copies of CPU frames: drawing with the GPU's passes",
+                    info.format
+                );
+            }
             Ok(Box::new(HeadScene::new(
                 device,
                 queue,
                 &clone,
                 units.as_ref(),
-                format,
+                info.format,
                 antialias,
             )) as Box<dyn Scene>)
         })
+    }
+}
+
+/// A clone drawn by the CPU renderer, each frame copied into the window's surface.
+pub struct CpuScene {
+    renderer: SoftRenderer,
+    bounds: ([f32; 3], [f32; 3]),
+    background: [f32; 4],
+    /// The surface stores blue, green, red (else red, green, blue).
+    bgra: bool,
+}
+
+impl CpuScene {
+    /// None when the surface's format is not one the CPU renderer's sRGB bytes can go into.
+    pub fn new(
+        clone: &SpeakerClone,
+        units: Option<&FaceUnits>,
+        format: wgpu::TextureFormat,
+        antialias: Antialias,
+    ) -> Option<Self> {
+        let bgra = match format {
+            wgpu::TextureFormat::Rgba8UnormSrgb => false,
+            wgpu::TextureFormat::Bgra8UnormSrgb => true,
+            _ => return None,
+        };
+        let mut renderer = SoftRenderer::new(clone, units, antialias);
+        renderer.set_texture_blend(clone.file.texture_blend);
+        Some(CpuScene {
+            renderer,
+            bounds: head_bounds(clone),
+            background: BACKGROUND,
+            bgra,
+        })
+    }
+}
+
+impl Scene for CpuScene {
+    fn render(
+        &mut self,
+        _device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        target: &wgpu::TextureView,
+        size: (u32, u32),
+        frame: &FrameState,
+    ) {
+        let fp = FrameParams {
+            params: frame.params,
+            pose: frame.pose,
+            camera: camera_for(&frame.camera, self.bounds),
+            background: self.background,
+        };
+        let mut img = self.renderer.render(&fp, size);
+        if self.bgra {
+            for px in img.chunks_exact_mut(4) {
+                px.swap(0, 2);
+            }
+        }
+        queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: target.texture(),
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            img.as_raw(),
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(4 * size.0),
+                rows_per_image: Some(size.1),
+            },
+            wgpu::Extent3d {
+                width: size.0,
+                height: size.1,
+                depth_or_array_layers: 1,
+            },
+        );
     }
 }
 

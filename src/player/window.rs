@@ -66,10 +66,19 @@ pub trait Scene {
     );
 }
 
-/// Makes the scene once the device and the surface format are known.
-pub type SceneFactory = Box<
-    dyn FnOnce(&wgpu::Device, &wgpu::Queue, wgpu::TextureFormat) -> Result<Box<dyn Scene>, String>,
->;
+/// What the scene learns of the window's surface once it is open.
+#[derive(Clone, Copy, Debug)]
+pub struct SurfaceInfo {
+    pub format: wgpu::TextureFormat,
+    /// The adapter's kind (a CPU one is a software rasteriser).
+    pub device_type: wgpu::DeviceType,
+    /// Whether frames can be copied into the surface's textures.
+    pub writable: bool,
+}
+
+/// Makes the scene once the device and the surface are known.
+pub type SceneFactory =
+    Box<dyn FnOnce(&wgpu::Device, &wgpu::Queue, SurfaceInfo) -> Result<Box<dyn Scene>, String>>;
 
 /// What the window plays.
 pub struct Show {
@@ -273,7 +282,10 @@ impl Capture {
                 sample_count: 1,
                 dimension: wgpu::TextureDimension::D2,
                 format: config.format,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                // Drawn by the GPU's passes or copied into by the CPU renderer.
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+                    | wgpu::TextureUsages::COPY_SRC
+                    | wgpu::TextureUsages::COPY_DST,
                 view_formats: &[],
             })
         });
@@ -371,6 +383,11 @@ impl App {
             WindowError::Gpu("the surface is not supported by the adapter".into())
         })?;
         config.present_mode = choose_present_mode(&caps.present_modes);
+        let writable = caps.usages.contains(wgpu::TextureUsages::COPY_DST);
+        if writable {
+            config.usage |= wgpu::TextureUsages::COPY_DST;
+        }
+        let device_type = adapter.get_info().device_type;
         let from_surface = caps.usages.contains(wgpu::TextureUsages::COPY_SRC);
         if self.opts.screenshot.is_some() && from_surface {
             config.usage |= wgpu::TextureUsages::COPY_SRC;
@@ -383,7 +400,12 @@ impl App {
             .scene_factory
             .take()
             .ok_or_else(|| WindowError::Scene("the scene was already made".into()))?;
-        let scene = factory(&device, &queue, config.format).map_err(WindowError::Scene)?;
+        let info = SurfaceInfo {
+            format: config.format,
+            device_type,
+            writable,
+        };
+        let scene = factory(&device, &queue, info).map_err(WindowError::Scene)?;
         let capture = self
             .opts
             .screenshot
