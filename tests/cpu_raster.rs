@@ -173,18 +173,7 @@ fn reference(clone: &SpeakerClone, params: &Params) -> RgbaImage {
     })
 }
 
-fn one(k: usize, v: f64) -> Params {
-    let mut p = [0.0; 6];
-    p[k] = v;
-    p
-}
-
-fn view_for(k: usize) -> View {
-    match NAMES[k] {
-        "jaw_advance" | "lip_protrusion" | "larynx" => View::Profile,
-        _ => View::Front,
-    }
-}
+use common::{one, view_for};
 
 /// Compares one case; returns its name and figures when it fails.
 fn case(pair: &mut Pair, name: &str, params: Params, pose: Pose, out: &Path) -> Option<String> {

@@ -236,31 +236,18 @@ fn speakers() -> &'static Mutex<Speakers> {
         let dir = out_dir().join("test-clone");
         write_test_clone(&dir).expect("write the test clone");
         let test_clone_data = SpeakerClone::load(&dir).expect("the test clone loads");
-        let ctx = || GpuContext::with_choice(AdapterChoice::Cpu).expect("a GPU adapter (lavapipe)");
-        let test_clone = FrameRenderer::with_raster(
-            ctx(),
-            &test_clone_data,
-            None,
-            View::Front,
-            SIZE,
-            BACKGROUND,
-            Raster::Gpu,
-        )
-        .unwrap();
+        // The GPU's passes on lavapipe.
+        let make = |clone: &SpeakerClone| {
+            let ctx =
+                GpuContext::with_choice(AdapterChoice::Cpu).expect("a GPU adapter (lavapipe)");
+            FrameRenderer::with_raster(ctx, clone, None, View::Front, SIZE, BACKGROUND, Raster::Gpu)
+                .unwrap()
+        };
+        let test_clone = make(&test_clone_data);
         let default_dir = default_speaker_dir();
         let default = if default_dir.join("speaker.ron").is_file() {
             let clone = SpeakerClone::load(&default_dir).expect("the default speaker loads");
-            let r = FrameRenderer::with_raster(
-                ctx(),
-                &clone,
-                None,
-                View::Front,
-                SIZE,
-                BACKGROUND,
-                Raster::Gpu,
-            )
-            .unwrap();
-            Some((r, clone))
+            Some((make(&clone), clone))
         } else {
             None
         };
@@ -388,20 +375,7 @@ fn golden(who: Who, name: &str, params: Params, view: View, blend: Option<[[f64;
     assert!(ok, "{name} differs from {}", path.display());
 }
 
-fn one(k: usize, v: f64) -> Params {
-    let mut p = [0.0; 6];
-    p[k] = v;
-    p
-}
-
-/// The view that shows a parameter best: the front for openings, the profile for movements
-/// along z and the throat.
-fn view_for(k: usize) -> View {
-    match NAMES[k] {
-        "jaw_advance" | "lip_protrusion" | "larynx" => View::Profile,
-        _ => View::Front,
-    }
-}
+use common::{one, view_for};
 
 /// The two cases of each parameter: its name with the tag, and its value.
 const EXTREMES: [(f64, &str); 2] = [(1.5, "plus"), (-1.5, "minus")];

@@ -120,12 +120,7 @@ impl Scene for CpuScene {
         size: (u32, u32),
         frame: &FrameState,
     ) {
-        let fp = FrameParams {
-            params: frame.params,
-            pose: frame.pose,
-            camera: camera_for(&frame.camera, self.bounds),
-            background: self.background,
-        };
+        let fp = frame_params(frame, self.bounds, self.background);
         let mut img = self.renderer.render(&fp, size);
         if self.bgra {
             for px in img.chunks_exact_mut(4) {
@@ -159,6 +154,20 @@ pub fn head_bounds(clone: &SpeakerClone) -> ([f32; 3], [f32; 3]) {
     clone.framing_bounds()
 }
 
+/// What the renderers draw for the window's `frame` of a head in `bounds`.
+fn frame_params(
+    frame: &FrameState,
+    bounds: ([f32; 3], [f32; 3]),
+    background: [f32; 4],
+) -> FrameParams {
+    FrameParams {
+        params: frame.params,
+        pose: frame.pose,
+        camera: camera_for(&frame.camera, bounds),
+        background,
+    }
+}
+
 /// The renderer's camera for the user's controls: the standard view, turned and zoomed.
 pub fn camera_for(control: &CameraControl, bounds: ([f32; 3], [f32; 3])) -> Camera {
     let mut cam = Camera::framing(control.view, bounds);
@@ -177,12 +186,7 @@ impl Scene for HeadScene {
         _size: (u32, u32),
         frame: &FrameState,
     ) {
-        let fp = FrameParams {
-            params: frame.params,
-            pose: frame.pose,
-            camera: camera_for(&frame.camera, self.bounds),
-            background: self.background,
-        };
+        let fp = frame_params(frame, self.bounds, self.background);
         self.renderer.render(target, queue, device, &fp);
     }
 }

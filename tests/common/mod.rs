@@ -101,3 +101,20 @@ pub fn synth_session(
     .expect("synthetic session");
     dir
 }
+
+/// The six parameters at rest but parameter `k`, at `v`.
+pub fn one(k: usize, v: f64) -> talkinghead::params::Params {
+    let mut p = [0.0; 6];
+    p[k] = v;
+    p
+}
+
+/// The view that shows parameter `k` best: the front for openings, the profile for movements
+/// along z and the throat.
+pub fn view_for(k: usize) -> talkinghead::render::View {
+    use talkinghead::render::View;
+    match talkinghead::params::NAMES[k] {
+        "jaw_advance" | "lip_protrusion" | "larynx" => View::Profile,
+        _ => View::Front,
+    }
+}
