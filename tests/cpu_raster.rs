@@ -11,9 +11,11 @@
 //! more on the CPU's side only, measured means of 0.0027 to 0.0096, 99.5th percentiles of 0.116
 //! to 0.33 and 0.11 to 0.9 % of the pixels over 16 levels, and must fail them.
 //!
-//! The CPU renderer's `msaa4` shades each of its four samples (supersampling) where the GPU
-//! shades once per pixel, so the two differ inside textures; it is held instead to be at least
-//! as close as the GPU's MSAA to a 16-sample reference.
+//! Against a 16-sample reference (the GPU's 4× MSAA at twice the size, averaged down), the
+//! CPU's FXAA frame stays within a tenth of the GPU's FLIP. The CPU renderer's `msaa4` shades
+//! each of its four samples (supersampling) where the GPU shades once per pixel, so the two
+//! differ inside textures; it is held instead to be at least as close as the GPU's MSAA to the
+//! reference.
 
 mod common;
 
@@ -248,9 +250,26 @@ fn cpu_frames_match_the_gpu_frames_of_every_speaker() {
         run(&mut pair, "turned-blinking".into(), open, turned);
         pair.set(View::Front, Antialias::Off, None);
         run(&mut pair, "open-off".into(), open, Pose::REST);
+        // FXAA against a 16-sample reference: the CPU's within a tenth of the GPU's.
+        let reference = reference(&pair.clone, &open);
+        pair.set(View::Front, Antialias::Fxaa, None);
+        let (gpu, cpu) = (pair.gpu.frame(&open), pair.cpu.frame(&open));
+        let (to_gpu, to_cpu) = (
+            Difference::of(&reference, &gpu),
+            Difference::of(&reference, &cpu),
+        );
+        println!(
+            "  FXAA against a 16-sample reference: FLIP mean {:.5} (GPU), {:.5} (CPU)",
+            to_gpu.mean, to_cpu.mean
+        );
+        if to_cpu.mean > 1.1 * to_gpu.mean {
+            failures.push(format!(
+                "{speaker} fxaa: FLIP mean {:.5} from the reference, the GPU's {:.5}",
+                to_cpu.mean, to_gpu.mean
+            ));
+        }
         pair.set(View::Front, Antialias::Msaa4, None);
         let (gpu, cpu) = (pair.gpu.frame(&open), pair.cpu.frame(&open));
-        let reference = reference(&pair.clone, &open);
         let (to_gpu, to_cpu) = (
             Difference::of(&reference, &gpu),
             Difference::of(&reference, &cpu),
