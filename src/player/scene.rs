@@ -1,6 +1,7 @@
-//! The face in the window: a [`Scene`] drawing a speaker clone through the renderer's one
-//! `HeadRenderer::render(&TextureView, ..)` path, with the user's camera on top of the standard
-//! views.
+//! The face in the window: a [`Scene`] drawing a speaker clone, with the user's camera on top of
+//! the standard views, through the GPU's `HeadRenderer::render(&TextureView, ..)` path
+//! ([`HeadScene`]) or the CPU renderer, whose frames are copied into the surface
+//! ([`CpuScene`]).
 
 use crate::model::clone::SpeakerClone;
 use crate::render::{
