@@ -28,6 +28,10 @@
 //! compute pass, whose power function lavapipe approximates).
 
 use super::offscreen::{linear_to_srgb, srgb_to_linear};
+
+/// An sRGB byte in linear light (`srgb_to_linear` of each byte, made once).
+pub(crate) static DECODE: std::sync::LazyLock<[f32; 256]> =
+    std::sync::LazyLock::new(|| std::array::from_fn(|i| srgb_to_linear([i as u8, 0, 0])[0]));
 use crate::model::CloneTextures;
 
 /// Viseme texels within this many 8-bit levels of the neutral count as equal to it. One level
@@ -343,13 +347,18 @@ impl TexelBlend {
             };
             let mut band_texels = Vec::new();
             let mut band_tiles = Vec::new();
+            let decode = &*DECODE;
             for &[tx, ty] in &level_tiles {
                 let first = band_texels.len();
                 for y in ty..(ty + TILE).min(lh) {
                     for x in tx..(tx + TILE).min(lw) {
                         let linear = |img: &image::RgbaImage| {
                             let p = img.get_pixel(x, y).0;
-                            srgb_to_linear([p[0], p[1], p[2]])
+                            [
+                                decode[p[0] as usize],
+                                decode[p[1] as usize],
+                                decode[p[2] as usize],
+                            ]
                         };
                         let n = linear(neutral);
                         let mut v = [0.0f32; 12];

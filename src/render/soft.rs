@@ -28,7 +28,7 @@ use glam::{Mat4, Vec3, Vec4};
 use image::RgbaImage;
 use wide::f32x8;
 
-use super::blend::{encode_srgb, mip_chain, TexelBlend};
+use super::blend::{encode_srgb, mip_chain, TexelBlend, DECODE};
 use super::deform::{slot_weights, sparse_deltas, DeformData};
 use super::scene::{
     head_pivot, material_kind, open_edges, scene_uniform, textured_triangles, Antialias,
@@ -194,11 +194,6 @@ pub struct SoftRenderer {
     linear: Vec<[f32; 3]>,
     times: SoftTimes,
 }
-
-/// sRGB byte to linear light.
-static DECODE: std::sync::LazyLock<[f32; 256]> = std::sync::LazyLock::new(|| {
-    std::array::from_fn(|i| super::offscreen::srgb_to_linear([i as u8, 0, 0])[0])
-});
 
 /// An sRGB colour in linear light.
 fn decoded(rgb: [u8; 3]) -> Vec4 {
