@@ -7,11 +7,12 @@
 //! reference dominates, and over the edge pixels (those where 4× MSAA changes the unsmoothed
 //! frame), where the antialiasing shows. Every case prints all six figures.
 
+mod common;
+
 use image::RgbaImage;
 use talkinghead::channels::Pose;
 use talkinghead::model::{default_speaker_dir, SpeakerClone};
 use talkinghead::params::Params;
-use talkinghead::render::offscreen::srgb_to_linear;
 use talkinghead::render::{AdapterChoice, Antialias, FrameRenderer, GpuContext, Raster, View};
 
 const SIZE: (u32, u32) = (640, 480);
@@ -29,29 +30,6 @@ fn renderer(clone: &SpeakerClone, view: View, size: (u32, u32), aa: Antialias) -
         FrameRenderer::with_raster(ctx, clone, None, view, size, BACKGROUND, Raster::Gpu).unwrap();
     r.set_antialias(aa);
     r
-}
-
-/// The mean of each 2×2 block of pixels, in linear light.
-fn downsample(img: &RgbaImage) -> RgbaImage {
-    let to_srgb = |c: f32| {
-        let c = if c <= 0.0031308 {
-            12.92 * c
-        } else {
-            1.055 * c.powf(1.0 / 2.4) - 0.055
-        };
-        (c * 255.0).round().clamp(0.0, 255.0) as u8
-    };
-    RgbaImage::from_fn(img.width() / 2, img.height() / 2, |x, y| {
-        let mut acc = [0.0f32; 3];
-        for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-            let p = img.get_pixel(2 * x + dx, 2 * y + dy).0;
-            let linear = srgb_to_linear([p[0], p[1], p[2]]);
-            for c in 0..3 {
-                acc[c] += linear[c] / 4.0;
-            }
-        }
-        image::Rgba([to_srgb(acc[0]), to_srgb(acc[1]), to_srgb(acc[2]), 255])
-    })
 }
 
 /// FLIP of `test` against `reference`: the mean over the frame and over the `edges`.
@@ -98,7 +76,8 @@ fn fxaa_stays_close_to_a_supersampled_reference() {
     let mut failures = Vec::new();
     for (name, view, params) in cases {
         let big = (2 * SIZE.0, 2 * SIZE.1);
-        let reference = downsample(&renderer(&clone, view, big, Antialias::Msaa4).frame(&params));
+        let reference =
+            common::downsample(&renderer(&clone, view, big, Antialias::Msaa4).frame(&params));
         let render = |aa| renderer(&clone, view, SIZE, aa).frame(&params);
         let (off, fxaa, msaa) = (
             render(Antialias::Off),

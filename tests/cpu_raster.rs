@@ -19,6 +19,8 @@
 
 mod common;
 
+use common::{one, view_for};
+
 use std::path::{Path, PathBuf};
 
 use image::RgbaImage;
@@ -150,32 +152,8 @@ fn reference(clone: &SpeakerClone, params: &Params) -> RgbaImage {
         FrameRenderer::with_raster(ctx, clone, None, View::Front, big, BACKGROUND, Raster::Gpu)
             .unwrap();
     r.set_antialias(Antialias::Msaa4);
-    let img = r.frame(params);
-    let linear = |c: u8| {
-        let c = c as f64 / 255.0;
-        if c <= 0.04045 {
-            c / 12.92
-        } else {
-            ((c + 0.055) / 1.055).powf(2.4)
-        }
-    };
-    RgbaImage::from_fn(SIZE.0, SIZE.1, |x, y| {
-        let mut acc = [0.0; 3];
-        for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-            let p = img.get_pixel(2 * x + dx, 2 * y + dy).0;
-            for c in 0..3 {
-                acc[c] += linear(p[c]) / 4.0;
-            }
-        }
-        let s = |v: f64| {
-            let e = talkinghead::render::offscreen::linear_to_srgb(v);
-            (e * 255.0).round().clamp(0.0, 255.0) as u8
-        };
-        image::Rgba([s(acc[0]), s(acc[1]), s(acc[2]), 255])
-    })
+    common::downsample(&r.frame(params))
 }
-
-use common::{one, view_for};
 
 /// Compares one case; returns its name and figures when it fails.
 fn case(pair: &mut Pair, name: &str, params: Params, pose: Pose, out: &Path) -> Option<String> {
@@ -250,39 +228,27 @@ fn cpu_frames_match_the_gpu_frames_of_every_speaker() {
         run(&mut pair, "turned-blinking".into(), open, turned);
         pair.set(View::Front, Antialias::Off, None);
         run(&mut pair, "open-off".into(), open, Pose::REST);
-        // FXAA against a 16-sample reference: the CPU's within a tenth of the GPU's.
+        // Against a 16-sample reference: the CPU's FXAA within a tenth of the GPU's, the
+        // CPU's supersampling at least as close as the GPU's MSAA.
         let reference = reference(&pair.clone, &open);
-        pair.set(View::Front, Antialias::Fxaa, None);
-        let (gpu, cpu) = (pair.gpu.frame(&open), pair.cpu.frame(&open));
-        let (to_gpu, to_cpu) = (
-            Difference::of(&reference, &gpu),
-            Difference::of(&reference, &cpu),
-        );
-        println!(
-            "  FXAA against a 16-sample reference: FLIP mean {:.5} (GPU), {:.5} (CPU)",
-            to_gpu.mean, to_cpu.mean
-        );
-        if to_cpu.mean > 1.1 * to_gpu.mean {
-            failures.push(format!(
-                "{speaker} fxaa: FLIP mean {:.5} from the reference, the GPU's {:.5}",
-                to_cpu.mean, to_gpu.mean
-            ));
-        }
-        pair.set(View::Front, Antialias::Msaa4, None);
-        let (gpu, cpu) = (pair.gpu.frame(&open), pair.cpu.frame(&open));
-        let (to_gpu, to_cpu) = (
-            Difference::of(&reference, &gpu),
-            Difference::of(&reference, &cpu),
-        );
-        println!(
-            "  msaa4 against a 16-sample reference: FLIP mean {:.5} (GPU), {:.5} (CPU)",
-            to_gpu.mean, to_cpu.mean
-        );
-        if to_cpu.mean > to_gpu.mean {
-            failures.push(format!(
-                "{speaker} msaa4: FLIP mean {:.5} from the reference, the GPU's {:.5}",
-                to_cpu.mean, to_gpu.mean
-            ));
+        for (aa, slack) in [(Antialias::Fxaa, 1.1), (Antialias::Msaa4, 1.0)] {
+            pair.set(View::Front, aa, None);
+            let to_gpu = Difference::of(&reference, &pair.gpu.frame(&open));
+            let to_cpu = Difference::of(&reference, &pair.cpu.frame(&open));
+            println!(
+                "  {} against a 16-sample reference: FLIP mean {:.5} (GPU), {:.5} (CPU)",
+                aa.name(),
+                to_gpu.mean,
+                to_cpu.mean
+            );
+            if to_cpu.mean > slack * to_gpu.mean {
+                failures.push(format!(
+                    "{speaker} {}: FLIP mean {:.5} from the reference, the GPU's {:.5}",
+                    aa.name(),
+                    to_cpu.mean,
+                    to_gpu.mean
+                ));
+            }
         }
         // The negative control: a small change on the CPU's side only must fail.
         pair.set(View::Front, Antialias::Fxaa, None);

@@ -241,7 +241,7 @@ struct WeightsUniform {
 /// only (on the default speaker 7,159 nonzero deltas of 353,150), and on a software GPU each
 /// load costs more than the arithmetic. The six parameters' deltas stay dense: they move most
 /// vertices.
-pub(crate) fn sparse_deltas(data: &DeformData) -> (Vec<[f32; 4]>, Vec<u32>) {
+fn sparse_deltas(data: &DeformData) -> (Vec<[f32; 4]>, Vec<u32>) {
     let n = data.vertex_count();
     let mut entries = Vec::new();
     let mut ranges = Vec::with_capacity(n + 1);
@@ -285,9 +285,9 @@ pub fn head_matrix(head_deg: [f32; 3], pivot: [f32; 3]) -> Mat4 {
 
 /// A frame's weights by slot, as the shader's one array `w` holds them (the six parameters at 0,
 /// the channel units' at [`UNIT_SLOT`], the seal's at [`SEAL_SLOT`]; the sparse deltas name
-/// these slots), and the head's rotation about `pivot` (None with the head still): what the
-/// CPU renderer's deformation reads.
-pub(crate) fn slot_weights(
+/// these slots), and the head's rotation about `pivot` (None with the head still): what
+/// [`CpuDeform`] reads.
+fn slot_weights(
     params: &Params,
     pose: &Pose,
     units: Option<&FaceUnits>,
@@ -346,7 +346,7 @@ fn weights_uniform(
 }
 
 /// The CPU reference: deformed positions and normals, the same maths in the same order as
-/// `deform.wgsl` (f32).
+/// `deform.wgsl` (f32; [`CpuDeform`]).
 pub fn deform_cpu(data: &DeformData, params: &Params) -> Vec<GpuVertex> {
     deform_cpu_posed(data, params, &Pose::REST, [0.0; 3])
 }
@@ -358,75 +358,128 @@ pub fn deform_cpu_posed(
     pose: &Pose,
     pivot: [f32; 3],
 ) -> Vec<GpuVertex> {
-    let n = data.vertex_count();
-    let uni = weights_uniform(
-        params,
-        pose,
-        data.face_units.as_ref(),
-        data.lip_seal.as_ref(),
-        pivot,
-        n,
-    );
-    let w = uni.a;
-    let head = Mat4::from_cols_array_2d(&uni.head);
-    let mut out: Vec<GpuVertex> = (0..n)
-        .map(|v| {
-            let m = data.neutral[v].position;
-            let mut p = [m[0], m[1], m[2]];
-            for (k, wk) in w.iter().enumerate().take(N_PARAMS) {
-                let t = data.targets[k * n + v];
-                for c in 0..3 {
-                    p[c] += wk * t[c];
-                }
-            }
-            // The seal's units, then the channels' (unit-major deltas, zero weights skipped).
-            for (weights, deltas) in [
-                (&uni.s[..uni.seal_count as usize], &data.seal),
-                (&uni.u[..uni.unit_count as usize], &data.units),
-            ] {
-                for (j, &wj) in weights.iter().enumerate() {
-                    if wj != 0.0 {
-                        let t = deltas[j * n + v];
-                        for c in 0..3 {
-                            p[c] += wj * t[c];
-                        }
-                    }
-                }
-            }
-            if uni.rotate != 0 {
-                p = head.transform_point3(Vec3::from(p)).into();
-            }
-            GpuVertex {
-                position: [p[0], p[1], p[2], 1.0],
-                normal: [0.0; 4],
-            }
+    let mut out = CpuFrame::default();
+    CpuDeform::new(data, pivot).run(params, pose, &mut out);
+    out.positions
+        .iter()
+        .zip(&out.normals)
+        .map(|(p, n)| GpuVertex {
+            position: [p.x, p.y, p.z, 1.0],
+            normal: [n.x, n.y, n.z, 0.0],
         })
-        .collect();
-    for v in 0..n {
-        let (first, last) = (data.offsets[v] as usize, data.offsets[v + 1] as usize);
-        let mut acc = [0.0f32; 3];
-        for &i in &data.adjacency[first..last] {
-            let i = i as usize;
-            let pos = |j: usize| out[data.indices[i + j] as usize].position;
-            let (a, b, c) = (pos(0), pos(1), pos(2));
-            let e1 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-            let e2 = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-            acc[0] += e1[1] * e2[2] - e1[2] * e2[1];
-            acc[1] += e1[2] * e2[0] - e1[0] * e2[2];
-            acc[2] += e1[0] * e2[1] - e1[1] * e2[0];
+        .collect()
+}
+
+/// The deformation on the CPU, as the compute pass does it: `M + A·a`, then each vertex's
+/// nonzero lip-seal and channel-unit deltas ([`sparse_deltas`]), then the head's rotation; then
+/// each triangle's cross product, summed at its vertices (and their welded duplicates) into
+/// unit normals. The CPU renderer's deformation and the reference the tests hold the GPU to.
+pub(crate) struct CpuDeform {
+    n: usize,
+    neutral: Vec<Vec3>,
+    neutral_normals: Vec<Vec3>,
+    /// `targets[k * n + v]`.
+    targets: Vec<Vec3>,
+    /// The nonzero seal and unit deltas of each vertex, with their weights' slots.
+    deltas: Vec<(Vec3, u32)>,
+    ranges: Vec<u32>,
+    offsets: Vec<u32>,
+    adjacency: Vec<u32>,
+    triangles: Vec<[u32; 3]>,
+    units: Option<FaceUnits>,
+    seal: Option<LipSeal>,
+    pivot: [f32; 3],
+}
+
+/// A deformed frame, kept to reuse its memory: positions, unit normals, and each triangle's
+/// cross product.
+#[derive(Default)]
+pub(crate) struct CpuFrame {
+    pub positions: Vec<Vec3>,
+    pub normals: Vec<Vec3>,
+    faces: Vec<Vec3>,
+}
+
+impl CpuDeform {
+    pub(crate) fn new(data: &DeformData, pivot: [f32; 3]) -> CpuDeform {
+        let v3 = |p: &[f32; 4]| Vec3::new(p[0], p[1], p[2]);
+        let (entries, ranges) = sparse_deltas(data);
+        CpuDeform {
+            n: data.vertex_count(),
+            neutral: data.neutral.iter().map(|g| v3(&g.position)).collect(),
+            neutral_normals: data.neutral.iter().map(|g| v3(&g.normal)).collect(),
+            targets: data.targets.iter().map(v3).collect(),
+            deltas: entries
+                .iter()
+                .map(|d| (Vec3::new(d[0], d[1], d[2]), d[3].to_bits()))
+                .collect(),
+            ranges,
+            offsets: data.offsets.clone(),
+            adjacency: data.adjacency.clone(),
+            triangles: data
+                .indices
+                .chunks_exact(3)
+                .map(|t| [t[0], t[1], t[2]])
+                .collect(),
+            units: data.face_units.clone(),
+            seal: data.lip_seal.clone(),
+            pivot,
         }
-        let len = (acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]).sqrt();
-        out[v].normal = if first < last && len > 0.0 {
-            [acc[0] / len, acc[1] / len, acc[2] / len, 0.0]
-        } else if uni.rotate != 0 {
-            let m = data.neutral[v].normal;
-            let r = head.transform_vector3(Vec3::new(m[0], m[1], m[2]));
-            [r.x, r.y, r.z, 0.0]
-        } else {
-            data.neutral[v].normal
-        };
     }
-    out
+
+    /// The triangles, as indices into the vertices.
+    pub(crate) fn triangles(&self) -> &[[u32; 3]] {
+        &self.triangles
+    }
+
+    /// Deforms for `params` and the channels' `pose` into `out`.
+    pub(crate) fn run(&self, params: &Params, pose: &Pose, out: &mut CpuFrame) {
+        let (w, head) = slot_weights(
+            params,
+            pose,
+            self.units.as_ref(),
+            self.seal.as_ref(),
+            self.pivot,
+        );
+        let n = self.n;
+        out.positions.clear();
+        for v in 0..n {
+            let mut p = self.neutral[v];
+            for (k, wk) in w.iter().enumerate().take(N_PARAMS) {
+                p += *wk * self.targets[k * n + v];
+            }
+            for (d, slot) in &self.deltas[self.ranges[v] as usize..self.ranges[v + 1] as usize] {
+                p += w[*slot as usize] * *d;
+            }
+            if let Some(head) = head {
+                p = head.transform_point3(p);
+            }
+            out.positions.push(p);
+        }
+        let pos = &out.positions;
+        out.faces.clear();
+        out.faces.extend(self.triangles.iter().map(|t| {
+            let [a, b, c] = t.map(|i| pos[i as usize]);
+            (b - a).cross(c - a)
+        }));
+        out.normals.clear();
+        for v in 0..n {
+            let (first, last) = (self.offsets[v] as usize, self.offsets[v + 1] as usize);
+            let mut acc = Vec3::ZERO;
+            for &i in &self.adjacency[first..last] {
+                acc += out.faces[i as usize / 3];
+            }
+            let len = acc.length();
+            let normal = if first < last && len > 0.0 {
+                acc / len
+            } else if let Some(head) = head {
+                head.transform_vector3(self.neutral_normals[v])
+            } else {
+                self.neutral_normals[v]
+            };
+            out.normals.push(normal);
+        }
+    }
 }
 
 /// How far the lip seal and the channel units can take the vertices: for each unit the largest

@@ -6,20 +6,20 @@
 //! driver: binning and setting up every submitted triangle, three compute dispatches, and a
 //! generic shader interpreter for every fragment (`render.rs` in `benches/` measures it). This
 //! renderer does only what the head needs:
-//! - the deformation over each vertex's nonzero deltas, and the normals, in one pass each;
-//! - a visibility pass: each band of rows keeps, per pixel, the nearest triangle and its depth
-//!   (front faces, then the back faces seen through the mouth's opening, which a parity fill of
-//!   the opening's fan marks as the stencil does on the GPU);
-//! - one shading per visible pixel, the WGSL shader's arithmetic in the same order;
+//! - the deformation over each vertex's nonzero deltas, and the normals ([`CpuDeform`]);
+//! - a visibility pass per band of rows: per pixel, the nearest front face and its depth, then
+//!   the back faces nearer than it where the even-odd fill of the skin's open edges marks the
+//!   mouth's opening (what the GPU's stencil marks);
+//! - one shading per visible pixel, the WGSL shader's arithmetic, eight pixels at a time;
 //! - FXAA over the rectangle the head covers, with the four diagonal lumas shared between
 //!   neighbouring pixels.
 //!
-//! Edges are watertight: an edge shared by two triangles is evaluated from its two corners in
-//! one order for both, and a pixel centre exactly on it belongs to one of them (the top-left
-//! rule). Texture filtering is trilinear with the level of detail from the exact derivatives
-//! of the perspective-correct texture coordinates, where a GPU takes differences across 2×2
-//! pixels, so a few texels' weight differs; the tests bound the difference from the GPU's
-//! image.
+//! Edges are watertight: corners are snapped to a fixed-point grid and the edge functions are
+//! integer, so a pixel centre on an edge shared by two triangles belongs to exactly one of them
+//! (the top-left rule). Texture filtering is trilinear, at a level of detail taken once per
+//! triangle (at its centroid, from the longer of the two derivative vectors of the
+//! perspective-correct texture coordinates), where a GPU takes it per 2×2 pixels; the tests
+//! bound the difference from the GPU's image.
 
 use std::sync::Mutex;
 use std::time::Instant;
@@ -29,15 +29,13 @@ use image::RgbaImage;
 use wide::f32x8;
 
 use super::blend::{encode_srgb, mip_chain, TexelBlend, DECODE};
-use super::deform::{slot_weights, sparse_deltas, DeformData};
+use super::deform::{CpuDeform, CpuFrame, DeformData};
 use super::scene::{
     head_pivot, material_kind, open_edges, scene_uniform, textured_triangles, Antialias,
     FrameParams, SceneUniform,
 };
 use super::units::FaceUnits;
 use crate::model::clone::SpeakerClone;
-use crate::model::seal::LipSeal;
-use crate::params::N_PARAMS;
 
 /// Material kinds, as the face pass numbers them.
 const SKIN: u8 = 0;
@@ -140,17 +138,7 @@ impl SoftTimes {
 
 /// Renders one clone's frames on the CPU. Create once; call [`SoftRenderer::render`] per frame.
 pub struct SoftRenderer {
-    n: usize,
-    neutral: Vec<Vec3>,
-    neutral_normals: Vec<Vec3>,
-    /// `targets[k * n + v]`.
-    targets: Vec<Vec3>,
-    /// The nonzero seal and unit deltas of each vertex, with their weights' slots.
-    deltas: Vec<(Vec3, u32)>,
-    ranges: Vec<u32>,
-    offsets: Vec<u32>,
-    adjacency: Vec<u32>,
-    triangles: Vec<[u32; 3]>,
+    deform: CpuDeform,
     /// Twice each skin triangle's area in texels² of the texture's top level (0 for the other
     /// parts): with its area on screen, the least mip level it samples.
     uv_area: Vec<f32>,
@@ -158,20 +146,15 @@ pub struct SoftRenderer {
     first_level: u32,
     attrs: Vec<Attr>,
     /// The skin's open edges (the rims of the mouth, the eyes and the neck), whose even-odd
-    /// fill on screen marks where the inside of the head can show, and their vertices.
+    /// fill on screen marks where the inside of the head can show.
     opening: Vec<(u32, u32)>,
-    units: Option<FaceUnits>,
-    seal: Option<LipSeal>,
-    pivot: [f32; 3],
     blend: TexelBlend,
     levels: Vec<Level>,
     texture_blend: [[f64; 7]; 3],
     antialias: Antialias,
     threads: usize,
     // Per-frame state, kept to reuse its memory.
-    positions: Vec<Vec3>,
-    normals: Vec<Vec3>,
-    faces: Vec<Vec3>,
+    frame: CpuFrame,
     /// Screen x, y (pixels, y down), depth (0..1) and 1/w of each vertex; None behind the eye.
     screen: Vec<Option<[f32; 4]>>,
     /// The triangles on screen: each one's raster and attributes, and its index in
@@ -187,7 +170,7 @@ pub struct SoftRenderer {
     back_bins: Vec<Vec<u32>>,
     /// The open edges on screen (x, y of both ends), and the rectangle around them.
     segments: Vec<[f32; 4]>,
-    fan_box: [i32; 4],
+    opening_box: [i32; 4],
     depth: Vec<f32>,
     ids: Vec<u32>,
     parity: Vec<u8>,
@@ -215,8 +198,7 @@ impl SoftRenderer {
     ) -> SoftRenderer {
         let data = DeformData::with_units(&clone.mesh, units);
         let n = data.vertex_count();
-        let v3 = |p: &[f32; 4]| Vec3::new(p[0], p[1], p[2]);
-        let (entries, ranges) = sparse_deltas(&data);
+        let deform = CpuDeform::new(&data, head_pivot(clone));
         let cavity = super::cavity::cavity_factors(&clone.mesh);
         let mut attrs = Vec::with_capacity(n);
         for part in &clone.mesh.parts {
@@ -234,11 +216,7 @@ impl SoftRenderer {
                 });
             }
         }
-        let triangles: Vec<[u32; 3]> = data
-            .indices
-            .chunks_exact(3)
-            .map(|t| [t[0], t[1], t[2]])
-            .collect();
+        let triangles = deform.triangles();
         let skin_triangles: Vec<[u32; 3]> = data
             .parts
             .iter()
@@ -276,33 +254,17 @@ impl SoftRenderer {
             .collect();
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get().min(16));
         SoftRenderer {
-            n,
-            neutral: data.neutral.iter().map(|g| v3(&g.position)).collect(),
-            neutral_normals: data.neutral.iter().map(|g| v3(&g.normal)).collect(),
-            targets: data.targets.iter().map(v3).collect(),
-            deltas: entries
-                .iter()
-                .map(|d| (Vec3::new(d[0], d[1], d[2]), d[3].to_bits()))
-                .collect(),
-            ranges,
-            offsets: data.offsets.clone(),
-            adjacency: data.adjacency.clone(),
             opening: open_edges(&data, &skin_triangles),
-            triangles,
+            deform,
             uv_area,
             first_level: 0,
             attrs,
-            units: data.face_units.clone(),
-            seal: data.lip_seal.clone(),
-            pivot: head_pivot(clone),
             blend,
             levels,
             texture_blend: clone.file.texture_blend,
             antialias,
             threads,
-            positions: Vec::new(),
-            normals: Vec::new(),
-            faces: Vec::new(),
+            frame: CpuFrame::default(),
             screen: Vec::new(),
             rasters: Vec::new(),
             interps: Vec::new(),
@@ -311,7 +273,7 @@ impl SoftRenderer {
             front_bins: Vec::new(),
             back_bins: Vec::new(),
             segments: Vec::new(),
-            fan_box: [0; 4],
+            opening_box: [0; 4],
             depth: Vec::new(),
             ids: Vec::new(),
             parity: Vec::new(),
@@ -328,11 +290,6 @@ impl SoftRenderer {
     /// Replaces the texture-blend matrix B of `speaker.ron`.
     pub fn set_texture_blend(&mut self, blend: [[f64; 7]; 3]) {
         self.texture_blend = blend;
-    }
-
-    /// Renders on this many threads (at least one; default: the CPU's).
-    pub fn set_threads(&mut self, threads: usize) {
-        self.threads = threads.max(1);
     }
 
     /// Where the time of the frames so far went.
@@ -361,7 +318,7 @@ impl SoftRenderer {
     fn draw(&mut self, frame: &FrameParams, (w, h): (u32, u32), fxaa: bool) -> RgbaImage {
         let t0 = Instant::now();
         let uniform = scene_uniform(&self.texture_blend, frame, w as f32 / h as f32);
-        self.deform(frame);
+        self.deform.run(&frame.params, &frame.pose, &mut self.frame);
         let view_proj = Mat4::from_cols_array_2d(&uniform.view_proj);
         let region = self.project(view_proj, (w, h));
         let t1 = Instant::now();
@@ -388,63 +345,13 @@ impl SoftRenderer {
         img
     }
 
-    /// `M + A·a`, then the seal's and the channel units' nonzero deltas, then the head's
-    /// rotation; then the normals: each triangle's cross product, summed at its vertices.
-    fn deform(&mut self, frame: &FrameParams) {
-        let (w, head) = slot_weights(
-            &frame.params,
-            &frame.pose,
-            self.units.as_ref(),
-            self.seal.as_ref(),
-            self.pivot,
-        );
-        let n = self.n;
-        self.positions.clear();
-        for v in 0..n {
-            let mut p = self.neutral[v];
-            for (k, wk) in w.iter().enumerate().take(N_PARAMS) {
-                p += *wk * self.targets[k * n + v];
-            }
-            for (d, slot) in &self.deltas[self.ranges[v] as usize..self.ranges[v + 1] as usize] {
-                p += w[*slot as usize] * *d;
-            }
-            if let Some(head) = head {
-                p = head.transform_point3(p);
-            }
-            self.positions.push(p);
-        }
-        let pos = &self.positions;
-        self.faces.clear();
-        self.faces.extend(self.triangles.iter().map(|t| {
-            let [a, b, c] = t.map(|i| pos[i as usize]);
-            (b - a).cross(c - a)
-        }));
-        self.normals.clear();
-        for v in 0..n {
-            let (first, last) = (self.offsets[v] as usize, self.offsets[v + 1] as usize);
-            let mut acc = Vec3::ZERO;
-            for &i in &self.adjacency[first..last] {
-                acc += self.faces[i as usize / 3];
-            }
-            let len = acc.length();
-            let normal = if first < last && len > 0.0 {
-                acc / len
-            } else if let Some(head) = head {
-                head.transform_vector3(self.neutral_normals[v])
-            } else {
-                self.neutral_normals[v]
-            };
-            self.normals.push(normal);
-        }
-    }
-
     /// Projects the vertices, sets up the triangles on screen and sorts them into bands;
     /// returns the pixels (x0, y0, x1, y1) the head may change, FXAA's reach included, or None
     /// when it is off screen.
     fn project(&mut self, view_proj: Mat4, (w, h): (u32, u32)) -> Option<[i32; 4]> {
         let (wf, hf) = (w as f32, h as f32);
         self.screen.clear();
-        self.screen.extend(self.positions.iter().map(|&p| {
+        self.screen.extend(self.frame.positions.iter().map(|&p| {
             let c = view_proj * p.extend(1.0);
             (c.w > 1e-3 && c.z >= 0.0 && c.z <= c.w).then(|| {
                 let iw = 1.0 / c.w;
@@ -467,7 +374,13 @@ impl SoftRenderer {
         // is at least that; perspective and rounding may take it a little under, hence the
         // level below.
         let mut least_lod = f32::INFINITY;
-        for (k, (t, &uv_area)) in self.triangles.iter().zip(&self.uv_area).enumerate() {
+        for (k, (t, &uv_area)) in self
+            .deform
+            .triangles()
+            .iter()
+            .zip(&self.uv_area)
+            .enumerate()
+        {
             let Some((r, front)) = setup(t, screen, target) else {
                 continue;
             };
@@ -493,7 +406,7 @@ impl SoftRenderer {
         // The attributes' planes.
         self.interps.clear();
         for &k in &self.kept {
-            let t = self.triangles[k as usize];
+            let t = self.deform.triangles()[k as usize];
             let top = &self.levels[0];
             let texture = (
                 (top.width as f32, top.height as f32),
@@ -502,8 +415,8 @@ impl SoftRenderer {
             self.interps.push(interp(
                 &t,
                 screen,
-                &self.positions,
-                &self.normals,
+                &self.frame.positions,
+                &self.frame.normals,
                 &self.attrs,
                 texture,
             ));
@@ -528,13 +441,13 @@ impl SoftRenderer {
         }
         // The open edges on screen, and the rectangle around them (where the cavity can show).
         self.segments.clear();
-        self.fan_box = [i32::MAX, i32::MAX, i32::MIN, i32::MIN];
+        self.opening_box = [i32::MAX, i32::MAX, i32::MIN, i32::MIN];
         for &(a, b) in &self.opening {
             let (Some(p), Some(q)) = (screen[a as usize], screen[b as usize]) else {
                 continue;
             };
             self.segments.push([p[0], p[1], q[0], q[1]]);
-            let f = &mut self.fan_box;
+            let f = &mut self.opening_box;
             *f = [
                 f[0].min(p[0].min(q[0]).floor() as i32 - 1),
                 f[1].min(p[1].min(q[1]).floor() as i32 - 1),
@@ -542,7 +455,7 @@ impl SoftRenderer {
                 f[3].max(p[1].max(q[1]).ceil() as i32 + 1),
             ];
         }
-        let f = &mut self.fan_box;
+        let f = &mut self.opening_box;
         *f = [
             f[0].max(region[0]),
             f[1].max(region[1]),
@@ -579,7 +492,7 @@ impl SoftRenderer {
             front: &self.front_bins,
             back: &self.back_bins,
             segments: &self.segments,
-            fan_box: self.fan_box,
+            opening_box: self.opening_box,
             x: (x0, x1),
         };
         {
@@ -875,7 +788,7 @@ struct Passes<'a> {
     front: &'a [Vec<u32>],
     back: &'a [Vec<u32>],
     segments: &'a [[f32; 4]],
-    fan_box: [i32; 4],
+    opening_box: [i32; 4],
     /// The head's columns.
     x: (i32, i32),
 }
@@ -899,7 +812,7 @@ impl Passes<'_> {
                 }
             });
         }
-        let [fx0, fy0, fx1, fy1] = self.fan_box;
+        let [fx0, fy0, fx1, fy1] = self.opening_box;
         if self.segments.is_empty() || fy0 >= y1 || fy1 <= y0 || fx0 >= fx1 {
             return;
         }

@@ -118,3 +118,28 @@ pub fn view_for(k: usize) -> talkinghead::render::View {
         _ => View::Front,
     }
 }
+
+/// The mean of each 2×2 block of pixels, in linear light (alpha opaque): a supersampled frame
+/// brought down to its size.
+pub fn downsample(img: &image::RgbaImage) -> image::RgbaImage {
+    use talkinghead::render::offscreen::srgb_to_linear;
+    let to_srgb = |c: f32| {
+        let c = if c <= 0.0031308 {
+            12.92 * c
+        } else {
+            1.055 * c.powf(1.0 / 2.4) - 0.055
+        };
+        (c * 255.0).round().clamp(0.0, 255.0) as u8
+    };
+    image::RgbaImage::from_fn(img.width() / 2, img.height() / 2, |x, y| {
+        let mut acc = [0.0f32; 3];
+        for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+            let p = img.get_pixel(2 * x + dx, 2 * y + dy).0;
+            let linear = srgb_to_linear([p[0], p[1], p[2]]);
+            for c in 0..3 {
+                acc[c] += linear[c] / 4.0;
+            }
+        }
+        image::Rgba([to_srgb(acc[0]), to_srgb(acc[1]), to_srgb(acc[2]), 255])
+    })
+}
