@@ -346,7 +346,7 @@ fn weights_uniform(
 }
 
 /// The CPU reference: deformed positions and normals, the same maths in the same order as
-/// `deform.wgsl` (f32; [`CpuDeform`]).
+/// `deform.wgsl` (f32; the crate's `CpuDeform`).
 pub fn deform_cpu(data: &DeformData, params: &Params) -> Vec<GpuVertex> {
     deform_cpu_posed(data, params, &Pose::REST, [0.0; 3])
 }

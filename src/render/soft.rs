@@ -6,7 +6,7 @@
 //! driver: binning and setting up every submitted triangle, three compute dispatches, and a
 //! generic shader interpreter for every fragment (`render.rs` in `benches/` measures it). This
 //! renderer does only what the head needs:
-//! - the deformation over each vertex's nonzero deltas, and the normals ([`CpuDeform`]);
+//! - the deformation over each vertex's nonzero deltas, and the normals (`deform::CpuDeform`);
 //! - a visibility pass per band of rows: per pixel, the nearest front face and its depth, then
 //!   the back faces nearer than it where the even-odd fill of the skin's open edges marks the
 //!   mouth's opening (what the GPU's stencil marks);
