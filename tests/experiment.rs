@@ -584,6 +584,7 @@ fn offsets_measured_in_the_files_are_the_asked_ones() {
         m.ffmpeg_version
     );
     let entry = |id: &str| m.entries.iter().find(|e| e.id == id).unwrap().clone();
+    let reference = talkinghead::experiment::Sound::read_wav(&d.join("babble.wav")).unwrap();
     for (id, asked) in [
         ("sync0", 0.0),
         ("late200", 200.0),
@@ -592,6 +593,20 @@ fn offsets_measured_in_the_files_are_the_asked_ones() {
     ] {
         let e = entry(id);
         let got = e.measured_av_offset_ms.unwrap();
+        // The batch decodes its files together in one ffmpeg run; ffprobe and ffmpeg run on this
+        // file alone give the same figures.
+        let alone = talkinghead::experiment::sync::measure(
+            &d.join("out").join(&e.output),
+            Some(&reference),
+        )
+        .unwrap();
+        assert_eq!(alone.video_first_pts, e.first_frame_pts_s, "{id}");
+        assert_eq!(alone.audio_first_pts, e.audio_first_pts_s, "{id}");
+        let alone_ms = alone.av_offset_ms.unwrap();
+        assert!(
+            (alone_ms - got).abs() < 0.001,
+            "{id}: {alone_ms} ms alone, {got} ms in the batch"
+        );
         eprintln!(
             "{id}: asked {asked} ms, measured {got} ms, first frame PTS {} s",
             e.first_frame_pts_s
@@ -630,10 +645,14 @@ fn offsets_measured_in_the_files_are_the_asked_ones() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let reference = talkinghead::experiment::Sound::read_wav(&d.join("babble.wav")).unwrap();
     let r = talkinghead::experiment::sync::measure(&shifted, Some(&reference)).unwrap();
     let got = r.av_offset_ms.unwrap();
     assert!((got - 230.0).abs() <= 1.0, "remuxed: {got} ms ({r:?})");
+    // The batch's single decoding keeps the container's timestamps too.
+    let decoded = talkinghead::experiment::video::decode_once(&shifted, true).unwrap();
+    let fast = talkinghead::experiment::sync::measure_decoded(&shifted, &decoded, Some(&reference))
+        .unwrap();
+    assert_eq!(fast, r, "remuxed, decoded once");
     let _ = std::fs::remove_dir_all(&d);
 }
 

@@ -42,9 +42,10 @@ use super::channels::ChannelArgs;
 ///   seed                       their seed (default: --seed, else one from the id)
 ///   item, condition            labels for --latin-square and the exports (they change nothing)
 /// An unknown column stops the run before anything renders. A bad row is reported (row, id,
-/// reason) and the others render; the exit code is then 1. Each finished stimulus is appended
-/// at once to OUTDIR/manifest.journal.jsonl, so a killed run (or a lost GPU) loses nothing it
-/// finished: run the same command again and stimuli whose file and entry match are skipped.
+/// reason) and the others render; the exit code is then 1. Stimuli are measured as each job
+/// makes them, up to 8 stimuli or 100 frames in one ffmpeg decoding, and each is then appended
+/// to OUTDIR/manifest.journal.jsonl, so a killed run (or a lost GPU) loses at most those not
+/// yet measured: run the same command again and stimuli whose file and entry match are skipped.
 ///
 /// Exports (written once every row is made; all paths relative to OUTDIR):
 ///   --export psychopy   conditions.csv (a PsychoPy Builder conditions file: `stimulus`, `id`

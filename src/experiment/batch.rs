@@ -1,11 +1,13 @@
 //! Running a stimulus list: each row is resolved (speaker, script, sound), skipped when the
 //! directory already holds it from the same inputs, otherwise rendered; `--jobs` threads share the
 //! rows, each with its own renderer; `--shard K/N` takes rows whose 0-based index is K−1 mod N. A
-//! bad row is reported and the others go on. Each stimulus made is measured (its A/V offset from
-//! the decoded file: it fails when that is more than [`SYNC_TOLERANCE_MS`] from the asked one)
-//! and appended to the manifest's journal at once, so that a killed run loses nothing finished;
-//! the manifest is written at the end, in row order. A renderer that fails (a lost GPU device)
-//! is dropped and the next stimulus makes a new one.
+//! bad row is reported and the others go on. The stimuli a job makes are measured in batches of
+//! up to [`CHECK_BATCH`] stimuli or [`CHECK_FRAMES`] frames, one ffmpeg decoding each batch (the decoded frames' and samples' hashes,
+//! and the A/V offset: a stimulus fails when that is more than [`SYNC_TOLERANCE_MS`] from the
+//! asked one). Each measured stimulus is appended to the manifest's journal at once, so that a
+//! killed run loses only what was not yet measured; the manifest is written at the end, in row
+//! order. A renderer that fails (a lost GPU device) is dropped and the next stimulus makes a new
+//! one.
 
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
@@ -15,8 +17,10 @@ use std::sync::Mutex;
 use super::manifest::{dir_sha256, Entry, Failure, Journal, Manifest};
 use super::stimuli::{fmt_num, Modality, RowError, Stimulus, StimulusList};
 use super::stimulus::{render_stimulus, Conditions, Output};
-use super::sync::measure;
-use super::video::{decoded_hashes, ffmpeg_version, X264_CRF, X264_PARAMS, X264_PRESET};
+use super::sync::measure_decoded;
+use super::video::{
+    decode_files, decode_once, ffmpeg_version, Decoded, X264_CRF, X264_PARAMS, X264_PRESET,
+};
 use super::{sha256_file, ExperimentError, FrameSource, ParamSource, TOOL_VERSION};
 use crate::sound::Sound;
 
@@ -123,10 +127,40 @@ pub fn encoder_settings() -> String {
     format!("libx264 preset={X264_PRESET} crf={X264_CRF} {X264_PARAMS} yuv420p bt709; aac 192k")
 }
 
+/// Stimuli a job has made are measured together, one ffmpeg run decoding up to this many: for a
+/// short stimulus, starting ffmpeg (its 200-odd shared libraries) costs more than decoding it.
+pub const CHECK_BATCH: usize = 8;
+
+/// A batch is also measured once its stimuli hold this many frames: decoding that many costs
+/// more than starting ffmpeg, so a larger batch gains little, and stimuli wait for their check
+/// (and their place in the journal) no longer than that.
+pub const CHECK_FRAMES: u64 = 100;
+
 enum Outcome {
     Rendered(Entry, u64),
     Skipped(Entry),
     Failed(RowError),
+}
+
+/// What [`one`] did with a row.
+enum Step {
+    /// Up to date from an earlier run.
+    Skipped(Entry),
+    /// Made, still to be measured.
+    Made(Made),
+}
+
+/// A stimulus made and not yet measured.
+struct Made {
+    entry: Entry,
+    frames: u64,
+    path: PathBuf,
+    /// Whether the file has an audio stream.
+    audio: bool,
+    /// The sound that went in, before its shift and noise (none: no sound, or silence).
+    reference: Option<Sound>,
+    /// The offset asked, milliseconds.
+    asked_ms: f64,
 }
 
 /// Runs the list into `opts.out_dir`. Errors returned here are about the directory itself; row
@@ -191,34 +225,22 @@ pub fn run_batch(
         for _ in 0..jobs {
             scope.spawn(|| {
                 let mut cache: Option<(RendererKey, Box<dyn FrameSource>)> = None;
-                loop {
-                    let i = next.fetch_add(1, Ordering::SeqCst);
-                    let Some(item) = work.get(i) else { break };
-                    let outcome = match item {
-                        Err(e) => Outcome::Failed(e.clone()),
-                        Ok(s) => {
-                            bar.set_message(s.id.clone());
-                            let done = one(s, &base, out, backend, &previous, &ffmpeg, &mut cache);
-                            let done = match done {
-                                Ok(Outcome::Rendered(e, n)) => match journal.lock() {
-                                    Ok(mut j) => j
-                                        .append(&e)
-                                        .map(|_| Outcome::Rendered(e, n))
-                                        .map_err(|err| format!("made, but not recorded: {err}")),
-                                    Err(_) => Err("the journal is poisoned".into()),
-                                },
-                                other => other,
-                            };
-                            match done {
-                                Ok(o) => o,
-                                Err(reason) => Outcome::Failed(RowError {
-                                    index: s.index,
-                                    line: s.line,
-                                    id: s.id.clone(),
-                                    reason,
-                                }),
+                let mut made: Vec<(usize, &Stimulus, Made)> = Vec::new();
+                let record = |i: usize, outcome: Outcome| {
+                    let outcome = match outcome {
+                        Outcome::Rendered(e, n) => match journal.lock() {
+                            Ok(mut j) => match j.append(&e) {
+                                Ok(()) => Outcome::Rendered(e, n),
+                                Err(err) => Outcome::Failed(unrecorded(
+                                    &e,
+                                    format!("made, but not recorded: {err}"),
+                                )),
+                            },
+                            Err(_) => {
+                                Outcome::Failed(unrecorded(&e, "the journal is poisoned".into()))
                             }
-                        }
+                        },
+                        other => other,
                     };
                     if let Outcome::Failed(e) = &outcome {
                         bar.suspend(|| eprintln!("error: {e}"));
@@ -226,6 +248,42 @@ pub fn run_batch(
                     bar.inc(1);
                     if let Ok(mut r) = results.lock() {
                         r.push((i, outcome));
+                    }
+                };
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let item = work.get(i);
+                    match item {
+                        None => {}
+                        Some(Err(e)) => record(i, Outcome::Failed(e.clone())),
+                        Some(Ok(s)) => {
+                            bar.set_message(s.id.clone());
+                            match one(s, &base, out, backend, &previous, &ffmpeg, &mut cache) {
+                                Ok(Step::Skipped(e)) => record(i, Outcome::Skipped(e)),
+                                Ok(Step::Made(m)) => made.push((i, s, m)),
+                                Err(reason) => record(i, Outcome::Failed(failure(s, reason))),
+                            }
+                        }
+                    }
+                    let frames: u64 = made.iter().map(|(_, _, m)| m.frames).sum();
+                    if made.len() >= CHECK_BATCH
+                        || frames >= CHECK_FRAMES
+                        || (item.is_none() && !made.is_empty())
+                    {
+                        let batch = std::mem::take(&mut made);
+                        let checked = check(batch.iter().map(|(_, _, m)| m));
+                        for ((i, s, _), result) in batch.into_iter().zip(checked) {
+                            record(
+                                i,
+                                match result {
+                                    Ok((e, n)) => Outcome::Rendered(e, n),
+                                    Err(reason) => Outcome::Failed(failure(s, reason)),
+                                },
+                            );
+                        }
+                    }
+                    if item.is_none() {
+                        break;
                     }
                 }
             });
@@ -288,6 +346,67 @@ pub fn run_batch(
     Ok(summary)
 }
 
+/// Row `s` failed for `reason`.
+fn failure(s: &Stimulus, reason: String) -> RowError {
+    RowError {
+        index: s.index,
+        line: s.line,
+        id: s.id.clone(),
+        reason,
+    }
+}
+
+/// The stimulus of entry `e` was made but could not be recorded.
+fn unrecorded(e: &Entry, reason: String) -> RowError {
+    RowError {
+        index: e.row.saturating_sub(1),
+        line: e.line,
+        id: e.id.clone(),
+        reason,
+    }
+}
+
+/// Measures stimuli made: one decoding of them all (each alone if that fails, so that the error
+/// is the right one's), then each one's A/V offset against the one asked. A stimulus whose
+/// offset is off is removed.
+fn check<'a>(made: impl Iterator<Item = &'a Made>) -> Vec<Result<(Entry, u64), String>> {
+    let made: Vec<&Made> = made.collect();
+    let files: Vec<(&Path, bool)> = made.iter().map(|m| (m.path.as_path(), m.audio)).collect();
+    let decoded: Vec<Result<Decoded, ExperimentError>> = match decode_files(&files) {
+        Ok(all) => all.into_iter().map(Ok).collect(),
+        Err(_) if files.len() > 1 => files.iter().map(|&(p, a)| decode_once(p, a)).collect(),
+        Err(e) => vec![Err(e)],
+    };
+    made.into_iter()
+        .zip(decoded)
+        .map(|(m, d)| finish(m, d.map_err(|e| e.to_string())?))
+        .collect()
+}
+
+/// A stimulus's entry completed from its decoded file.
+fn finish(m: &Made, decoded: Decoded) -> Result<(Entry, u64), String> {
+    let sync =
+        measure_decoded(&m.path, &decoded, m.reference.as_ref()).map_err(|e| e.to_string())?;
+    if let Some(got) = sync.av_offset_ms {
+        if (got - m.asked_ms).abs() > SYNC_TOLERANCE_MS {
+            let _ = std::fs::remove_file(&m.path);
+            return Err(format!(
+                "the A/V offset measured in the encoded file is {got:.3} ms, {} ms was asked \
+                 (more than {SYNC_TOLERANCE_MS} ms apart); the file is removed",
+                fmt_num(m.asked_ms)
+            ));
+        }
+    }
+    let mut entry = m.entry.clone();
+    entry.first_frame_pts_s = sync.video_first_pts;
+    entry.audio_first_pts_s = sync.audio_first_pts;
+    entry.measured_av_offset_ms = sync.av_offset_ms.map(|v| (v * 1000.0).round() / 1000.0);
+    entry.decoded_frames_sha256 = decoded.video_sha256;
+    entry.decoded_audio_sha256 = decoded.audio.map(|a| a.sha256).unwrap_or_default();
+    entry.file_sha256 = sha256_file(&m.path).map_err(|e| e.to_string())?;
+    Ok((entry, m.frames))
+}
+
 #[derive(Clone, PartialEq)]
 struct RendererKey {
     speaker: Speaker,
@@ -296,7 +415,7 @@ struct RendererKey {
     background: [u8; 3],
 }
 
-/// One stimulus: resolve, skip or render, hash.
+/// One stimulus: resolve, then skip or render (its measuring is left to [`check`]).
 fn one(
     s: &Stimulus,
     base: &Path,
@@ -305,7 +424,7 @@ fn one(
     previous: &BTreeMap<String, Entry>,
     ffmpeg: &str,
     cache: &mut Option<(RendererKey, Box<dyn FrameSource>)>,
-) -> Result<Outcome, String> {
+) -> Result<Step, String> {
     let speaker = backend.speaker(s.speaker.as_deref())?;
     backend.check_view(&s.view)?;
     let loaded = backend.load(&s.script, &speaker)?;
@@ -386,7 +505,7 @@ fn one(
             let mut kept = old.clone();
             kept.row = s.row();
             kept.line = s.line;
-            return Ok(Outcome::Skipped(kept));
+            return Ok(Step::Skipped(kept));
         }
     }
 
@@ -444,32 +563,20 @@ fn one(
             s.id
         );
     }
-    // Measured in the file: the sound that went in (the shifted track is silence without one).
-    let sync =
-        measure(&out_path, reference.as_ref().filter(|_| !r.silent)).map_err(|e| e.to_string())?;
-    if let Some(m) = sync.av_offset_ms {
-        if (m - s.av_offset_ms).abs() > SYNC_TOLERANCE_MS {
-            let _ = std::fs::remove_file(&out_path);
-            return Err(format!(
-                "the A/V offset measured in the encoded file is {m:.3} ms, {} ms was asked \
-                 (more than {SYNC_TOLERANCE_MS} ms apart); the file is removed",
-                fmt_num(s.av_offset_ms)
-            ));
-        }
-    }
-    entry.first_frame_pts_s = sync.video_first_pts;
-    entry.audio_first_pts_s = sync.audio_first_pts;
-    entry.measured_av_offset_ms = sync.av_offset_ms.map(|m| (m * 1000.0).round() / 1000.0);
-    let (dv, da) = decoded_hashes(&out_path).map_err(|e| e.to_string())?;
     entry.frames = r.frames;
     entry.duration_s = r.duration;
     if let Some((rate, ch)) = r.audio {
         entry.audio_rate = rate;
         entry.audio_channels = ch;
     }
-    entry.file_sha256 = sha256_file(&out_path).map_err(|e| e.to_string())?;
     entry.frames_sha256 = r.frames_sha256;
-    entry.decoded_frames_sha256 = dv.unwrap_or_default();
-    entry.decoded_audio_sha256 = da.unwrap_or_default();
-    Ok(Outcome::Rendered(entry, r.frames))
+    Ok(Step::Made(Made {
+        entry,
+        frames: r.frames,
+        path: out_path,
+        audio: r.audio.is_some(),
+        // The shifted track is silence without a sound: there is nothing to find in it.
+        reference: reference.filter(|_| !r.silent),
+        asked_ms: s.av_offset_ms,
+    }))
 }

@@ -16,6 +16,7 @@
 use std::path::Path;
 use std::process::Command;
 
+use super::video::Decoded;
 use super::ExperimentError;
 use crate::sound::Sound;
 
@@ -62,7 +63,9 @@ fn decode_mono(path: &Path, rate: u32) -> Result<Vec<f32>, ExperimentError> {
 }
 
 /// Measures `path`: the first frames' PTS, and where `reference` (the sound as given, before
-/// any shift or noise; `None` when there was none) starts in the decoded audio.
+/// any shift or noise; `None` when there was none) starts in the decoded audio. ffprobe reads the
+/// timestamps and ffmpeg decodes the sound, in separate runs: the independent check of
+/// [`measure_decoded`].
 pub fn measure(path: &Path, reference: Option<&Sound>) -> Result<SyncReport, ExperimentError> {
     let video_first_pts = first_frame_pts(path, "v:0")?.ok_or_else(|| ExperimentError::Tool {
         program: "ffprobe".into(),
@@ -72,10 +75,7 @@ pub fn measure(path: &Path, reference: Option<&Sound>) -> Result<SyncReport, Exp
     let audio_first_pts = first_frame_pts(path, "a:0")?;
     let av_offset_ms = match (audio_first_pts, reference) {
         (Some(a0), Some(r)) if r.rate > 0 => {
-            let decoded = decode_mono(path, r.rate)?;
-            let x: Vec<f32> = r.mono().iter().map(|&v| v as f32).collect();
-            best_lag(&decoded, &x)
-                .map(|lag| ((a0 + lag as f64 / r.rate as f64) - video_first_pts) * 1000.0)
+            offset_ms(&decode_mono(path, r.rate)?, r, a0, video_first_pts)
         }
         _ => None,
     };
@@ -86,9 +86,45 @@ pub fn measure(path: &Path, reference: Option<&Sound>) -> Result<SyncReport, Exp
     })
 }
 
-/// The lag `L` (samples) that best explains `y[t] ≈ x[t − L]`: the maximum of the
-/// cross-correlation Σ y\[t\]·x[t − L] over every lag at which the two overlap. `None` when
-/// either signal is silent.
+/// As [`measure`], from one decoding pass ([`super::video::decode_once`]) of `path`. The sound
+/// is mixed to mono here; only when its rate is not the reference's is `path` decoded again,
+/// resampled by ffmpeg.
+pub fn measure_decoded(
+    path: &Path,
+    decoded: &Decoded,
+    reference: Option<&Sound>,
+) -> Result<SyncReport, ExperimentError> {
+    let video_first_pts = decoded.video_first_pts;
+    let audio_first_pts = decoded.audio.as_ref().map(|a| a.first_pts);
+    let av_offset_ms = match (&decoded.audio, reference) {
+        (Some(a), Some(r)) if r.rate > 0 => {
+            let mono = if a.sound.rate == r.rate {
+                a.sound.mono().iter().map(|&v| v as f32).collect()
+            } else {
+                decode_mono(path, r.rate)?
+            };
+            offset_ms(&mono, r, a.first_pts, video_first_pts)
+        }
+        _ => None,
+    };
+    Ok(SyncReport {
+        video_first_pts,
+        audio_first_pts,
+        av_offset_ms,
+    })
+}
+
+/// Where `reference` starts in `decoded` (mono, at the reference's rate, its first sample at
+/// `audio_pts`) against the first frame at `video_pts`, in milliseconds.
+fn offset_ms(decoded: &[f32], reference: &Sound, audio_pts: f64, video_pts: f64) -> Option<f64> {
+    let x: Vec<f32> = reference.mono().iter().map(|&v| v as f32).collect();
+    best_lag(decoded, &x)
+        .map(|lag| ((audio_pts + lag as f64 / reference.rate as f64) - video_pts) * 1000.0)
+}
+
+/// The lag `L` (samples) that best explains `y[t] ≈ g·x[t − L]`: the maximum of the
+/// cross-correlation Σ y\[t\]·x[t − L], normalised by x's energy in the overlap, over every lag at
+/// which the two overlap. `None` when either signal is silent.
 pub fn best_lag(y: &[f32], x: &[f32]) -> Option<i64> {
     let energy = |s: &[f32]| s.iter().map(|&v| (v as f64) * (v as f64)).sum::<f64>();
     if y.is_empty() || x.is_empty() || energy(y) <= 1e-12 || energy(x) <= 1e-12 {
@@ -140,18 +176,31 @@ pub fn best_lag(y: &[f32], x: &[f32]) -> Option<i64> {
         .map(|(l, _)| l)
 }
 
-/// Σ y[t]·x[t − lag] over the overlap.
+/// How well `x` delayed by `lag`, at its best gain, explains `y`: Σ y\[t\]·x[t − lag] over the
+/// overlap, divided by the root of x's energy there. Fitting `y ≈ g·x[t − lag]` leaves a residual
+/// of Σ y² − score², so the largest score is the best fit. A raw sum would favour lags that
+/// overlap more of `x`: a sound whose end the clip cuts would be found a pitch period or more
+/// early, where more of it overlaps an almost periodic copy. Normalised, a longer overlap gains
+/// only where `y` really holds it.
 fn correlate(y: &[f32], x: &[f32], lag: i64) -> f64 {
     let start = lag.max(0) as usize;
     let end = (x.len() as i64 + lag).min(y.len() as i64);
     if end <= start as i64 {
         return 0.0;
     }
-    y[start..end as usize]
+    let (mut sum, mut energy) = (0.0f64, 0.0f64);
+    for (&a, &b) in y[start..end as usize]
         .iter()
         .zip(&x[(start as i64 - lag) as usize..])
-        .map(|(&a, &b)| a as f64 * b as f64)
-        .sum()
+    {
+        sum += a as f64 * b as f64;
+        energy += b as f64 * b as f64;
+    }
+    if energy <= 0.0 {
+        0.0
+    } else {
+        sum / energy.sqrt()
+    }
 }
 
 /// Energy per bin of `bin` samples, less its 10th percentile (a noise floor, so that steady
@@ -217,6 +266,46 @@ mod tests {
             assert_eq!(best_lag(&y, &x), Some(lag), "lag {lag}");
         }
         assert_eq!(best_lag(&vec![0.0; 100], &x), None);
+    }
+
+    /// A voiced vowel–consonant–vowel: harmonics of a 110 Hz voice under an envelope, so that
+    /// shifting it by a pitch period nearly matches it again.
+    fn vowels(rate: u32, secs: f64) -> Vec<f32> {
+        let n = (rate as f64 * secs) as usize;
+        (0..n)
+            .map(|i| {
+                let t = i as f64 / rate as f64;
+                let u = t / secs;
+                let env = if (0.4..0.55).contains(&u) { 0.05 } else { 1.0 };
+                let v: f64 = (1..=20)
+                    .map(|k| {
+                        (2.0 * std::f64::consts::PI * 110.0 * k as f64 * t + k as f64).sin()
+                            / k as f64
+                    })
+                    .sum();
+                (0.3 * env * v) as f32
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_sound_cut_at_the_clip_end_is_found_at_its_own_lag_not_a_pitch_period_off() {
+        // The clip is as long as the sound, so a shifted sound loses its end. A lag one or more
+        // pitch periods earlier overlaps more of the sound, which must not make it win.
+        let rate = 22050;
+        let x = vowels(rate, 0.32);
+        for ms in [40.0, 120.0, 200.0, -60.0, -150.0] {
+            let lag = (ms * rate as f64 / 1000.0_f64).round() as i64;
+            let y: Vec<f32> = (0..x.len() as i64)
+                .map(|t| {
+                    x.get((t - lag) as usize)
+                        .copied()
+                        .filter(|_| t >= lag)
+                        .unwrap_or(0.0)
+                })
+                .collect();
+            assert_eq!(best_lag(&y, &x), Some(lag), "{ms} ms");
+        }
     }
 
     #[test]

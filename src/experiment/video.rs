@@ -424,6 +424,181 @@ fn decode_hash(path: &Path, args: &[&str]) -> Result<Option<String>, ExperimentE
     Ok((n > 0).then(|| super::hex(&h.finalize())))
 }
 
+/// What one decoding pass over a file found: the first video frame's presentation time and the
+/// SHA-256 of the decoded frames, and the decoded sound, as [`decoded_hashes`] and
+/// [`super::sync::first_frame_pts`] give them in separate runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Decoded {
+    /// Presentation time of the first decoded video frame, seconds.
+    pub video_first_pts: f64,
+    /// SHA-256 of the video stream decoded to raw yuv420p frames.
+    pub video_sha256: String,
+    /// The first audio stream, when one was asked for.
+    pub audio: Option<DecodedAudio>,
+}
+
+/// The first audio stream of a file, decoded.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DecodedAudio {
+    /// Presentation time of the first decoded audio frame (after the encoder's priming), seconds.
+    pub first_pts: f64,
+    /// As decoded: its own rate, channels and interleaved 32-bit float samples.
+    pub sound: crate::sound::Sound,
+    /// SHA-256 of those samples' little-endian bytes.
+    pub sha256: String,
+}
+
+/// Decodes `path` once, as one file of [`decode_files`].
+pub fn decode_once(path: &Path, audio: bool) -> Result<Decoded, ExperimentError> {
+    let mut all = decode_files(&[(path, audio)])?;
+    all.pop().ok_or_else(|| ExperimentError::Tool {
+        program: "ffmpeg".into(),
+        path: path.to_path_buf(),
+        stderr: "nothing was decoded".into(),
+    })
+}
+
+/// Decodes files, all in one ffmpeg process (where separate runs for each hash and each first
+/// frame would start ffmpeg or ffprobe six times a file): each one's video to a SHA-256 of its
+/// raw yuv420p frames and, where its flag is set, its first audio stream to 32-bit float samples.
+/// Timestamps are the files' own (`-copyts`); each stream's first frame is read from the log line
+/// of its own `showinfo` filter. A flag set for a file without an audio stream fails the run, as
+/// does a file without video; the error does not say which file (decode that one alone).
+pub fn decode_files(files: &[(&Path, bool)]) -> Result<Vec<Decoded>, ExperimentError> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static RUN: AtomicU64 = AtomicU64::new(0);
+    let Some(&(first, _)) = files.first() else {
+        return Ok(Vec::new());
+    };
+    let dir = std::env::temp_dir().join(format!(
+        "talkinghead-decode-{}-{}",
+        std::process::id(),
+        RUN.fetch_add(1, Ordering::Relaxed)
+    ));
+    std::fs::create_dir_all(&dir).map_err(|e| ExperimentError::io(&dir, e))?;
+    let mut cmd = Command::new("ffmpeg");
+    cmd.args([
+        "-hide_banner",
+        "-nostdin",
+        "-nostats",
+        "-loglevel",
+        "info",
+        "-y",
+        "-copyts",
+    ]);
+    for (path, _) in files {
+        cmd.args(["-threads", "1", "-i"]).arg(path);
+    }
+    for (k, (_, audio)) in files.iter().enumerate() {
+        cmd.args(["-map", &format!("{k}:v:0"), "-vf"])
+            .arg(format!("showinfo@v{k}=checksum=0"))
+            .args(["-pix_fmt", "yuv420p", "-c:v", "rawvideo", "-threads", "1"])
+            .args(["-f", "hash", "-hash", "sha256"])
+            .arg(dir.join(format!("{k}.sha256")));
+        if *audio {
+            cmd.args(["-map", &format!("{k}:a:0"), "-af"])
+                .arg(format!("ashowinfo@a{k}"))
+                .args(["-c:a", "pcm_f32le", "-f", "f32le"])
+                .arg(dir.join(format!("{k}.f32")));
+        }
+    }
+    let run = tool_output_and_log(cmd, "ffmpeg", first).and_then(|(_, log)| {
+        files
+            .iter()
+            .enumerate()
+            .map(|(k, &(path, audio))| read_decoded(&dir, k, path, audio, &log))
+            .collect()
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+    run
+}
+
+/// File `k` of a [`decode_files`] run, from what it left in `dir` and its `log`.
+fn read_decoded(
+    dir: &Path,
+    k: usize,
+    path: &Path,
+    audio: bool,
+    log: &str,
+) -> Result<Decoded, ExperimentError> {
+    use sha2::{Digest, Sha256};
+    let fail = |what: String| ExperimentError::Tool {
+        program: "ffmpeg".into(),
+        path: path.to_path_buf(),
+        stderr: what,
+    };
+    let video_sha256 = std::fs::read_to_string(dir.join(format!("{k}.sha256")))
+        .ok()
+        .and_then(|l| l.trim().strip_prefix("SHA256=").map(str::to_string))
+        .ok_or_else(|| fail("the hash of the decoded video was not written".into()))?;
+    let video = first_frame_info(log, &format!("[showinfo@v{k} "))
+        .ok_or_else(|| fail("the file has no video frame".into()))?;
+    let video_first_pts =
+        info_pts(&video).ok_or_else(|| fail(format!("no timestamp in `{video}`")))?;
+    let audio = if audio {
+        let line = first_frame_info(log, &format!("[ashowinfo@a{k} "))
+            .ok_or_else(|| fail("the file's audio stream has no frame".into()))?;
+        let field = |name: &str| {
+            line.split_whitespace()
+                .find_map(|w| w.strip_prefix(name))
+                .and_then(|v| v.parse::<u16>().ok())
+        };
+        let rate = line
+            .split_whitespace()
+            .find_map(|w| w.strip_prefix("rate:"))
+            .and_then(|v| v.parse::<u32>().ok());
+        let (Some(first_pts), Some(rate), Some(channels)) =
+            (info_pts(&line), rate, field("channels:"))
+        else {
+            return Err(fail(format!("no timestamp, rate or channels in `{line}`")));
+        };
+        let f32_path = dir.join(format!("{k}.f32"));
+        let bytes = std::fs::read(&f32_path).map_err(|e| ExperimentError::io(&f32_path, e))?;
+        let samples = bytes
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect();
+        Some(DecodedAudio {
+            first_pts,
+            sha256: super::hex(&Sha256::digest(&bytes)),
+            sound: crate::sound::Sound {
+                rate,
+                channels,
+                samples,
+                bits: 32,
+                float: true,
+            },
+        })
+    } else {
+        None
+    };
+    Ok(Decoded {
+        video_first_pts,
+        video_sha256,
+        audio,
+    })
+}
+
+/// The `showinfo` (or `ashowinfo`) log line of frame 0, from the filter whose lines start with
+/// `filter`.
+fn first_frame_info(log: &str, filter: &str) -> Option<String> {
+    log.lines()
+        .filter(|l| l.starts_with(filter))
+        .find(|l| {
+            l.split_once("] n:")
+                .and_then(|(_, rest)| rest.split_whitespace().next())
+                == Some("0")
+        })
+        .map(str::to_string)
+}
+
+/// The `pts_time:` of a `showinfo` line; `None` for `NOPTS`.
+fn info_pts(line: &str) -> Option<f64> {
+    line.split_whitespace()
+        .find_map(|w| w.strip_prefix("pts_time:"))
+        .and_then(|v| v.parse().ok())
+}
+
 /// Whether the file has an audio stream (ffprobe).
 pub fn has_audio(path: &Path) -> Result<bool, ExperimentError> {
     let mut cmd = Command::new("ffprobe");
@@ -444,10 +619,19 @@ pub fn has_audio(path: &Path) -> Result<bool, ExperimentError> {
 /// Runs `cmd` (the program `program`, reading `path`) to its end: its standard output, or an
 /// error that carries what it printed on standard error.
 pub(crate) fn tool_output(
-    mut cmd: Command,
+    cmd: Command,
     program: &str,
     path: &Path,
 ) -> Result<Vec<u8>, ExperimentError> {
+    tool_output_and_log(cmd, program, path).map(|(out, _)| out)
+}
+
+/// As [`tool_output`], also returning what it printed on standard error.
+fn tool_output_and_log(
+    mut cmd: Command,
+    program: &str,
+    path: &Path,
+) -> Result<(Vec<u8>, String), ExperimentError> {
     let out = cmd
         .stdin(Stdio::null())
         .output()
@@ -455,14 +639,17 @@ pub(crate) fn tool_output(
             program: program.into(),
             source,
         })?;
+    let log = String::from_utf8_lossy(&out.stderr).into_owned();
     if !out.status.success() {
+        // The end of the log says why; with `-loglevel info` the start is the streams' list.
+        let tail: Vec<&str> = log.trim().lines().rev().take(8).collect();
         return Err(ExperimentError::Tool {
             program: program.into(),
             path: path.to_path_buf(),
-            stderr: String::from_utf8_lossy(&out.stderr).trim().to_string(),
+            stderr: tail.into_iter().rev().collect::<Vec<_>>().join("\n"),
         });
     }
-    Ok(out.stdout)
+    Ok((out.stdout, log))
 }
 
 /// Decodes the first audio stream to interleaved f32 samples at its own rate (for checks).
