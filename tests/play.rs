@@ -146,6 +146,58 @@ fn window_screenshot_matches_the_offscreen_frame_of_its_time() {
 }
 
 #[test]
+fn the_window_holds_its_memory_flat_over_frames() {
+    // Each frame the window is given (the CPU renderer's frames copied into the surface, or the
+    // GPU's passes) must be freed: a frame of 640×480 left behind is 1.2 MB, so 240 frames more
+    // than a short run would show as ~280 MB more at the peak.
+    if !common::require_tool("xvfb-run") {
+        return;
+    }
+    let dir = temp_dir("memory");
+    let (csv, _) = write_ramp(&dir, 0.5);
+    let clone = clone_in(&dir);
+    let peak = |frames: u32, raster: &str| -> f64 {
+        let out = Command::new("xvfb-run")
+            .args([
+                "-a",
+                "-s",
+                "-screen 0 800x600x24",
+                BIN,
+                "--raster",
+                raster,
+                "play",
+            ])
+            .arg(&csv)
+            .arg("--speaker")
+            .arg(&clone)
+            .args(["--loop", "--stats", "--size", "640x480", "--frames"])
+            .arg(frames.to_string())
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{stdout}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        stdout
+            .lines()
+            .find_map(|l| l.strip_prefix("memory: peak resident "))
+            .and_then(|v| v.trim_end_matches(" MB").parse().ok())
+            .unwrap_or_else(|| panic!("no peak memory in {stdout}"))
+    };
+    for raster in ["cpu", "gpu"] {
+        let (short, long) = (peak(20, raster), peak(260, raster));
+        eprintln!("{raster}: peak {short:.1} MB after 20 frames, {long:.1} MB after 260");
+        assert!(
+            long - short < 40.0,
+            "{raster}: peak {short:.1} MB after 20 frames, {long:.1} MB after 260"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn without_audio_the_clock_is_monotonic_and_says_so() {
     if !common::require_tool("xvfb-run") {
         return;

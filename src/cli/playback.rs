@@ -174,6 +174,9 @@ pub fn play_in_window(input: Utterance, opts: RunOptions) -> Result<()> {
             "frame interval: median {p50:.2} ms, p95 {p95:.2} ms, p99 {p99:.2} ms, max {max:.2} ms ({:.1} frames/s from the mean)",
             1e3 / report.mean_interval_ms.max(1e-9)
         );
+        if let Some(kb) = peak_resident_kb() {
+            println!("memory: peak resident {:.1} MB", kb as f64 / 1024.0);
+        }
     }
     if let Some((callbacks, frames, latency)) = report.audio {
         println!(
@@ -189,4 +192,14 @@ pub fn play_in_window(input: Utterance, opts: RunOptions) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The process's peak resident memory (VmHWM), in KiB, where the system tells it.
+fn peak_resident_kb() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
 }

@@ -147,6 +147,10 @@ impl Scene for CpuScene {
                 depth_or_array_layers: 1,
             },
         );
+        // The write's staging memory is freed only once a submission that carries it is seen
+        // to be done; nothing else here submits, and without this every frame's copy of the
+        // pixels stayed allocated.
+        queue.submit([]);
     }
 }
 
