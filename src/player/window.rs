@@ -53,8 +53,9 @@ pub struct FrameState {
     pub camera: CameraControl,
 }
 
-/// What is drawn. `render` draws the whole frame into `target` (a view of a texture of the
-/// format the scene was made for, `size` pixels).
+/// What is drawn. `render` draws a whole frame into `target` (a view of a texture of the
+/// format the scene was made for, `size` pixels) and says which: `frame`, or for a scene that
+/// draws [`Scene::frames_behind`] frames late, the one it was given that many calls before.
 pub trait Scene {
     fn render(
         &mut self,
@@ -63,7 +64,41 @@ pub trait Scene {
         target: &wgpu::TextureView,
         size: (u32, u32),
         frame: &FrameState,
-    );
+    ) -> FrameState;
+    /// Draws exactly `frame` into `target`, however late `render` draws (a screenshot drawn
+    /// offscreen).
+    fn render_now(
+        &mut self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        target: &wgpu::TextureView,
+        size: (u32, u32),
+        frame: &FrameState,
+    ) {
+        self.render(device, queue, target, size, frame);
+    }
+    /// How many calls late `render` draws the frame it is given: the window then asks for the
+    /// time that many frame intervals ahead, so that a frame shows its time when it is seen.
+    fn frames_behind(&self) -> u32 {
+        0
+    }
+}
+
+/// The clock's time `lead` seconds from now: as it will read then, unless it is paused
+/// (the time stays) or reaches the end (the end, or from the start when it loops).
+pub fn time_ahead(clock: &dyn Clock, lead: f64) -> f64 {
+    let now = clock.now();
+    if clock.is_paused() || lead <= 0.0 {
+        return now;
+    }
+    let (t, d) = (now + lead, clock.duration());
+    if t <= d {
+        t
+    } else if clock.is_looping() && d > 0.0 {
+        t.rem_euclid(d)
+    } else {
+        d
+    }
 }
 
 /// What the scene learns of the window's surface once it is open.
@@ -210,14 +245,6 @@ pub fn run(
     if let Some(e) = app.error.take() {
         return Err(e);
     }
-    let mean = |v: &[f64]| {
-        let v = if v.len() > 3 { &v[3..] } else { v };
-        if v.is_empty() {
-            0.0
-        } else {
-            v.iter().sum::<f64>() / v.len() as f64
-        }
-    };
     app.report.mean_interval_ms = mean(&app.intervals);
     app.report.interval_percentiles_ms = percentiles(if app.intervals.len() > 3 {
         &app.intervals[3..]
@@ -487,7 +514,15 @@ impl App {
         // The time is read once the texture is ours: acquiring may wait for the display (Fifo),
         // and the frame should show the time nearest to when it is presented.
         let acquired = Instant::now();
-        let time = self.show.clock.now();
+        // A scene that draws late is asked for the time when its frame will be seen.
+        let behind = gpu.scene.frames_behind();
+        let lead = if behind == 0 {
+            0.0
+        } else {
+            let recent = &self.intervals[self.intervals.len().saturating_sub(30)..];
+            behind as f64 * mean(recent) / 1e3
+        };
+        let time = time_ahead(self.show.clock.as_ref(), lead);
         let frame = FrameState {
             time,
             params: (self.show.params)(time),
@@ -498,8 +533,10 @@ impl App {
             .texture
             .create_view(&wgpu::TextureViewDescriptor::default());
         let size = (gpu.config.width, gpu.config.height);
-        gpu.scene
+        let frame = gpu
+            .scene
             .render(&gpu.device, &gpu.queue, &view, size, &frame);
+        let time = frame.time;
         if let Some(cap) = gpu.capture.as_mut() {
             let mut enc = gpu
                 .device
@@ -573,7 +610,7 @@ impl App {
             // The surface cannot be copied: draw the same frame offscreen.
             let view = tex.create_view(&wgpu::TextureViewDescriptor::default());
             gpu.scene
-                .render(&gpu.device, &gpu.queue, &view, cap.size, &frame);
+                .render_now(&gpu.device, &gpu.queue, &view, cap.size, &frame);
             let mut enc = gpu
                 .device
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -634,6 +671,15 @@ impl App {
             view,
             ..CameraControl::default()
         };
+    }
+}
+
+/// The mean; 0 for no values.
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        0.0
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
     }
 }
 
@@ -749,6 +795,60 @@ impl ApplicationHandler for App {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A clock that reads `t`.
+    struct Stopped {
+        t: f64,
+        paused: bool,
+        looping: bool,
+    }
+
+    impl Clock for Stopped {
+        fn now(&self) -> f64 {
+            self.t
+        }
+        fn set_paused(&mut self, paused: bool) {
+            self.paused = paused;
+        }
+        fn is_paused(&self) -> bool {
+            self.paused
+        }
+        fn seek(&mut self, t: f64) {
+            self.t = t;
+        }
+        fn set_looping(&mut self, looping: bool) {
+            self.looping = looping;
+        }
+        fn is_looping(&self) -> bool {
+            self.looping
+        }
+        fn duration(&self) -> f64 {
+            2.0
+        }
+        fn describe(&self) -> String {
+            "stopped".into()
+        }
+    }
+
+    #[test]
+    fn the_time_ahead_stops_with_the_clock_and_wraps_when_it_loops() {
+        let mut c = Stopped {
+            t: 1.0,
+            paused: false,
+            looping: false,
+        };
+        assert_eq!(time_ahead(&c, 0.0), 1.0);
+        assert!((time_ahead(&c, 0.25) - 1.25).abs() < 1e-12);
+        c.t = 1.9;
+        assert_eq!(time_ahead(&c, 0.25), 2.0, "the end holds");
+        c.looping = true;
+        assert!(
+            (time_ahead(&c, 0.25) - 0.15).abs() < 1e-12,
+            "from the start"
+        );
+        c.paused = true;
+        assert_eq!(time_ahead(&c, 0.25), 1.9, "a paused clock stays");
+    }
 
     #[test]
     fn percentiles_by_nearest_rank() {

@@ -299,23 +299,41 @@ impl SoftRenderer {
 
     /// Draws `frame` at `width`×`height`: sRGB bytes, as the GPU's sRGB target would hold
     /// them.
-    pub fn render(&mut self, frame: &FrameParams, (width, height): (u32, u32)) -> RgbaImage {
+    pub fn render(&mut self, frame: &FrameParams, size: (u32, u32)) -> RgbaImage {
+        self.render_into(frame, size, Vec::new())
+    }
+
+    /// As [`SoftRenderer::render`], into the memory of `buffer` (a frame handed back, say), so
+    /// that a stream of frames allocates none.
+    pub fn render_into(
+        &mut self,
+        frame: &FrameParams,
+        (width, height): (u32, u32),
+        buffer: Vec<u8>,
+    ) -> RgbaImage {
         let img = if self.antialias == Antialias::Msaa4 {
             // Four samples per pixel as a 2×2 grid, averaged in linear light.
-            let big = self.draw(frame, (2 * width, 2 * height), false);
+            let big = self.draw(frame, (2 * width, 2 * height), false, Vec::new());
             let t = Instant::now();
             let out = downsample(&big);
             self.times.antialias += t.elapsed().as_secs_f64();
             out
         } else {
-            self.draw(frame, (width, height), self.antialias == Antialias::Fxaa)
+            let fxaa = self.antialias == Antialias::Fxaa;
+            self.draw(frame, (width, height), fxaa, buffer)
         };
         self.times.frames += 1;
         img
     }
 
-    /// One frame at `size`, with FXAA or without.
-    fn draw(&mut self, frame: &FrameParams, (w, h): (u32, u32), fxaa: bool) -> RgbaImage {
+    /// One frame at `size`, with FXAA or without, in the memory of `buffer`.
+    fn draw(
+        &mut self,
+        frame: &FrameParams,
+        (w, h): (u32, u32),
+        fxaa: bool,
+        mut buffer: Vec<u8>,
+    ) -> RgbaImage {
         let t0 = Instant::now();
         let uniform = scene_uniform(&self.texture_blend, frame, w as f32 / h as f32);
         self.deform.run(&frame.params, &frame.pose, &mut self.frame);
@@ -330,8 +348,11 @@ impl SoftRenderer {
             encode_srgb(bg[2]),
             (bg[3].clamp(0.0, 1.0) * 255.0).round() as u8,
         ];
-        let mut img =
-            RgbaImage::from_raw(w, h, bg_bytes.repeat((w * h) as usize)).expect("w × h pixels");
+        buffer.resize((4 * w * h) as usize, 0);
+        for px in buffer.chunks_exact_mut(4) {
+            px.copy_from_slice(&bg_bytes);
+        }
+        let mut img = RgbaImage::from_raw(w, h, buffer).expect("w × h pixels");
         let Some(region) = region else {
             self.times.visible += t1.elapsed().as_secs_f64();
             return img;
