@@ -91,11 +91,12 @@ impl std::fmt::Display for Summary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "{} stimuli: {} rendered ({} frames in {:.1} s), {} already up to date, {} failed",
+            "{} stimuli: {} rendered ({} frames in {:.1} s, {:.1} frames/s), {} already up to date, {} failed",
             self.assigned,
             self.rendered,
             self.frames,
             self.seconds,
+            self.frames as f64 / self.seconds.max(1e-9),
             self.skipped,
             self.failed.len()
         )
