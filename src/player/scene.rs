@@ -10,7 +10,7 @@ use crate::render::{
     Antialias, Camera, FaceUnits, FrameParams, HeadRenderer, Raster, SoftRenderer,
 };
 
-use super::window::{CameraControl, FrameState, Scene, SceneFactory, SurfaceInfo};
+use super::window::{CameraControl, DrawTarget, FrameState, Scene, SceneFactory, SurfaceInfo};
 
 /// Background of the player and of `say -o`, linear RGBA (the `frame` command's #303338).
 pub const BACKGROUND: [f32; 4] = [0.029556, 0.033105, 0.039546, 1.0];
@@ -121,11 +121,11 @@ impl CpuScene {
     }
 
     /// Copies `img` into the surface texture behind `target`, and keeps its memory.
-    fn show(&mut self, queue: &wgpu::Queue, target: &wgpu::TextureView, img: RgbaImage) {
+    fn show(&mut self, target: &DrawTarget, img: RgbaImage) {
         let (w, h) = img.dimensions();
-        queue.write_texture(
+        target.queue.write_texture(
             wgpu::TexelCopyTextureInfo {
-                texture: target.texture(),
+                texture: target.view.texture(),
                 mip_level: 0,
                 origin: wgpu::Origin3d::ZERO,
                 aspect: wgpu::TextureAspect::All,
@@ -145,35 +145,21 @@ impl CpuScene {
         // The write's staging memory is freed only once a submission that carries it is seen
         // to be done; nothing else here submits, and without this every frame's copy of the
         // pixels stayed allocated.
-        queue.submit([]);
+        target.queue.submit([]);
         self.ahead.give_back(img);
     }
 }
 
 impl Scene for CpuScene {
-    fn render(
-        &mut self,
-        _device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        target: &wgpu::TextureView,
-        size: (u32, u32),
-        frame: &FrameState,
-    ) -> FrameState {
-        let (shown, img) = self.ahead.next(frame, size);
-        self.show(queue, target, img);
+    fn render(&mut self, target: &DrawTarget, frame: &FrameState) -> FrameState {
+        let (shown, img) = self.ahead.next(frame, target.size);
+        self.show(target, img);
         shown
     }
 
-    fn render_now(
-        &mut self,
-        _device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        target: &wgpu::TextureView,
-        size: (u32, u32),
-        frame: &FrameState,
-    ) {
-        let img = self.ahead.now(frame, size);
-        self.show(queue, target, img);
+    fn render_now(&mut self, target: &DrawTarget, frame: &FrameState) {
+        let img = self.ahead.now(frame, target.size);
+        self.show(target, img);
     }
 
     fn frames_behind(&self) -> u32 {
@@ -318,16 +304,10 @@ pub fn camera_for(control: &CameraControl, bounds: ([f32; 3], [f32; 3])) -> Came
 }
 
 impl Scene for HeadScene {
-    fn render(
-        &mut self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        target: &wgpu::TextureView,
-        _size: (u32, u32),
-        frame: &FrameState,
-    ) -> FrameState {
+    fn render(&mut self, target: &DrawTarget, frame: &FrameState) -> FrameState {
         let fp = frame_params(frame, self.bounds, self.background);
-        self.renderer.render(target, queue, device, &fp);
+        self.renderer
+            .render(target.view, target.queue, target.device, &fp);
         *frame
     }
 }

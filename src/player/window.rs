@@ -53,29 +53,24 @@ pub struct FrameState {
     pub camera: CameraControl,
 }
 
-/// What is drawn. `render` draws a whole frame into `target` (a view of a texture of the
-/// format the scene was made for, `size` pixels) and says which: `frame`, or for a scene that
-/// draws [`Scene::frames_behind`] frames late, the one it was given that many calls before.
+/// Where a scene draws: a view of a texture of the format the scene was made for, `size` pixels,
+/// on `device`.
+pub struct DrawTarget<'a> {
+    pub device: &'a wgpu::Device,
+    pub queue: &'a wgpu::Queue,
+    pub view: &'a wgpu::TextureView,
+    pub size: (u32, u32),
+}
+
+/// What is drawn. `render` draws a whole frame into the target and says which: `frame`, or for a
+/// scene that draws [`Scene::frames_behind`] frames late, the one it was given that many calls
+/// before.
 pub trait Scene {
-    fn render(
-        &mut self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        target: &wgpu::TextureView,
-        size: (u32, u32),
-        frame: &FrameState,
-    ) -> FrameState;
-    /// Draws exactly `frame` into `target`, however late `render` draws (a screenshot drawn
+    fn render(&mut self, target: &DrawTarget, frame: &FrameState) -> FrameState;
+    /// Draws exactly `frame` into the target, however late `render` draws (a screenshot drawn
     /// offscreen).
-    fn render_now(
-        &mut self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        target: &wgpu::TextureView,
-        size: (u32, u32),
-        frame: &FrameState,
-    ) {
-        self.render(device, queue, target, size, frame);
+    fn render_now(&mut self, target: &DrawTarget, frame: &FrameState) {
+        self.render(target, frame);
     }
     /// How many calls late `render` draws the frame it is given: the window then asks for the
     /// time that many frame intervals ahead, so that a frame shows its time when it is seen.
@@ -533,9 +528,13 @@ impl App {
             .texture
             .create_view(&wgpu::TextureViewDescriptor::default());
         let size = (gpu.config.width, gpu.config.height);
-        let frame = gpu
-            .scene
-            .render(&gpu.device, &gpu.queue, &view, size, &frame);
+        let target = DrawTarget {
+            device: &gpu.device,
+            queue: &gpu.queue,
+            view: &view,
+            size,
+        };
+        let frame = gpu.scene.render(&target, &frame);
         let time = frame.time;
         if let Some(cap) = gpu.capture.as_mut() {
             let mut enc = gpu
@@ -609,8 +608,13 @@ impl App {
         if let Some(tex) = cap.offscreen.as_ref() {
             // The surface cannot be copied: draw the same frame offscreen.
             let view = tex.create_view(&wgpu::TextureViewDescriptor::default());
-            gpu.scene
-                .render_now(&gpu.device, &gpu.queue, &view, cap.size, &frame);
+            let target = DrawTarget {
+                device: &gpu.device,
+                queue: &gpu.queue,
+                view: &view,
+                size: cap.size,
+            };
+            gpu.scene.render_now(&target, &frame);
             let mut enc = gpu
                 .device
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor {
