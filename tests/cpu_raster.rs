@@ -274,3 +274,35 @@ fn cpu_frames_match_the_gpu_frames_of_every_speaker() {
         failures.join("\n")
     );
 }
+
+#[test]
+fn bgra_frames_are_the_rgba_frames_with_red_and_blue_swapped() {
+    // The window's surface is often BGRA; the CPU renderer writes that order itself.
+    use talkinghead::render::{FrameParams, SoftRenderer};
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/speakers/default");
+    let clone = SpeakerClone::load(&dir).expect("the default speaker");
+    let units = talkinghead::utterance::face_units(&clone).ok();
+    let mut params = [0.0; 6];
+    params[0] = 1.0;
+    let frame = FrameParams {
+        params,
+        pose: Pose::default(),
+        camera: Camera::framing(View::ThreeQuarter, clone.framing_bounds()),
+        background: [0.2, 0.05, 0.01, 1.0],
+    };
+    for antialias in [Antialias::Fxaa, Antialias::Off, Antialias::Msaa4] {
+        let mut r = SoftRenderer::new(&clone, units.as_ref(), antialias);
+        let rgba = r.render(&frame, (96, 80));
+        r.set_bgra(true);
+        let bgra = r.render(&frame, (96, 80));
+        let mut swapped = rgba.clone();
+        for px in swapped.chunks_exact_mut(4) {
+            px.swap(0, 2);
+        }
+        assert!(swapped.as_raw() == bgra.as_raw(), "{antialias:?}");
+        assert!(
+            rgba.as_raw() != bgra.as_raw(),
+            "{antialias:?}: red and blue differ somewhere"
+        );
+    }
+}

@@ -178,9 +178,9 @@ pub fn play_in_window(input: Utterance, opts: RunOptions) -> Result<()> {
             println!("memory: peak resident {:.1} MB", kb as f64 / 1024.0);
         }
     }
-    if let Some((callbacks, frames, latency)) = report.audio {
+    if let Some((callbacks, frames, latency, underruns)) = report.audio {
         println!(
-            "sound: {callbacks} callbacks, {frames} frames delivered, output latency reported {:.1} ms (subtracted from the clock)",
+            "sound: {callbacks} callbacks, {frames} frames delivered, {underruns} underruns, output latency reported {:.1} ms (subtracted from the clock)",
             latency * 1e3
         );
     }

@@ -101,15 +101,18 @@ pub fn play(pcm: &Sound, duration: f64) -> Result<(AudioOutput, AudioClock), Aud
     let shared = StreamShared::new(config.sample_rate, total);
     let wall: Arc<dyn WallClock> = Arc::new(SystemWall::new());
     let feeder = Feeder::new(shared.clone(), samples, config.channels as usize);
+    let errors = shared.clone();
     let stream = match format {
-        cpal::SampleFormat::F32 => build::<f32>(&device, &config, feeder, wall.clone()),
-        cpal::SampleFormat::I16 => build::<i16>(&device, &config, feeder, wall.clone()),
-        cpal::SampleFormat::U16 => build::<u16>(&device, &config, feeder, wall.clone()),
-        cpal::SampleFormat::I32 => build::<i32>(&device, &config, feeder, wall.clone()),
-        cpal::SampleFormat::I8 => build::<i8>(&device, &config, feeder, wall.clone()),
-        cpal::SampleFormat::U8 => build::<u8>(&device, &config, feeder, wall.clone()),
-        cpal::SampleFormat::F64 => build::<f64>(&device, &config, feeder, wall.clone()),
-        cpal::SampleFormat::I24 => build::<cpal::I24>(&device, &config, feeder, wall.clone()),
+        cpal::SampleFormat::F32 => build::<f32>(&device, &config, feeder, wall.clone(), errors),
+        cpal::SampleFormat::I16 => build::<i16>(&device, &config, feeder, wall.clone(), errors),
+        cpal::SampleFormat::U16 => build::<u16>(&device, &config, feeder, wall.clone(), errors),
+        cpal::SampleFormat::I32 => build::<i32>(&device, &config, feeder, wall.clone(), errors),
+        cpal::SampleFormat::I8 => build::<i8>(&device, &config, feeder, wall.clone(), errors),
+        cpal::SampleFormat::U8 => build::<u8>(&device, &config, feeder, wall.clone(), errors),
+        cpal::SampleFormat::F64 => build::<f64>(&device, &config, feeder, wall.clone(), errors),
+        cpal::SampleFormat::I24 => {
+            build::<cpal::I24>(&device, &config, feeder, wall.clone(), errors)
+        }
         other => Err(format!("sample format {other} is not handled")),
     }
     .map_err(|message| AudioError::Stream {
@@ -160,6 +163,7 @@ fn build<T>(
     config: &cpal::StreamConfig,
     mut feeder: Feeder,
     wall: Arc<dyn WallClock>,
+    shared: Arc<StreamShared>,
 ) -> Result<cpal::Stream, String>
 where
     T: SizedSample + FromSample<f32> + Send + 'static,
@@ -175,15 +179,38 @@ where
                     std::thread::sleep(wait);
                 }
             },
-            |e| log::warn!("sound stream: {e}"),
+            move |e| stream_error(&shared, &e),
             None,
         )
         .map_err(|e| e.to_string())
 }
 
+/// What the host reports beside the sound: underruns are counted (the window's report gives
+/// them), anything else is logged.
+fn stream_error(shared: &StreamShared, e: &cpal::Error) {
+    if e.kind() == cpal::ErrorKind::Xrun {
+        shared
+            .underruns
+            .fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        log::debug!("sound stream: {e}");
+    } else {
+        log::warn!("sound stream: {e}");
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn underruns_are_counted_and_other_errors_are_not() {
+        let shared = StreamShared::new(48000, 48000);
+        stream_error(&shared, &cpal::Error::new(cpal::ErrorKind::Xrun));
+        stream_error(&shared, &cpal::Error::new(cpal::ErrorKind::Xrun));
+        stream_error(&shared, &cpal::Error::new(cpal::ErrorKind::DeviceBusy));
+        let n = shared.underruns.load(std::sync::atomic::Ordering::SeqCst);
+        assert_eq!(n, 2);
+    }
 
     #[test]
     fn wav_round_trip_keeps_rate_channels_and_samples() {

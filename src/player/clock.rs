@@ -172,6 +172,8 @@ pub struct StreamShared {
     pub frames_played: AtomicU64,
     /// Number of callbacks so far.
     pub callbacks: AtomicU64,
+    /// Underruns the host reported: buffers not filled in time, heard as a gap or a click.
+    pub underruns: AtomicU64,
     paused: AtomicBool,
     looping: AtomicBool,
     seek_request: AtomicU64,
@@ -204,6 +206,7 @@ impl StreamShared {
             total_frames,
             frames_played: AtomicU64::new(0),
             callbacks: AtomicU64::new(0),
+            underruns: AtomicU64::new(0),
             paused: AtomicBool::new(false),
             looping: AtomicBool::new(false),
             seek_request: AtomicU64::new(NO_SEEK),

@@ -104,16 +104,10 @@ impl CpuScene {
         };
         let mut renderer = SoftRenderer::new(clone, units, antialias);
         renderer.set_texture_blend(clone.file.texture_blend);
+        renderer.set_bgra(bgra);
         let (bounds, background) = (head_bounds(clone), BACKGROUND);
         let draw = move |frame: &FrameState, size: (u32, u32), buffer: Vec<u8>| {
-            let fp = frame_params(frame, bounds, background);
-            let mut img = renderer.render_into(&fp, size, buffer);
-            if bgra {
-                for px in img.chunks_exact_mut(4) {
-                    px.swap(0, 2);
-                }
-            }
-            img
+            renderer.render_into(&frame_params(frame, bounds, background), size, buffer)
         };
         Some(CpuScene {
             ahead: Ahead::new(Box::new(draw))?,

@@ -155,8 +155,9 @@ pub struct PlayReport {
     pub screenshot: Option<(PathBuf, f64)>,
     /// How the screenshot was taken: the surface texture itself, or the same frame offscreen.
     pub screenshot_source: &'static str,
-    /// The sound: callbacks, frames delivered and the last output latency the host reported (s).
-    pub audio: Option<(u64, u64, f64)>,
+    /// The sound: callbacks, frames delivered, the last output latency the host reported (s)
+    /// and the underruns it reported.
+    pub audio: Option<(u64, u64, f64, u64)>,
 }
 
 /// What can go wrong in the window.
@@ -253,6 +254,7 @@ pub fn run(
             out.shared.callbacks.load(Ordering::SeqCst),
             out.shared.frames_played.load(Ordering::SeqCst),
             out.shared.latency(),
+            out.shared.underruns.load(Ordering::SeqCst),
         ));
     }
     app.report.mean_acquire_ms = mean(&app.acquires);

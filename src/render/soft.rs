@@ -153,6 +153,8 @@ pub struct SoftRenderer {
     texture_blend: [[f64; 7]; 3],
     antialias: Antialias,
     threads: usize,
+    /// Where red, green and blue go in each pixel's four bytes ([0, 1, 2]: RGBA).
+    order: [usize; 3],
     // Per-frame state, kept to reuse its memory.
     frame: CpuFrame,
     /// Screen x, y (pixels, y down), depth (0..1) and 1/w of each vertex; None behind the eye.
@@ -264,6 +266,7 @@ impl SoftRenderer {
             texture_blend: clone.file.texture_blend,
             antialias,
             threads,
+            order: [0, 1, 2],
             frame: CpuFrame::default(),
             screen: Vec::new(),
             rasters: Vec::new(),
@@ -287,6 +290,12 @@ impl SoftRenderer {
         self.antialias = antialias;
     }
 
+    /// Writes the next frames' pixels as blue, green, red, alpha (`true`: the byte order of a
+    /// BGRA surface) or as red, green, blue, alpha (`false`, the default).
+    pub fn set_bgra(&mut self, bgra: bool) {
+        self.order = if bgra { [2, 1, 0] } else { [0, 1, 2] };
+    }
+
     /// Replaces the texture-blend matrix B of `speaker.ron`.
     pub fn set_texture_blend(&mut self, blend: [[f64; 7]; 3]) {
         self.texture_blend = blend;
@@ -298,7 +307,7 @@ impl SoftRenderer {
     }
 
     /// Draws `frame` at `width`×`height`: sRGB bytes, as the GPU's sRGB target would hold
-    /// them.
+    /// them (red, green, blue, alpha, or blue first after [`SoftRenderer::set_bgra`]).
     pub fn render(&mut self, frame: &FrameParams, size: (u32, u32)) -> RgbaImage {
         self.render_into(frame, size, Vec::new())
     }
@@ -348,16 +357,21 @@ impl SoftRenderer {
             encode_srgb(bg[2]),
             (bg[3].clamp(0.0, 1.0) * 255.0).round() as u8,
         ];
+        // The background as the pixels store it.
+        let mut out_bg = bg_bytes;
+        for c in 0..3 {
+            out_bg[self.order[c]] = bg_bytes[c];
+        }
         buffer.resize((4 * w * h) as usize, 0);
         for px in buffer.chunks_exact_mut(4) {
-            px.copy_from_slice(&bg_bytes);
+            px.copy_from_slice(&out_bg);
         }
         let mut img = RgbaImage::from_raw(w, h, buffer).expect("w × h pixels");
         let Some(region) = region else {
             self.times.visible += t1.elapsed().as_secs_f64();
             return img;
         };
-        self.visible_and_shade(&uniform, region, (w, h), &mut img, bg_bytes, fxaa);
+        self.visible_and_shade(&uniform, region, (w, h), &mut img, out_bg, fxaa);
         let t2 = Instant::now();
         if fxaa {
             self.fxaa(region, (w, h), &mut img, bg_bytes);
@@ -488,7 +502,7 @@ impl SoftRenderer {
 
     /// The visibility passes (while one thread blends the skin texture), then the shading, band
     /// by band on the threads; writes the shaded pixels of `region` into `img` (and their
-    /// linear values for FXAA).
+    /// linear values for FXAA); `bg_bytes` is the background in the pixels' byte order.
     fn visible_and_shade(
         &mut self,
         uniform: &SceneUniform,
@@ -565,6 +579,7 @@ impl SoftRenderer {
             key: v(uniform.key_dir),
             fill: v(uniform.fill_dir),
             rim: v(uniform.rim_dir),
+            order: self.order,
         };
         let row_bytes = 4 * size.0 as usize;
         let out = &mut img.as_mut()[y0 as usize * row_bytes..y1 as usize * row_bytes];
@@ -599,6 +614,7 @@ impl SoftRenderer {
             background: [0, 1, 2].map(|c| DECODE[bg[c] as usize]),
         };
         let row_bytes = 4 * w as usize;
+        let order = self.order;
         let out = &mut img.as_mut()[y0 as usize * row_bytes..y1 as usize * row_bytes];
         let bands = Mutex::new(out.chunks_mut(BAND * row_bytes).enumerate());
         let job = || {
@@ -623,9 +639,9 @@ impl SoftRenderer {
                             continue;
                         };
                         let at = 4 * x as usize;
-                        row[at] = encode_srgb(rgb[0]);
-                        row[at + 1] = encode_srgb(rgb[1]);
-                        row[at + 2] = encode_srgb(rgb[2]);
+                        for c in 0..3 {
+                            row[at + order[c]] = encode_srgb(rgb[c]);
+                        }
                         row[at + 3] = 255;
                     }
                 }
@@ -887,6 +903,8 @@ struct Shading<'a> {
     key: Vec3,
     fill: Vec3,
     rim: Vec3,
+    /// Where red, green and blue go in a pixel's bytes.
+    order: [usize; 3],
 }
 
 impl Shading<'_> {
@@ -902,6 +920,7 @@ impl Shading<'_> {
     ) {
         let rows = ids.len() / rw;
         let row_bytes = out.len() / rows;
+        let order = self.order;
         let mut batch = Batch::default();
         // Writes a pixel's colour (row r, column i of the band) to the image and the linear
         // copy.
@@ -910,15 +929,15 @@ impl Shading<'_> {
             let px = &mut out[o..o + 4];
             match rgb {
                 Some(c) => {
-                    px[0] = encode_srgb(c[0]);
-                    px[1] = encode_srgb(c[1]);
-                    px[2] = encode_srgb(c[2]);
+                    for k in 0..3 {
+                        px[order[k]] = encode_srgb(c[k]);
+                    }
                     px[3] = 255;
                 }
                 None => px.copy_from_slice(&bg),
             }
             if let Some(lin) = linear.as_deref_mut() {
-                lin[r * rw + i] = [0, 1, 2].map(|c| DECODE[px[c] as usize]);
+                lin[r * rw + i] = order.map(|c| DECODE[px[c] as usize]);
             }
         };
         for (r, row) in ids.chunks_exact(rw).enumerate() {
