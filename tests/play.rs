@@ -116,7 +116,8 @@ fn window_screenshot_matches_the_offscreen_frame_of_its_time() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "play failed\n{stdout}\n{stderr}");
     assert!(stdout.contains("presented 20 frames"), "{stdout}");
-    assert!(stdout.contains("present mode Fifo"), "{stdout}");
+    // On lavapipe the CPU renderer draws, and its frames go straight into the window's pixels.
+    assert!(stdout.contains("present mode pixels"), "{stdout}");
     let t: f64 = stdout
         .lines()
         .find_map(|l| l.split("shows t = ").nth(1))
@@ -156,8 +157,9 @@ fn the_window_holds_its_memory_flat_over_frames() {
     let dir = temp_dir("memory");
     let (csv, _) = write_ramp(&dir, 0.5);
     let clone = clone_in(&dir);
-    let peak = |frames: u32, raster: &str| -> f64 {
+    let peak = |frames: u32, raster: &str, present: &str| -> f64 {
         let out = Command::new("xvfb-run")
+            .env("TALKINGHEAD_PRESENT", present)
             .args([
                 "-a",
                 "-s",
@@ -186,12 +188,15 @@ fn the_window_holds_its_memory_flat_over_frames() {
             .and_then(|v| v.trim_end_matches(" MB").parse().ok())
             .unwrap_or_else(|| panic!("no peak memory in {stdout}"))
     };
-    for raster in ["cpu", "gpu"] {
-        let (short, long) = (peak(20, raster), peak(260, raster));
-        eprintln!("{raster}: peak {short:.1} MB after 20 frames, {long:.1} MB after 260");
+    // The CPU's frames written into the window's pixels, or copied into the GPU's surface; the
+    // GPU's passes.
+    for (raster, present) in [("cpu", "pixels"), ("cpu", "surface"), ("gpu", "surface")] {
+        let (short, long) = (peak(20, raster, present), peak(260, raster, present));
+        let what = format!("{raster} through the {present}");
+        eprintln!("{what}: peak {short:.1} MB after 20 frames, {long:.1} MB after 260");
         assert!(
             long - short < 40.0,
-            "{raster}: peak {short:.1} MB after 20 frames, {long:.1} MB after 260"
+            "{what}: peak {short:.1} MB after 20 frames, {long:.1} MB after 260"
         );
     }
     std::fs::remove_dir_all(&dir).ok();

@@ -24,6 +24,10 @@ use super::playback::{self, RunOptions};
 /// Blinks, gaze and small head motion are on (seeded: --seed N gives the same face every run);
 /// --no-blink, --no-gaze and --no-head-motion turn one off, --still all three.
 ///
+/// Where the CPU renderer draws (by default without a GPU), its frames are written straight into
+/// the window's pixels (X11, through shared memory); TALKINGHEAD_PRESENT=surface sends them
+/// through the GPU's surface instead, as on other window systems.
+///
 /// Example (testing the window): xvfb-run -a talkinghead play S.ron --frames 20 --screenshot s.png
 #[derive(clap::Args)]
 #[command(verbatim_doc_comment)]

@@ -87,6 +87,8 @@ impl HeadScene {
 /// for the time when a frame will be seen.
 pub struct CpuScene {
     ahead: Ahead,
+    /// The frames' pixels are blue first.
+    bgra: bool,
 }
 
 impl CpuScene {
@@ -111,6 +113,7 @@ impl CpuScene {
         };
         Some(CpuScene {
             ahead: Ahead::new(Box::new(draw))?,
+            bgra,
         })
     }
 
@@ -154,6 +157,19 @@ impl Scene for CpuScene {
     fn render_now(&mut self, target: &DrawTarget, frame: &FrameState) {
         let img = self.ahead.now(frame, target.size);
         self.show(target, img);
+    }
+
+    fn cpu_frame(
+        &mut self,
+        size: (u32, u32),
+        frame: &FrameState,
+    ) -> Option<(FrameState, RgbaImage, bool)> {
+        let (shown, img) = self.ahead.next(frame, size);
+        Some((shown, img, self.bgra))
+    }
+
+    fn give_back(&mut self, img: RgbaImage) {
+        self.ahead.give_back(img);
     }
 
     fn frames_behind(&self) -> u32 {

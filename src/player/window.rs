@@ -72,6 +72,19 @@ pub trait Scene {
     fn render_now(&mut self, target: &DrawTarget, frame: &FrameState) {
         self.render(target, frame);
     }
+    /// A scene that draws on the CPU hands its frames over instead, for a window that shows
+    /// pixels without the GPU: the state drawn (as `render` says it), the sRGB pixels, and
+    /// whether they are blue first (BGRA) rather than red first. `None`: it draws only into
+    /// textures.
+    fn cpu_frame(
+        &mut self,
+        _size: (u32, u32),
+        _frame: &FrameState,
+    ) -> Option<(FrameState, image::RgbaImage, bool)> {
+        None
+    }
+    /// Takes back the memory of a frame `cpu_frame` gave.
+    fn give_back(&mut self, _img: image::RgbaImage) {}
     /// How many calls late `render` draws the frame it is given: the window then asks for the
     /// time that many frame intervals ahead, so that a frame shows its time when it is seen.
     fn frames_behind(&self) -> u32 {
@@ -269,6 +282,17 @@ struct Gpu {
     config: wgpu::SurfaceConfiguration,
     scene: Box<dyn Scene>,
     capture: Option<Capture>,
+    /// Where a CPU scene's frames go straight to the window (X11 shared memory), bypassing the
+    /// GPU's swapchain and its copies; None: through the surface.
+    pixels: Option<Pixels>,
+}
+
+/// A window's pixels written by the CPU (softbuffer).
+struct Pixels {
+    surface: softbuffer::Surface<Arc<Window>, Arc<Window>>,
+    size: (u32, u32),
+    /// The state of the last frame shown, for `--screenshot` (which reads the window back).
+    last: Option<FrameState>,
 }
 
 /// Where the last presented frame is kept for `--screenshot`.
@@ -429,7 +453,13 @@ impl App {
             device_type,
             writable,
         };
-        let scene = factory(&device, &queue, info).map_err(WindowError::Scene)?;
+        let mut scene = factory(&device, &queue, info).map_err(WindowError::Scene)?;
+        let pixels = pixel_window(&window, &mut *scene);
+        if let Some(p) = &pixels {
+            self.report.present_mode = format!("{} (the CPU's frames shown without the GPU)", p.0);
+            self.report.screenshot_source = "window, read back from the window system";
+        }
+        let pixels = pixels.map(|(_, p)| p);
         let capture = self
             .opts
             .screenshot
@@ -450,6 +480,7 @@ impl App {
             config,
             scene,
             capture,
+            pixels,
         });
         Ok(())
     }
@@ -493,6 +524,9 @@ impl App {
 
     fn redraw(&mut self, event_loop: &ActiveEventLoop) {
         let started = Instant::now();
+        if self.gpu.as_ref().is_some_and(|g| g.pixels.is_some()) {
+            return self.redraw_pixels(event_loop, started);
+        }
         let Some(gpu) = self.gpu.as_mut() else { return };
         let texture = match gpu.surface.get_current_texture() {
             wgpu::CurrentSurfaceTexture::Success(t)
@@ -511,21 +545,9 @@ impl App {
         // The time is read once the texture is ours: acquiring may wait for the display (Fifo),
         // and the frame should show the time nearest to when it is presented.
         let acquired = Instant::now();
-        // A scene that draws late is asked for the time when its frame will be seen.
         let behind = gpu.scene.frames_behind();
-        let lead = if behind == 0 {
-            0.0
-        } else {
-            let recent = &self.intervals[self.intervals.len().saturating_sub(30)..];
-            behind as f64 * mean(recent) / 1e3
-        };
-        let time = time_ahead(self.show.clock.as_ref(), lead);
-        let frame = FrameState {
-            time,
-            params: (self.show.params)(time),
-            pose: (self.show.pose)(time),
-            camera: self.camera,
-        };
+        let frame = self.next_frame(behind);
+        let Some(gpu) = self.gpu.as_mut() else { return };
         let view = texture
             .texture
             .create_view(&wgpu::TextureViewDescriptor::default());
@@ -552,6 +574,60 @@ impl App {
             cap.frame = Some(frame);
         }
         gpu.queue.present(texture);
+        self.presented(event_loop, started, acquired, time);
+    }
+
+    /// What the next frame shows. A scene that draws `behind` frames late is asked for the
+    /// time when its frame will be seen.
+    fn next_frame(&self, behind: u32) -> FrameState {
+        let lead = if behind == 0 {
+            0.0
+        } else {
+            let recent = &self.intervals[self.intervals.len().saturating_sub(30)..];
+            behind as f64 * mean(recent) / 1e3
+        };
+        let time = time_ahead(self.show.clock.as_ref(), lead);
+        FrameState {
+            time,
+            params: (self.show.params)(time),
+            pose: (self.show.pose)(time),
+            camera: self.camera,
+        }
+    }
+
+    /// A CPU scene's frame written into the window's pixels.
+    fn redraw_pixels(&mut self, event_loop: &ActiveEventLoop, started: Instant) {
+        let frame = match self.gpu.as_ref() {
+            Some(gpu) => self.next_frame(gpu.scene.frames_behind()),
+            None => return,
+        };
+        let Some(gpu) = self.gpu.as_mut() else { return };
+        let Some(px) = gpu.pixels.as_mut() else {
+            return;
+        };
+        let inner = gpu.window.inner_size();
+        let size = (inner.width.max(1), inner.height.max(1));
+        let Some((shown, img, bgra)) = gpu.scene.cpu_frame(size, &frame) else {
+            return;
+        };
+        if let Err(e) = px.show(size, &img, bgra) {
+            let e = WindowError::Window(format!("showing a frame: {e}"));
+            return self.fail(event_loop, e);
+        }
+        px.last = Some(shown);
+        gpu.scene.give_back(img);
+        self.report.size = size;
+        self.presented(event_loop, started, started, shown.time);
+    }
+
+    /// A frame showing `time` was presented: its times, the stats and the title.
+    fn presented(
+        &mut self,
+        event_loop: &ActiveEventLoop,
+        started: Instant,
+        acquired: Instant,
+        time: f64,
+    ) {
         let now = Instant::now();
         self.renders
             .push(now.duration_since(started).as_secs_f64() * 1e3);
@@ -598,6 +674,34 @@ impl App {
         let (Some(path), Some(gpu)) = (self.opts.screenshot.clone(), self.gpu.as_mut()) else {
             return Ok(());
         };
+        if let Some(px) = gpu.pixels.as_mut() {
+            let fail = |message: String| WindowError::Screenshot {
+                path: path.clone(),
+                message,
+            };
+            let frame = px
+                .last
+                .ok_or_else(|| fail("no frame was presented".into()))?;
+            // What the window shows, read back from the window system.
+            let words = px
+                .surface
+                .fetch()
+                .map_err(|e| fail(format!("reading the window back: {e}")))?;
+            let (w, h) = px.size;
+            let bytes = words
+                .iter()
+                .flat_map(|&v| [(v >> 16) as u8, (v >> 8) as u8, v as u8, 255])
+                .collect();
+            let img = image::RgbaImage::from_raw(w, h, bytes).ok_or_else(|| {
+                fail(format!(
+                    "the window gave {} pixels for {w}x{h}",
+                    words.len()
+                ))
+            })?;
+            img.save(&path).map_err(|e| fail(e.to_string()))?;
+            self.report.screenshot = Some((path, frame.time));
+            return Ok(());
+        }
         let Some(cap) = gpu.capture.as_mut() else {
             return Ok(());
         };
@@ -677,6 +781,78 @@ impl App {
             view,
             ..CameraControl::default()
         };
+    }
+}
+
+/// A window that shows a CPU scene's frames without the GPU, when the scene draws on the CPU
+/// and the window system takes pixels (softbuffer: X11, through shared memory where the server
+/// offers it): its name for the report, and the window. None: frames go through the surface
+/// (also when `TALKINGHEAD_PRESENT=surface`). Written straight into the window, a frame skips
+/// the copies into the surface's texture and the driver's own to the window.
+fn pixel_window(window: &Arc<Window>, scene: &mut dyn Scene) -> Option<(&'static str, Pixels)> {
+    // A 1×1 probe: does this scene hand frames over at all?
+    let probe = FrameState {
+        time: 0.0,
+        params: [0.0; 6],
+        pose: Pose::default(),
+        camera: CameraControl::default(),
+    };
+    if std::env::var("TALKINGHEAD_PRESENT").as_deref() == Ok("surface") {
+        return None;
+    }
+    if let Some((_, img, _)) = scene.cpu_frame((1, 1), &probe) {
+        scene.give_back(img);
+    } else {
+        return None;
+    }
+    let context = match softbuffer::Context::new(window.clone()) {
+        Ok(c) => c,
+        Err(e) => {
+            log::info!("the window takes no pixels from the CPU ({e}): frames go through the GPU's surface");
+            return None;
+        }
+    };
+    match softbuffer::Surface::new(&context, window.clone()) {
+        Ok(surface) => Some((
+            "pixels",
+            Pixels {
+                surface,
+                size: (0, 0),
+                last: None,
+            },
+        )),
+        Err(e) => {
+            log::info!("the window takes no pixels from the CPU ({e}): frames go through the GPU's surface");
+            None
+        }
+    }
+}
+
+impl Pixels {
+    /// Writes `img` (sRGB, blue first when `bgra`) into the window at `size` and shows it.
+    fn show(
+        &mut self,
+        size: (u32, u32),
+        img: &image::RgbaImage,
+        bgra: bool,
+    ) -> Result<(), softbuffer::SoftBufferError> {
+        if self.size != size {
+            let (Some(w), Some(h)) = (
+                std::num::NonZeroU32::new(size.0),
+                std::num::NonZeroU32::new(size.1),
+            ) else {
+                return Ok(());
+            };
+            self.surface.resize(w, h)?;
+            self.size = size;
+        }
+        let mut buffer = self.surface.buffer_mut()?;
+        // softbuffer's pixels are 0x00RRGGBB words.
+        let (r, b) = if bgra { (2, 0) } else { (0, 2) };
+        for (out, px) in buffer.iter_mut().zip(img.chunks_exact(4)) {
+            *out = (px[r] as u32) << 16 | (px[1] as u32) << 8 | px[b] as u32;
+        }
+        buffer.present()
     }
 }
 
