@@ -2,9 +2,9 @@
 //! directory already holds it from the same inputs, otherwise rendered; `--jobs` threads share the
 //! rows, each with its own renderer; `--shard K/N` takes rows whose 0-based index is K−1 mod N. A
 //! bad row is reported and the others go on. The stimuli a job makes are measured in batches of
-//! up to [`CHECK_BATCH`] stimuli or [`CHECK_FRAMES`] frames, one ffmpeg decoding each batch (the decoded frames' and samples' hashes,
-//! and the A/V offset: a stimulus fails when that is more than [`SYNC_TOLERANCE_MS`] from the
-//! asked one). Each measured stimulus is appended to the manifest's journal at once, so that a
+//! up to [`CHECK_BATCH`] stimuli or [`CHECK_FRAMES`] frames, one ffmpeg decoding each batch
+//! (the decoded frames' and samples' hashes, and the A/V offset: a stimulus fails when that is
+//! more than [`SYNC_TOLERANCE_MS`] from the asked one). Each measured stimulus is appended to the manifest's journal at once, so that a
 //! killed run loses only what was not yet measured; the manifest is written at the end, in row
 //! order. A renderer that fails (a lost GPU device) is dropped and the next stimulus makes a new
 //! one.
@@ -153,8 +153,8 @@ enum Step {
 
 /// A stimulus made and not yet measured.
 struct Made {
+    /// Its entry, all but what the measuring fills in.
     entry: Entry,
-    frames: u64,
     path: PathBuf,
     /// Whether the file has an audio stream.
     audio: bool,
@@ -266,7 +266,7 @@ pub fn run_batch(
                             }
                         }
                     }
-                    let frames: u64 = made.iter().map(|(_, _, m)| m.frames).sum();
+                    let frames: u64 = made.iter().map(|(_, _, m)| m.entry.frames).sum();
                     if made.len() >= CHECK_BATCH
                         || frames >= CHECK_FRAMES
                         || (item.is_none() && !made.is_empty())
@@ -405,7 +405,8 @@ fn finish(m: &Made, decoded: Decoded) -> Result<(Entry, u64), String> {
     entry.decoded_frames_sha256 = decoded.video_sha256;
     entry.decoded_audio_sha256 = decoded.audio.map(|a| a.sha256).unwrap_or_default();
     entry.file_sha256 = sha256_file(&m.path).map_err(|e| e.to_string())?;
-    Ok((entry, m.frames))
+    let frames = entry.frames;
+    Ok((entry, frames))
 }
 
 #[derive(Clone, PartialEq)]
@@ -573,7 +574,6 @@ fn one(
     entry.frames_sha256 = r.frames_sha256;
     Ok(Step::Made(Made {
         entry,
-        frames: r.frames,
         path: out_path,
         audio: r.audio.is_some(),
         // The shifted track is silence without a sound: there is nothing to find in it.

@@ -73,16 +73,8 @@ pub fn measure(path: &Path, reference: Option<&Sound>) -> Result<SyncReport, Exp
         stderr: "the file has no video frame".into(),
     })?;
     let audio_first_pts = first_frame_pts(path, "a:0")?;
-    let av_offset_ms = match (audio_first_pts, reference) {
-        (Some(a0), Some(r)) if r.rate > 0 => {
-            offset_ms(&decode_mono(path, r.rate)?, r, a0, video_first_pts)
-        }
-        _ => None,
-    };
-    Ok(SyncReport {
-        video_first_pts,
-        audio_first_pts,
-        av_offset_ms,
+    report(video_first_pts, audio_first_pts, reference, |rate| {
+        decode_mono(path, rate)
     })
 }
 
@@ -94,16 +86,34 @@ pub fn measure_decoded(
     decoded: &Decoded,
     reference: Option<&Sound>,
 ) -> Result<SyncReport, ExperimentError> {
-    let video_first_pts = decoded.video_first_pts;
-    let audio_first_pts = decoded.audio.as_ref().map(|a| a.first_pts);
-    let av_offset_ms = match (&decoded.audio, reference) {
-        (Some(a), Some(r)) if r.rate > 0 => {
-            let mono = if a.sound.rate == r.rate {
-                a.sound.mono().iter().map(|&v| v as f32).collect()
-            } else {
-                decode_mono(path, r.rate)?
-            };
-            offset_ms(&mono, r, a.first_pts, video_first_pts)
+    let audio = decoded.audio.as_ref();
+    report(
+        decoded.video_first_pts,
+        audio.map(|a| a.first_pts),
+        reference,
+        |rate| match audio {
+            Some(a) if a.sound.rate == rate => {
+                Ok(a.sound.mono().iter().map(|&v| v as f32).collect())
+            }
+            _ => decode_mono(path, rate),
+        },
+    )
+}
+
+/// The report for these first frames' PTS. Where there are both an audio stream and a
+/// reference, `mono(rate)` gives the decoded sound as mono at the reference's rate, and the
+/// offset is where the reference starts in it.
+fn report(
+    video_first_pts: f64,
+    audio_first_pts: Option<f64>,
+    reference: Option<&Sound>,
+    mono: impl FnOnce(u32) -> Result<Vec<f32>, ExperimentError>,
+) -> Result<SyncReport, ExperimentError> {
+    let av_offset_ms = match (audio_first_pts, reference) {
+        (Some(a0), Some(r)) if r.rate > 0 => {
+            let x: Vec<f32> = r.mono().iter().map(|&v| v as f32).collect();
+            best_lag(&mono(r.rate)?, &x)
+                .map(|lag| ((a0 + lag as f64 / r.rate as f64) - video_first_pts) * 1000.0)
         }
         _ => None,
     };
@@ -112,14 +122,6 @@ pub fn measure_decoded(
         audio_first_pts,
         av_offset_ms,
     })
-}
-
-/// Where `reference` starts in `decoded` (mono, at the reference's rate, its first sample at
-/// `audio_pts`) against the first frame at `video_pts`, in milliseconds.
-fn offset_ms(decoded: &[f32], reference: &Sound, audio_pts: f64, video_pts: f64) -> Option<f64> {
-    let x: Vec<f32> = reference.mono().iter().map(|&v| v as f32).collect();
-    best_lag(decoded, &x)
-        .map(|lag| ((audio_pts + lag as f64 / reference.rate as f64) - video_pts) * 1000.0)
 }
 
 /// The lag `L` (samples) that best explains `y[t] ≈ g·x[t − L]`: the maximum of the

@@ -172,6 +172,10 @@ impl Scene for CpuScene {
         self.ahead.give_back(img);
     }
 
+    fn draws_on_cpu(&self) -> bool {
+        true
+    }
+
     fn frames_behind(&self) -> u32 {
         1
     }

@@ -85,6 +85,10 @@ pub trait Scene {
     }
     /// Takes back the memory of a frame `cpu_frame` gave.
     fn give_back(&mut self, _img: image::RgbaImage) {}
+    /// Whether `cpu_frame` hands frames over.
+    fn draws_on_cpu(&self) -> bool {
+        false
+    }
     /// How many calls late `render` draws the frame it is given: the window then asks for the
     /// time that many frame intervals ahead, so that a frame shows its time when it is seen.
     fn frames_behind(&self) -> u32 {
@@ -254,13 +258,9 @@ pub fn run(
     if let Some(e) = app.error.take() {
         return Err(e);
     }
-    app.report.mean_interval_ms = mean(&app.intervals);
-    app.report.interval_percentiles_ms = percentiles(if app.intervals.len() > 3 {
-        &app.intervals[3..]
-    } else {
-        &app.intervals
-    });
-    app.report.mean_render_ms = mean(&app.renders);
+    app.report.mean_interval_ms = mean(settled(&app.intervals));
+    app.report.interval_percentiles_ms = percentiles(settled(&app.intervals));
+    app.report.mean_render_ms = mean(settled(&app.renders));
     if let Some(out) = app.show.audio.as_ref() {
         use std::sync::atomic::Ordering;
         app.report.audio = Some((
@@ -270,7 +270,7 @@ pub fn run(
             out.shared.underruns.load(Ordering::SeqCst),
         ));
     }
-    app.report.mean_acquire_ms = mean(&app.acquires);
+    app.report.mean_acquire_ms = mean(settled(&app.acquires));
     Ok(app.report)
 }
 
@@ -440,10 +440,7 @@ impl App {
         if self.opts.screenshot.is_some() && from_surface {
             config.usage |= wgpu::TextureUsages::COPY_SRC;
         }
-        surface.configure(&device, &config);
-        self.report.present_mode = format!("{:?}", config.present_mode);
         self.report.size = (config.width, config.height);
-        self.report.screenshot_source = if from_surface { "surface" } else { "offscreen" };
         let factory = self
             .scene_factory
             .take()
@@ -453,18 +450,22 @@ impl App {
             device_type,
             writable,
         };
-        let mut scene = factory(&device, &queue, info).map_err(WindowError::Scene)?;
-        let pixels = pixel_window(&window, &mut *scene);
-        if let Some(p) = &pixels {
-            self.report.present_mode = format!("{} (the CPU's frames shown without the GPU)", p.0);
+        let scene = factory(&device, &queue, info).map_err(WindowError::Scene)?;
+        let pixels = pixel_window(&window, &*scene);
+        // The surface (and a screenshot's copy of it) only where frames go through it.
+        let capture = if pixels.is_some() {
+            self.report.present_mode = "pixels (the CPU's frames shown without the GPU)".into();
             self.report.screenshot_source = "window, read back from the window system";
-        }
-        let pixels = pixels.map(|(_, p)| p);
-        let capture = self
-            .opts
-            .screenshot
-            .is_some()
-            .then(|| Capture::new(&device, &config, from_surface));
+            None
+        } else {
+            surface.configure(&device, &config);
+            self.report.present_mode = format!("{:?}", config.present_mode);
+            self.report.screenshot_source = if from_surface { "surface" } else { "offscreen" };
+            self.opts
+                .screenshot
+                .is_some()
+                .then(|| Capture::new(&device, &config, from_surface))
+        };
         log::info!(
             "window: {} on {}, present mode {:?}, format {:?}",
             config.width,
@@ -492,6 +493,11 @@ impl App {
         }
         gpu.config.width = size.width;
         gpu.config.height = size.height;
+        if gpu.pixels.is_some() {
+            // The pixels follow the window's size at each frame.
+            self.report.size = (size.width, size.height);
+            return;
+        }
         gpu.surface.configure(&gpu.device, &gpu.config);
         if let Some(c) = gpu.capture.as_ref() {
             gpu.capture = Some(Capture::new(&gpu.device, &gpu.config, c.from_surface));
@@ -786,41 +792,21 @@ impl App {
 
 /// A window that shows a CPU scene's frames without the GPU, when the scene draws on the CPU
 /// and the window system takes pixels (softbuffer: X11, through shared memory where the server
-/// offers it): its name for the report, and the window. None: frames go through the surface
-/// (also when `TALKINGHEAD_PRESENT=surface`). Written straight into the window, a frame skips
-/// the copies into the surface's texture and the driver's own to the window.
-fn pixel_window(window: &Arc<Window>, scene: &mut dyn Scene) -> Option<(&'static str, Pixels)> {
-    // A 1×1 probe: does this scene hand frames over at all?
-    let probe = FrameState {
-        time: 0.0,
-        params: [0.0; 6],
-        pose: Pose::default(),
-        camera: CameraControl::default(),
-    };
-    if std::env::var("TALKINGHEAD_PRESENT").as_deref() == Ok("surface") {
+/// offers it). None: frames go through the surface (also when `TALKINGHEAD_PRESENT=surface`).
+/// Written straight into the window, a frame skips the copies into the surface's texture and the
+/// driver's own to the window.
+fn pixel_window(window: &Arc<Window>, scene: &dyn Scene) -> Option<Pixels> {
+    if !scene.draws_on_cpu() || std::env::var("TALKINGHEAD_PRESENT").as_deref() == Ok("surface") {
         return None;
     }
-    if let Some((_, img, _)) = scene.cpu_frame((1, 1), &probe) {
-        scene.give_back(img);
-    } else {
-        return None;
-    }
-    let context = match softbuffer::Context::new(window.clone()) {
-        Ok(c) => c,
-        Err(e) => {
-            log::info!("the window takes no pixels from the CPU ({e}): frames go through the GPU's surface");
-            return None;
-        }
-    };
-    match softbuffer::Surface::new(&context, window.clone()) {
-        Ok(surface) => Some((
-            "pixels",
-            Pixels {
-                surface,
-                size: (0, 0),
-                last: None,
-            },
-        )),
+    let surface = softbuffer::Context::new(window.clone())
+        .and_then(|context| softbuffer::Surface::new(&context, window.clone()));
+    match surface {
+        Ok(surface) => Some(Pixels {
+            surface,
+            size: (0, 0),
+            last: None,
+        }),
         Err(e) => {
             log::info!("the window takes no pixels from the CPU ({e}): frames go through the GPU's surface");
             None
@@ -853,6 +839,15 @@ impl Pixels {
             *out = (px[r] as u32) << 16 | (px[1] as u32) << 8 | px[b] as u32;
         }
         buffer.present()
+    }
+}
+
+/// A run's values after its first 3 frames (the start-up's), unless it has no more than that.
+fn settled(v: &[f64]) -> &[f64] {
+    if v.len() > 3 {
+        &v[3..]
+    } else {
+        v
     }
 }
 
