@@ -330,6 +330,56 @@ fn true_configurations_make_their_contacts() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
+/// Bilabials stay bounded on speakers whose bumps move the mouth's corners: on these two
+/// (seeds 21 and 13, ten bumps of 2–5 mm) a seam pair near a corner fell outside its station's
+/// span and did not follow its correction, and the passes that close the lips pushed the skin
+/// around it 100–2,300 mm away.
+#[test]
+fn bilabials_stay_bounded_when_bumps_move_the_mouths_corners() {
+    use talkinghead::model::generic::GenericHead;
+    use talkinghead::synth::generate::{articulate, contact_of};
+    use talkinghead::synth::truth::TrueSpeaker;
+    let generic_dir = repo().join("assets/generic");
+    let generic = GenericHead::load(&generic_dir).unwrap();
+    let anatomy = read_glb(&generic_dir.join("anatomy.glb")).unwrap();
+    let table = talkinghead::phonetics::default_table();
+    let mut failures = Vec::new();
+    for (stock, seed) in [("f1.ron", 21), ("f2.ron", 13)] {
+        let mut spec = small(stock, None, false);
+        spec.seed = seed;
+        spec.bumps.count = 10;
+        spec.bumps.amplitude_mm = (2.0, 5.0);
+        spec.bumps.radius_mm = (10.0, 25.0);
+        let speaker = TrueSpeaker::build(&spec, &generic, &anatomy);
+        let si = speaker.skin_index();
+        let rest = &speaker.neutral.parts[si].positions;
+        for label in ["p_a", "p_i", "m_u", "b_a"] {
+            let (c, v) = label.split_once('_').unwrap();
+            let (c, v) = (table[c].params, table[v].params);
+            let a = std::array::from_fn(|k| v[k] + 0.8 * (c[k] - v[k]));
+            let a = articulate(&speaker, &spec.nonlinear, label, a);
+            let conf = speaker.configure_as(&a, contact_of(label));
+            let moved = conf.positions[si]
+                .iter()
+                .zip(rest)
+                .map(|(p, r)| (0..3).map(|k| (p[k] - r[k]).powi(2)).sum::<f32>().sqrt())
+                .fold(0.0f32, f32::max);
+            let m = speaker.measure(&conf);
+            println!(
+                "{stock} seed {seed} {label}: skin moved {moved:.1} mm at most, inner gap {:.2}",
+                m.inner_gap
+            );
+            if moved > 40.0 || m.inner_gap.abs() > 0.3 {
+                failures.push(format!(
+                    "{stock} seed {seed} {label}: skin moved {moved:.1} mm, inner gap {:.2}",
+                    m.inner_gap
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
 /// A generic head (`synth --generic`) without teeth is an error naming head.glb and the part,
 /// not a panic: the markers go on both rows of teeth and the lips close on them.
 #[test]

@@ -12,13 +12,17 @@
 //! back in front of it.
 
 use crate::model::mesh::Part;
-use crate::model::mouth::{slit_gap, MouthRig};
+use crate::model::mouth::{slit_gap, MouthRig, SEAM_STATIONS};
 
 /// Radius (mm) of a lip's weight around its inner edge.
 const LIP_RADIUS_MM: f64 = 6.0;
 
 /// How far (mm) in front of the teeth a pushed lip vertex ends.
 const TEETH_MARGIN_MM: f32 = 0.4;
+
+/// The least a seam pair's gap may follow a correction at its own station (mm of gap per mm
+/// asked): below it the pair is placed at its station (see [`Lips::new`]).
+const MIN_RESPONSE: f32 = 0.3;
 
 /// Cell size (mm) of the teeth's front-surface height field.
 const CELL_MM: f32 = 1.0;
@@ -124,6 +128,24 @@ impl Lips {
             upper_w[a] = upper_w[a].max(1.0 - 0.0);
             lower_w[b] = lower_w[b].max(1.0 - 0.0);
         }
+        // A correction asked at a station must open or close that station's own pair. An
+        // anatomy or a bump that moves the mouth's corners can move a pair's vertices out of
+        // their station's span (a pair near the corner beyond the last station, where the
+        // correction fades to nothing), or leave a vertex with both lips' weights; such a pair
+        // would not follow its correction, and the passes of `close_to` and `settle` would
+        // push its neighbours further at every pass. Such a pair is placed at its own station,
+        // each vertex on its own lip only.
+        for (i, &(a, b)) in rig.seam.iter().enumerate() {
+            if Self::response(i, &rig, &upper_w, &lower_w, &station_u) >= MIN_RESPONSE {
+                continue;
+            }
+            station_u[a] = SEAM_STATIONS[i] as f32;
+            station_u[b] = SEAM_STATIONS[i] as f32;
+            if a != b {
+                lower_w[a] = 0.0;
+                upper_w[b] = 0.0;
+            }
+        }
         let front_u = Front::of(&upper.positions);
         let front_l = Front::of(&lower.positions);
         let in_front = |front: &Front, w: &[f32]| -> Vec<usize> {
@@ -144,6 +166,15 @@ impl Lips {
             before_upper,
             before_lower,
         }
+    }
+
+    /// How much seam pair `i`'s gap opens for a unit correction at its station alone.
+    fn response(i: usize, rig: &MouthRig, upper_w: &[f32], lower_w: &[f32], u: &[f32]) -> f32 {
+        let (a, b) = rig.seam[i];
+        let mut unit = vec![0.0; rig.seam.len()];
+        unit[i] = 1.0;
+        let lip = |v: usize| 0.5 * Self::across(&unit, u[v]) * (upper_w[v] - lower_w[v]);
+        lip(a) - lip(b)
     }
 
     /// The signed gaps of the seam's pairs in `pos`, along the slit.
