@@ -445,6 +445,51 @@ fn check_warns_when_the_lower_teeth_markers_cannot_give_the_jaws_turn() {
     assert!(!text.contains("`teeth`"), "{text}");
 }
 
+/// A lab's file has trajectories that jump: a lip marker swapped with a ghost in two
+/// configurations, a head-band marker that slipped in one. `--check` names both and the fit
+/// leaves them out, and still recovers the six parameters; the jumps kept, the guided PCA would
+/// spend a component on the ghost.
+#[test]
+fn trajectories_that_jump_are_left_out() {
+    let original = Session::load(&session().join("session.ron")).unwrap();
+    let slipped = original.skull[2].clone();
+    let dir = broken("ghost", &|s| s.markers = "ghost.trc".into());
+    let mut data = read_c3d(&session().join("markers.c3d")).unwrap();
+    let lp = data.index("LP05").unwrap();
+    for frame in [4, 11] {
+        data.frames[frame][lp][0] += 250.0;
+    }
+    let sk = data.index(&slipped).unwrap();
+    data.frames[7][sk][1] += 6.0;
+    write_trc(&data, &dir.join("ghost.trc")).unwrap();
+    let (ok, text) = talkinghead(&["fit", "--check", dir.to_str().unwrap()]);
+    assert!(ok && text.contains("ready to fit"), "{text}");
+    for needle in [
+        "warning: `lips`: `LP05` is 251 mm from its rest in a, p_a (over 45 mm",
+        "a swapped or ghost trajectory; the fit leaves it out",
+        &format!("warning: `skull`: `{slipped}` is off the other skull markers by"),
+    ] {
+        assert!(text.contains(needle), "`{needle}` missing in:\n{text}");
+    }
+    let opts = FitOptions {
+        truth: Some(session().join("truth")),
+        texture_size: 64,
+        ..FitOptions::default()
+    };
+    let fitted = fit(&dir, &dir.join("fitted"), &opts, &mut |_| {}).expect("fit");
+    let dropped: Vec<&str> = fitted
+        .report
+        .dropped_markers
+        .iter()
+        .map(|(m, _)| m.as_str())
+        .collect();
+    assert_eq!(dropped, [slipped.as_str(), "LP05"]);
+    let p = fitted.report.truth.expect("truth scores").parameters;
+    for name in NAMES {
+        assert!(p.r2[name] >= 0.95, "{name}: R² {}", p.r2[name]);
+    }
+}
+
 #[test]
 fn the_skin_lies_one_bead_radius_behind_the_centres() {
     // f1 with 1.5 mm beads (centres off the skin along the normal) and feature-point markers

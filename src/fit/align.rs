@@ -127,6 +127,14 @@ pub fn bite_plane(incisor: [f64; 3], left: [f64; 3], right: [f64; 3]) -> Option<
     })
 }
 
+/// A skull marker further than this (mm) from the others after a configuration's rigid fit is
+/// not rigid with the skull.
+pub const SKULL_OUTLIER_MM: f64 = 3.0;
+
+/// A face or lower-teeth marker further than this (mm) from its rest, head motion removed, has
+/// left its bead: speech opens the jaw by 25 mm at the chin at most.
+pub const MAX_EXCURSION_MM: f64 = 45.0;
+
 /// Step 1: checks the session's markers, drops those with gaps, builds the bite-plane frame from
 /// the neutral and removes each configuration's head motion.
 pub fn align(
@@ -252,32 +260,115 @@ pub fn align(
         column.iter().map(|&col| frame.apply(f[col])).collect()
     };
     let reference = raw(neutral);
-    let ref_skull: Vec<[f64; 3]> = skull.iter().map(|&i| reference[i]).collect();
-    let mut configurations = Vec::new();
-    for (c, conf) in session.configurations.iter().enumerate() {
-        let m = raw(c);
-        let from: Vec<[f64; 3]> = skull.iter().map(|&i| m[i]).collect();
-        let head = rigid(&from, &ref_skull).map_err(|e| {
-            bad(format!(
-                "the skull markers of `{}` (frame {}) give no head pose: {e}",
-                conf.label, conf.frame
-            ))
-        })?;
-        let markers: Vec<[f64; 3]> = m.iter().map(|&p| head.apply(p)).collect();
-        let ss: f64 = skull
-            .iter()
-            .zip(&ref_skull)
-            .map(|(&i, r)| DVec3::from(markers[i]).distance_squared((*r).into()))
-            .sum();
-        configurations.push(AlignedConfiguration {
-            label: conf.label.clone(),
-            frame: conf.frame,
-            texture: conf.texture.as_ref().map(|t| dir.join(t)),
-            markers,
-            head,
-            skull_rms_mm: (ss / skull.len() as f64).sqrt(),
-        });
+    // Each configuration's head pose from the skull markers in `skull`, and its markers with the
+    // head motion removed; per skull marker, its largest residual after the rigid fit.
+    let poses = |skull: &[usize]| -> Result<(Vec<AlignedConfiguration>, Vec<f64>), AlignError> {
+        let ref_skull: Vec<[f64; 3]> = skull.iter().map(|&i| reference[i]).collect();
+        let mut worst = vec![0.0f64; skull.len()];
+        let mut configurations = Vec::new();
+        for (c, conf) in session.configurations.iter().enumerate() {
+            let m = raw(c);
+            let from: Vec<[f64; 3]> = skull.iter().map(|&i| m[i]).collect();
+            let head = rigid(&from, &ref_skull).map_err(|e| {
+                bad(format!(
+                    "the skull markers of `{}` (frame {}) give no head pose: {e}",
+                    conf.label, conf.frame
+                ))
+            })?;
+            let markers: Vec<[f64; 3]> = m.iter().map(|&p| head.apply(p)).collect();
+            let mut ss = 0.0;
+            for (k, (&i, r)) in skull.iter().zip(&ref_skull).enumerate() {
+                let d = DVec3::from(markers[i]).distance((*r).into());
+                ss += d * d;
+                worst[k] = worst[k].max(d);
+            }
+            configurations.push(AlignedConfiguration {
+                label: conf.label.clone(),
+                frame: conf.frame,
+                texture: conf.texture.as_ref().map(|t| dir.join(t)),
+                markers,
+                head,
+                skull_rms_mm: (ss / skull.len() as f64).sqrt(),
+            });
+        }
+        Ok((configurations, worst))
+    };
+    // A skull marker that leaves the others (a slipped head band marker, a swap with a ghost)
+    // would tilt every head pose it takes part in: the worst one is left out while it is off
+    // by more than `SKULL_OUTLIER_MM` somewhere and more than three remain.
+    let mut skull = skull;
+    let mut outliers: Vec<usize> = Vec::new();
+    let (mut configurations, mut worst) = poses(&skull)?;
+    while let Some((k, &off)) = worst
+        .iter()
+        .enumerate()
+        .filter(|&(k, _)| !upper.contains(labels[skull[k]].as_str()))
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .filter(|&(_, &off)| off > SKULL_OUTLIER_MM && skull.len() > 3)
+    {
+        let i = skull.remove(k);
+        let why = format!(
+            "off the other skull markers by {off:.1} mm after the head's rigid fit (over {SKULL_OUTLIER_MM} mm): not rigid with the skull in every configuration"
+        );
+        log::warn!(
+            "{}: marker `{}` is left out of the fit ({why})",
+            session_path.display(),
+            labels[i]
+        );
+        dropped.push((labels[i].clone(), why));
+        outliers.push(i);
+        (configurations, worst) = poses(&skull)?;
     }
+    // A marker on the face or the lower teeth that jumps further from its rest than speech
+    // moves any skin (a swap with a neighbour's trajectory, a ghost) is left out like a gap.
+    for i in 0..labels.len() {
+        if matches!(groups[i], Group::Skull | Group::UpperTeeth) {
+            continue;
+        }
+        let rest = DVec3::from(configurations[neutral].markers[i]);
+        let far: Vec<(f64, &str)> = configurations
+            .iter()
+            .map(|c| (DVec3::from(c.markers[i]).distance(rest), c.label.as_str()))
+            .filter(|(d, _)| *d > MAX_EXCURSION_MM)
+            .collect();
+        if far.is_empty() {
+            continue;
+        }
+        let most = far.iter().map(|f| f.0).fold(0.0, f64::max);
+        let names: Vec<&str> = far.iter().map(|f| f.1).collect();
+        let why = format!(
+            "{most:.0} mm from its rest in {} (over {MAX_EXCURSION_MM} mm, further than speech moves the face): a swapped or ghost trajectory",
+            names.join(", ")
+        );
+        log::warn!(
+            "{}: marker `{}` is left out of the fit ({why})",
+            session_path.display(),
+            labels[i]
+        );
+        dropped.push((labels[i].clone(), why));
+        outliers.push(i);
+    }
+    let (labels, groups) = if outliers.is_empty() {
+        (labels, groups)
+    } else {
+        let keep: Vec<usize> = (0..labels.len())
+            .filter(|i| !outliers.contains(i))
+            .collect();
+        for c in &mut configurations {
+            c.markers = keep.iter().map(|&i| c.markers[i]).collect();
+        }
+        for (g, name) in [(Group::LowerTeeth, "teeth"), (Group::Lip, "lips")] {
+            if !keep.iter().any(|&i| groups[i] == g) {
+                return Err(bad(format!(
+                    "no `{name}` marker is left once the trajectories that jump are left out"
+                )));
+            }
+        }
+        (
+            keep.iter().map(|&i| labels[i].clone()).collect(),
+            keep.iter().map(|&i| groups[i]).collect(),
+        )
+    };
     let feature_points = session
         .feature_points
         .iter()

@@ -2,7 +2,8 @@
 //! session and its marker file as the fit does and lists every finding at once: markers not seen
 //! in some configuration (the fit leaves them out), groups left too small by that (fewer than
 //! three skull markers, no lower-teeth, lip or throat marker), skull markers that do not move
-//! together, feature points the generic head does not know or whose marker is dropped, markers
+//! together or one that leaves the others, trajectories that jump further than speech moves the
+//! face (swaps, ghosts), feature points the generic head does not know or whose marker is dropped, markers
 //! in no group (unlabelled trajectories among them), and missing photos.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -343,6 +344,23 @@ pub fn check(path: &Path, generic: &Path) -> Vec<Finding> {
         match align(&session, &data, &path) {
             Err(e) => push(&mut out, Severity::Error, "skull", e.to_string()),
             Ok(al) => {
+                for (label, why) in &al.dropped {
+                    if gaps.contains_key(label.as_str()) {
+                        continue;
+                    }
+                    let field = session
+                        .named_markers()
+                        .into_iter()
+                        .find(|(_, m)| m == label)
+                        .map(|(f, _)| f)
+                        .unwrap_or("markers");
+                    push(
+                        &mut out,
+                        Severity::Warning,
+                        field,
+                        format!("`{label}` is {why}; the fit leaves it out"),
+                    );
+                }
                 if let Some(worst) = al
                     .configurations
                     .iter()
