@@ -639,24 +639,20 @@ fn the_shape_prior_keeps_the_upper_lip_off_the_jaw() {
     );
 }
 
-/// A harder setting held out from the stock specs and from tuning: m1's anatomy with another
-/// seed, sparser beads (160 instead of 245) of 1.5 mm radius, feature-point markers 1–2 mm off
-/// their landmarks, larger individual shape fields (10 bumps of 2–5 mm instead of 7 of 1–3) and
-/// more head motion (3 mm, 2.5° per axis). Its figures are printed; the bounds are regression
-/// bounds at about 1.3 times what it measures, since some of them miss the accuracy targets
-/// (measured on 2026-12-23, with the anatomy prior: neutral skin near beads 0.501 / 3.16 mm
-/// mean / max against the targets 0.5 / 3.0; paired feature points 2.23 mm and all feature
-/// points 2.39 mm mean against 1.5, with the markers stuck 1–2 mm off their landmarks;
-/// articulated skin 0.533 mm mean; R² jaw_open 0.999, jaw_advance 0.943 against 0.95,
-/// lip_protrusion 0.998, lip_opening 0.990, lip_raise 0.991, larynx 0.996; correlation jaw_open
-/// 0.997, lip_protrusion 0.981 (0.973 since the jaw's arc is taken out of the lower-teeth
-/// markers). Without the prior: 0.558 / 2.93, 2.17, 2.30 and 0.571 mm, the
-/// same parameter figures).
-#[test]
-fn a_held_out_harder_session_stays_near_its_measured_accuracy() {
-    let dir = common::synth_session("m1", "held-out", |spec| {
-        spec.name = "held-out".into();
-        spec.seed = 7;
+/// The harder setting held out from the stock specs and from tuning, on one stock speaker's
+/// anatomy and another seed: sparser beads (160 instead of 245) of 1.5 mm radius, feature-point
+/// markers 1–2 mm off their landmarks, larger individual shape fields (10 bumps of 2–5 mm
+/// instead of 7 of 1–3; `edit` may change them) and more head motion (3 mm, 2.5° per axis),
+/// no photos. Returns the fit's scores against the truth, printed.
+fn held_out(
+    stock: &str,
+    tag: &str,
+    seed: u64,
+    edit: impl FnOnce(&mut talkinghead::synth::SynthSpec),
+) -> talkinghead::fit::report::TruthScores {
+    let dir = common::synth_session(stock, tag, |spec| {
+        spec.name = tag.into();
+        spec.seed = seed;
         spec.markers.beads = 160;
         spec.markers.radius_mm = 1.5;
         spec.markers.landmark_offset_mm = (1.0, 2.0);
@@ -666,6 +662,7 @@ fn a_held_out_harder_session_stays_near_its_measured_accuracy() {
         spec.head_motion.mm = 3.0;
         spec.head_motion.degrees = 2.5;
         spec.appearance.photos = false;
+        edit(spec);
     });
     let opts = FitOptions {
         truth: Some(dir.join("truth")),
@@ -676,38 +673,134 @@ fn a_held_out_harder_session_stays_near_its_measured_accuracy() {
     let t = fitted.report.truth.expect("truth scores");
     let p = &t.parameters;
     eprintln!(
-        "held-out: neutral skin {:.3} / {:.2} mm, feature points {:.2} (all {:.2}) mm, articulated skin {:.3} mm; R² {:?}; correlation {:?}",
+        "{tag}: neutral skin {:.3} / {:.2} mm, feature points {:.2} (all {:.2}) mm, articulated skin {:.3} / {:.2} mm (mean / p99); R² {:?}; correlation {:?}",
         t.neutral_skin.mean_mm,
         t.neutral_skin.max_mm,
         t.neutral_feature_points.mean_mm,
         t.neutral_all_feature_points.mean_mm,
         t.articulated_skin.mean_mm,
+        t.articulated_skin.p99_mm,
         p.r2,
         p.correlation
     );
-    assert!(
-        t.neutral_skin.mean_mm <= 1.3 * 0.501,
-        "{:?}",
-        t.neutral_skin
-    );
-    assert!(t.neutral_skin.max_mm <= 1.3 * 3.16, "{:?}", t.neutral_skin);
-    assert!(
-        t.neutral_all_feature_points.mean_mm <= 1.3 * 2.39,
-        "{:?}",
-        t.neutral_all_feature_points
-    );
-    assert!(
-        t.articulated_skin.mean_mm <= 1.3 * 0.533,
-        "{:?}",
-        t.articulated_skin
+    t
+}
+
+/// What a held-out session measured, in the units of [`TruthScores`]: neutral skin mean and
+/// max, all feature points' mean, articulated skin mean and 99th percentile (mm).
+struct Measured {
+    neutral: (f64, f64),
+    all_feature_points: f64,
+    articulated: (f64, f64),
+}
+
+/// Regression bounds at 1.3 times what was measured: several of these miss the accuracy
+/// targets, as the held-out tests' comments say.
+fn stays_near(t: &talkinghead::fit::report::TruthScores, m: Measured) {
+    let checks = [
+        ("neutral skin mean", t.neutral_skin.mean_mm, m.neutral.0),
+        ("neutral skin max", t.neutral_skin.max_mm, m.neutral.1),
+        (
+            "all feature points",
+            t.neutral_all_feature_points.mean_mm,
+            m.all_feature_points,
+        ),
+        (
+            "articulated skin mean",
+            t.articulated_skin.mean_mm,
+            m.articulated.0,
+        ),
+        (
+            "articulated skin p99",
+            t.articulated_skin.p99_mm,
+            m.articulated.1,
+        ),
+    ];
+    for (what, value, measured) in checks {
+        assert!(
+            value <= 1.3 * measured,
+            "{what}: {value:.3} mm (measured {measured})"
+        );
+    }
+}
+
+/// The held-out setting on m1's anatomy with seed 7 (measured on 2026-12-24 with the anatomy
+/// prior: neutral skin near beads 0.480 / 2.93 mm mean / max against the targets 0.5 / 3.0; all
+/// feature points 2.18 mm mean against 1.5, paired ones 2.01, with the markers stuck 1–2 mm
+/// off their landmarks; articulated skin 0.517 mm mean, 2.68 mm at the 99th percentile against
+/// 2.5; R² jaw_open 0.9994, jaw_advance 0.9448 against 0.95, lip_protrusion 0.9987,
+/// lip_opening 0.9951, lip_raise 0.9964, larynx 0.9956; correlation jaw_open 0.9976,
+/// lip_protrusion 0.9726).
+#[test]
+fn a_held_out_harder_session_stays_near_its_measured_accuracy() {
+    let t = held_out("m1", "held-out", 7, |_| {});
+    stays_near(
+        &t,
+        Measured {
+            neutral: (0.480, 2.93),
+            all_feature_points: 2.18,
+            articulated: (0.517, 2.68),
+        },
     );
     recovers_as_measured(
-        p,
+        &t.parameters,
         [0.999, 0.943, 0.998, 0.990, 0.991, 0.996],
         // lip_protrusion's correlation measured 0.9726 once the jaw's arc was taken out of
         // the lower-teeth markers (0.981 before): a purer jaw_advance takes less of the lips'
         // forward motion with it; R² of lip_protrusion stays 0.9987.
         [0.997, 0.9726],
+    );
+}
+
+/// The held-out setting on f1's anatomy with seed 21, whose bumps move the mouth's corners
+/// (the session on which the generator's lip contacts once threw lip markers 300–800 mm
+/// away). Measured on 2026-12-24: neutral skin 0.564 / 3.08 mm, all feature points 1.97 mm
+/// (paired 1.99), articulated skin 0.569 / 2.67 mm; R² jaw_open 0.9985, jaw_advance 0.9765,
+/// lip_protrusion 0.998, lip_opening 0.9493 against 0.95, lip_raise 0.9895, larynx 0.967;
+/// correlation jaw_open 0.9885, lip_protrusion 0.9951.
+#[test]
+fn a_held_out_session_on_another_anatomy_stays_near_its_measured_accuracy() {
+    let t = held_out("f1", "held-out-f1", 21, |_| {});
+    stays_near(
+        &t,
+        Measured {
+            neutral: (0.564, 3.08),
+            all_feature_points: 1.97,
+            articulated: (0.569, 2.67),
+        },
+    );
+    recovers_as_measured(
+        &t.parameters,
+        [0.9985, 0.9765, 0.998, 0.9493, 0.9895, 0.967],
+        [0.9885, 0.9951],
+    );
+}
+
+/// The held-out setting on a face that the anatomy targets do not span: no anatomy, 14 bumps of
+/// 2–6 mm, seed 5. Measured on 2026-12-24: neutral skin 0.694 / 6.46 mm, all feature points
+/// 2.55 mm (paired 2.48), articulated skin 0.696 / 3.92 mm; R² jaw_open 0.9983, jaw_advance
+/// 0.9806, lip_protrusion 0.9976, lip_opening 0.9828, lip_raise 0.9893, larynx 0.9803;
+/// correlation jaw_open 0.9885, lip_protrusion 0.9975. The surface between beads misses the
+/// bumps by up to 6.5 mm here: this is where the fit is weakest.
+#[test]
+fn a_held_out_session_the_anatomy_cannot_span_stays_near_its_measured_accuracy() {
+    let t = held_out("f1", "held-out-bumps", 5, |spec| {
+        spec.anatomy.clear();
+        spec.bumps.count = 14;
+        spec.bumps.amplitude_mm = (2.0, 6.0);
+    });
+    stays_near(
+        &t,
+        Measured {
+            neutral: (0.694, 6.46),
+            all_feature_points: 2.55,
+            articulated: (0.696, 3.92),
+        },
+    );
+    recovers_as_measured(
+        &t.parameters,
+        [0.9983, 0.9806, 0.9976, 0.9828, 0.9893, 0.9803],
+        [0.9885, 0.9975],
     );
 }
 
