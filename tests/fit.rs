@@ -776,6 +776,30 @@ fn a_held_out_session_on_another_anatomy_stays_near_its_measured_accuracy() {
     );
 }
 
+/// The held-out setting on f2's anatomy with seed 13, the worst for the feature points that no
+/// marker names: the prior slides the eyes and brows 5–7 mm down the face, where the forehead's
+/// skull markers see no motion along its surface. Measured on 2026-12-24: neutral skin 0.764 /
+/// 4.62 mm, all feature points 4.06 mm (paired 2.48; 2.60 without the prior), articulated skin
+/// 0.757 / 3.25 mm; R² jaw_open 0.9982, jaw_advance 0.9843, lip_protrusion 0.9992, lip_opening
+/// 0.9927, lip_raise 0.9833, larynx 0.9775; correlation jaw_open 0.985, lip_protrusion 0.9938.
+#[test]
+fn a_held_out_session_on_a_third_anatomy_stays_near_its_measured_accuracy() {
+    let t = held_out("f2", "held-out-f2", 13, |_| {});
+    stays_near(
+        &t,
+        Measured {
+            neutral: (0.764, 4.62),
+            all_feature_points: 4.06,
+            articulated: (0.757, 3.25),
+        },
+    );
+    recovers_as_measured(
+        &t.parameters,
+        [0.9982, 0.9843, 0.9992, 0.9927, 0.9833, 0.9775],
+        [0.985, 0.9938],
+    );
+}
+
 /// The held-out setting on a face that the anatomy targets do not span: no anatomy, 14 bumps of
 /// 2–6 mm, seed 5. Measured on 2026-12-24: neutral skin 0.694 / 6.46 mm, all feature points
 /// 2.55 mm (paired 2.48), articulated skin 0.696 / 3.92 mm; R² jaw_open 0.9983, jaw_advance
