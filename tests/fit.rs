@@ -643,13 +643,14 @@ fn the_shape_prior_keeps_the_upper_lip_off_the_jaw() {
 /// anatomy and another seed: sparser beads (160 instead of 245) of 1.5 mm radius, feature-point
 /// markers 1–2 mm off their landmarks, larger individual shape fields (10 bumps of 2–5 mm
 /// instead of 7 of 1–3; `edit` may change them) and more head motion (3 mm, 2.5° per axis),
-/// no photos. Returns the fit's scores against the truth, printed.
+/// no photos. Prints the fit's scores against the truth and holds them near `measured`.
 fn held_out(
     stock: &str,
     tag: &str,
     seed: u64,
     edit: impl FnOnce(&mut talkinghead::synth::SynthSpec),
-) -> talkinghead::fit::report::TruthScores {
+    measured: Measured,
+) {
     let dir = common::synth_session(stock, tag, |spec| {
         spec.name = tag.into();
         spec.seed = seed;
@@ -683,20 +684,25 @@ fn held_out(
         p.r2,
         p.correlation
     );
-    t
+    stays_near(&t, measured);
 }
 
 /// What a held-out session measured, in the units of [`TruthScores`]: neutral skin mean and
-/// max, all feature points' mean, articulated skin mean and 99th percentile (mm).
+/// max, all feature points' mean, articulated skin mean and 99th percentile (mm), each
+/// parameter's R² under the best linear map (in the order of `params::NAMES`) and the
+/// correlations of jaw_open and lip_protrusion.
 struct Measured {
     neutral: (f64, f64),
     all_feature_points: f64,
     articulated: (f64, f64),
+    r2: [f64; 6],
+    correlation: [f64; 2],
 }
 
 /// Regression bounds at 1.3 times what was measured: several of these miss the accuracy
 /// targets, as the held-out tests' comments say.
 fn stays_near(t: &talkinghead::fit::report::TruthScores, m: Measured) {
+    recovers_as_measured(&t.parameters, m.r2, m.correlation);
     let checks = [
         ("neutral skin mean", t.neutral_skin.mean_mm, m.neutral.0),
         ("neutral skin max", t.neutral_skin.max_mm, m.neutral.1),
@@ -733,22 +739,21 @@ fn stays_near(t: &talkinghead::fit::report::TruthScores, m: Measured) {
 /// lip_protrusion 0.9726).
 #[test]
 fn a_held_out_harder_session_stays_near_its_measured_accuracy() {
-    let t = held_out("m1", "held-out", 7, |_| {});
-    stays_near(
-        &t,
+    held_out(
+        "m1",
+        "held-out",
+        7,
+        |_| {},
         Measured {
             neutral: (0.480, 2.93),
             all_feature_points: 2.18,
             articulated: (0.517, 2.68),
+            r2: [0.999, 0.943, 0.998, 0.990, 0.991, 0.996],
+            // lip_protrusion's correlation measured 0.9726 once the jaw's arc was taken out
+            // of the lower-teeth markers (0.981 before): a purer jaw_advance takes less of the
+            // lips' forward motion with it; its R² stays 0.9987.
+            correlation: [0.997, 0.9726],
         },
-    );
-    recovers_as_measured(
-        &t.parameters,
-        [0.999, 0.943, 0.998, 0.990, 0.991, 0.996],
-        // lip_protrusion's correlation measured 0.9726 once the jaw's arc was taken out of
-        // the lower-teeth markers (0.981 before): a purer jaw_advance takes less of the lips'
-        // forward motion with it; R² of lip_protrusion stays 0.9987.
-        [0.997, 0.9726],
     );
 }
 
@@ -760,19 +765,18 @@ fn a_held_out_harder_session_stays_near_its_measured_accuracy() {
 /// correlation jaw_open 0.9885, lip_protrusion 0.9951.
 #[test]
 fn a_held_out_session_on_another_anatomy_stays_near_its_measured_accuracy() {
-    let t = held_out("f1", "held-out-f1", 21, |_| {});
-    stays_near(
-        &t,
+    held_out(
+        "f1",
+        "held-out-f1",
+        21,
+        |_| {},
         Measured {
             neutral: (0.564, 3.08),
             all_feature_points: 1.97,
             articulated: (0.569, 2.67),
+            r2: [0.9985, 0.9765, 0.998, 0.9493, 0.9895, 0.967],
+            correlation: [0.9885, 0.9951],
         },
-    );
-    recovers_as_measured(
-        &t.parameters,
-        [0.9985, 0.9765, 0.998, 0.9493, 0.9895, 0.967],
-        [0.9885, 0.9951],
     );
 }
 
@@ -784,19 +788,18 @@ fn a_held_out_session_on_another_anatomy_stays_near_its_measured_accuracy() {
 /// 0.9927, lip_raise 0.9833, larynx 0.9775; correlation jaw_open 0.985, lip_protrusion 0.9938.
 #[test]
 fn a_held_out_session_on_a_third_anatomy_stays_near_its_measured_accuracy() {
-    let t = held_out("f2", "held-out-f2", 13, |_| {});
-    stays_near(
-        &t,
+    held_out(
+        "f2",
+        "held-out-f2",
+        13,
+        |_| {},
         Measured {
             neutral: (0.764, 4.62),
             all_feature_points: 4.06,
             articulated: (0.757, 3.25),
+            r2: [0.9982, 0.9843, 0.9992, 0.9927, 0.9833, 0.9775],
+            correlation: [0.985, 0.9938],
         },
-    );
-    recovers_as_measured(
-        &t.parameters,
-        [0.9982, 0.9843, 0.9992, 0.9927, 0.9833, 0.9775],
-        [0.985, 0.9938],
     );
 }
 
@@ -808,23 +811,22 @@ fn a_held_out_session_on_a_third_anatomy_stays_near_its_measured_accuracy() {
 /// bumps by up to 6.5 mm here: this is where the fit is weakest.
 #[test]
 fn a_held_out_session_the_anatomy_cannot_span_stays_near_its_measured_accuracy() {
-    let t = held_out("f1", "held-out-bumps", 5, |spec| {
-        spec.anatomy.clear();
-        spec.bumps.count = 14;
-        spec.bumps.amplitude_mm = (2.0, 6.0);
-    });
-    stays_near(
-        &t,
+    held_out(
+        "f1",
+        "held-out-bumps",
+        5,
+        |spec| {
+            spec.anatomy.clear();
+            spec.bumps.count = 14;
+            spec.bumps.amplitude_mm = (2.0, 6.0);
+        },
         Measured {
             neutral: (0.694, 6.46),
             all_feature_points: 2.55,
             articulated: (0.696, 3.92),
+            r2: [0.9983, 0.9806, 0.9976, 0.9828, 0.9893, 0.9803],
+            correlation: [0.9885, 0.9975],
         },
-    );
-    recovers_as_measured(
-        &t.parameters,
-        [0.9983, 0.9806, 0.9976, 0.9828, 0.9893, 0.9803],
-        [0.9885, 0.9975],
     );
 }
 

@@ -268,17 +268,25 @@ fn bad_specs_are_clear_errors() {
     }
 }
 
+/// The generic head and its anatomy targets, as `synth` reads them.
+fn generic_and_anatomy() -> (
+    talkinghead::model::generic::GenericHead,
+    talkinghead::model::mesh::MeshSet,
+) {
+    let dir = repo().join("assets/generic");
+    let generic = talkinghead::model::generic::GenericHead::load(&dir).unwrap();
+    let anatomy = read_glb(&dir.join("anatomy.glb")).unwrap();
+    (generic, anatomy)
+}
+
 /// The true configurations do what their labels say, on every stock speaker: the neutral rests
 /// with the lips lightly closed, bilabials close in contact, labiodentals put the lower lip on
 /// the upper incisors, open vowels open as people do, nothing of the teeth shows through a lip.
 #[test]
 fn true_configurations_make_their_contacts() {
-    use talkinghead::model::generic::GenericHead;
     use talkinghead::synth::generate::{articulate, contact_of};
     use talkinghead::synth::truth::TrueSpeaker;
-    let generic_dir = repo().join("assets/generic");
-    let generic = GenericHead::load(&generic_dir).unwrap();
-    let anatomy = read_glb(&generic_dir.join("anatomy.glb")).unwrap();
+    let (generic, anatomy) = generic_and_anatomy();
     let table = talkinghead::phonetics::default_table();
     let mut failures = Vec::new();
     for stock in ["f1.ron", "f2.ron", "m1.ron", "m2.ron"] {
@@ -336,12 +344,9 @@ fn true_configurations_make_their_contacts() {
 /// around it 100–2,300 mm away.
 #[test]
 fn bilabials_stay_bounded_when_bumps_move_the_mouths_corners() {
-    use talkinghead::model::generic::GenericHead;
     use talkinghead::synth::generate::{articulate, contact_of};
     use talkinghead::synth::truth::TrueSpeaker;
-    let generic_dir = repo().join("assets/generic");
-    let generic = GenericHead::load(&generic_dir).unwrap();
-    let anatomy = read_glb(&generic_dir.join("anatomy.glb")).unwrap();
+    let (generic, anatomy) = generic_and_anatomy();
     let table = talkinghead::phonetics::default_table();
     let mut failures = Vec::new();
     for (stock, seed) in [("f1.ron", 21), ("f2.ron", 13)] {

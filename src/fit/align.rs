@@ -135,6 +135,15 @@ pub const SKULL_OUTLIER_MM: f64 = 3.0;
 /// left its bead: speech opens the jaw by 25 mm at the chin at most.
 pub const MAX_EXCURSION_MM: f64 = 45.0;
 
+/// Records that marker `label` is left out of the fit, and why, with a warning.
+fn leave_out(session: &Path, label: &str, why: String, dropped: &mut Vec<(String, String)>) {
+    log::warn!(
+        "{}: marker `{label}` is left out of the fit ({why})",
+        session.display()
+    );
+    dropped.push((label.to_string(), why));
+}
+
 /// Step 1: checks the session's markers, drops those with gaps, builds the bite-plane frame from
 /// the neutral and removes each configuration's head motion.
 pub fn align(
@@ -206,12 +215,7 @@ pub fn align(
             )));
         }
         let why = format!("not seen in {}", where_.join(", "));
-        log::warn!(
-            "{}: marker `{}` is left out of the fit ({why})",
-            session_path.display(),
-            labels[i]
-        );
-        dropped.push((labels[i].clone(), why));
+        leave_out(session_path, &labels[i], why, &mut dropped);
     }
     let keep: Vec<usize> = (0..labels.len())
         .filter(|i| !missing.contains_key(i))
@@ -310,12 +314,7 @@ pub fn align(
         let why = format!(
             "off the other skull markers by {off:.1} mm after the head's rigid fit (over {SKULL_OUTLIER_MM} mm): not rigid with the skull in every configuration"
         );
-        log::warn!(
-            "{}: marker `{}` is left out of the fit ({why})",
-            session_path.display(),
-            labels[i]
-        );
-        dropped.push((labels[i].clone(), why));
+        leave_out(session_path, &labels[i], why, &mut dropped);
         outliers.push(i);
         (configurations, worst) = poses(&skull)?;
     }
@@ -340,12 +339,7 @@ pub fn align(
             "{most:.0} mm from its rest in {} (over {MAX_EXCURSION_MM} mm, further than speech moves the face): a swapped or ghost trajectory",
             names.join(", ")
         );
-        log::warn!(
-            "{}: marker `{}` is left out of the fit ({why})",
-            session_path.display(),
-            labels[i]
-        );
-        dropped.push((labels[i].clone(), why));
+        leave_out(session_path, &labels[i], why, &mut dropped);
         outliers.push(i);
     }
     let (labels, groups) = if outliers.is_empty() {

@@ -91,12 +91,7 @@ pub fn check(path: &Path, generic: &Path) -> Vec<Finding> {
     // One line per group of markers missing from the same configurations.
     let mut grouped: BTreeMap<(bool, &str, &Vec<&str>), Vec<&str>> = BTreeMap::new();
     for (name, confs) in &gaps {
-        let field = session
-            .named_markers()
-            .into_iter()
-            .find(|(_, m)| m == name)
-            .map(|(f, _)| f)
-            .unwrap_or("markers");
+        let field = field_of(&session, name);
         grouped
             .entry((!bite.contains(name), field, confs))
             .or_default()
@@ -348,16 +343,10 @@ pub fn check(path: &Path, generic: &Path) -> Vec<Finding> {
                     if gaps.contains_key(label.as_str()) {
                         continue;
                     }
-                    let field = session
-                        .named_markers()
-                        .into_iter()
-                        .find(|(_, m)| m == label)
-                        .map(|(f, _)| f)
-                        .unwrap_or("markers");
                     push(
                         &mut out,
                         Severity::Warning,
-                        field,
+                        field_of(&session, label),
                         format!("`{label}` is {why}; the fit leaves it out"),
                     );
                 }
@@ -413,6 +402,15 @@ pub fn check(path: &Path, generic: &Path) -> Vec<Finding> {
     }
     out.sort_by_key(|f| f.severity);
     out
+}
+
+/// The `session.ron` field that names marker `name` (`markers` if none does).
+fn field_of(session: &Session, name: &str) -> &'static str {
+    session
+        .named_markers()
+        .into_iter()
+        .find(|(_, m)| *m == name)
+        .map_or("markers", |(f, _)| f)
 }
 
 fn push(out: &mut Vec<Finding>, severity: Severity, field: &str, what: String) {
