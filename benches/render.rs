@@ -161,8 +161,10 @@ fn bench_frames(c: &mut Criterion) {
             r.ctx.adapter_description(),
             r.raster().name()
         );
-        let (tiles, texels) = r.renderer.blend_extent();
-        eprintln!("texture blend: {tiles} tiles, {texels} texels over all mip levels");
+        if r.raster() == Raster::Gpu {
+            let (tiles, texels) = r.gpu().blend_extent();
+            eprintln!("texture blend: {tiles} tiles, {texels} texels over all mip levels");
+        }
         // The default keeps the plain size as its name.
         let mut name = match aa {
             Antialias::Fxaa => format!("{w}x{h}"),

@@ -143,7 +143,7 @@ fn fxaa_in_the_head_bands_equals_fxaa_everywhere() {
         )
         .unwrap();
         let banded = r.frame_posed(&params, &pose);
-        r.renderer.set_fxaa_whole_target(true);
+        r.gpu().set_fxaa_whole_target(true);
         let whole = r.frame_posed(&params, &pose);
         let differing = banded
             .pixels()

@@ -120,7 +120,7 @@ impl GpuSource {
     }
 
     fn units(&self) -> Option<&FaceUnits> {
-        self.renderer.renderer.deform().units()
+        self.renderer.units()
     }
 }
 

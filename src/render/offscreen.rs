@@ -351,7 +351,16 @@ pub fn default_raster() -> Raster {
 /// Everything needed to render frames of one clone offscreen, created once.
 pub struct FrameRenderer {
     pub ctx: GpuContext,
-    pub renderer: HeadRenderer,
+    /// The GPU's passes; built on first use when the CPU renderer draws (see
+    /// [`FrameRenderer::gpu`]): on a software adapter building them takes a third of a
+    /// frame command's start.
+    renderer: Option<HeadRenderer>,
+    /// What the GPU's passes are built from while they are not.
+    deferred: Option<Box<SpeakerClone>>,
+    /// The channel Face Units that poses move.
+    units: Option<FaceUnits>,
+    /// The texture-blend matrix set since, for passes built later.
+    blend: Option<[[f64; 7]; 3]>,
     /// The CPU renderer, when it may draw the frames instead of `renderer`, and its frames
     /// not yet taken.
     soft: Option<SoftRenderer>,
@@ -425,14 +434,21 @@ impl FrameRenderer {
         let soft = (raster.resolve(&ctx) == Raster::Cpu)
             .then(|| SoftRenderer::new(clone, units, Antialias::default()));
         let offscreen = Offscreen::new(&ctx, width, height)?;
-        let renderer = HeadRenderer::with_units(
-            &ctx.device,
-            &ctx.queue,
-            clone,
-            units,
-            FORMAT,
-            Antialias::default(),
-        );
+        // The GPU's passes wait while the CPU renderer draws: only 4x MSAA asked of `auto`
+        // (which the GPU draws) or a caller of `gpu` needs them.
+        let (renderer, deferred) = if soft.is_some() {
+            (None, Some(Box::new(clone.clone())))
+        } else {
+            let r = HeadRenderer::with_units(
+                &ctx.device,
+                &ctx.queue,
+                clone,
+                units,
+                FORMAT,
+                Antialias::default(),
+            );
+            (Some(r), None)
+        };
         let bounds = clone.framing_bounds();
         let timestamps = ctx
             .device
@@ -458,6 +474,9 @@ impl FrameRenderer {
         Ok(FrameRenderer {
             ctx,
             renderer,
+            deferred,
+            units: units.cloned(),
+            blend: None,
             soft,
             soft_frames: Default::default(),
             requested: raster,
@@ -478,11 +497,55 @@ impl FrameRenderer {
             self.in_flight() == 0,
             "FrameRenderer::set_antialias with frames in flight: pop them first"
         );
-        self.renderer.set_antialias(&self.ctx.device, antialias);
+        if let Some(r) = &mut self.renderer {
+            r.set_antialias(&self.ctx.device, antialias);
+        }
         if let Some(soft) = &mut self.soft {
             soft.set_antialias(antialias);
         }
         self.antialias = antialias;
+    }
+
+    /// The GPU's passes, built now if the CPU renderer has drawn so far (with the
+    /// antialiasing and texture blend set since).
+    pub fn gpu(&mut self) -> &mut HeadRenderer {
+        let FrameRenderer {
+            ctx,
+            renderer,
+            deferred,
+            units,
+            blend,
+            antialias,
+            ..
+        } = self;
+        renderer.get_or_insert_with(|| {
+            let clone = deferred
+                .take()
+                .expect("a FrameRenderer keeps its clone while its GPU passes wait");
+            let mut r = HeadRenderer::with_units(
+                &ctx.device,
+                &ctx.queue,
+                &clone,
+                units.as_ref(),
+                FORMAT,
+                *antialias,
+            );
+            if let Some(b) = blend {
+                r.set_texture_blend(*b);
+            }
+            r
+        })
+    }
+
+    /// Replaces the GPU's passes (a camera's photos draw with their own antialiasing).
+    pub fn set_gpu(&mut self, renderer: HeadRenderer) {
+        self.renderer = Some(renderer);
+        self.deferred = None;
+    }
+
+    /// The channel Face Units that poses move, if the clone has them.
+    pub fn units(&self) -> Option<&FaceUnits> {
+        self.units.as_ref()
     }
 
     /// Which renderer draws the frames: [`Raster::Gpu`] or [`Raster::Cpu`].
@@ -502,7 +565,10 @@ impl FrameRenderer {
 
     /// Replaces the texture-blend matrix B of `speaker.ron` for the next frames.
     pub fn set_texture_blend(&mut self, blend: [[f64; 7]; 3]) {
-        self.renderer.set_texture_blend(blend);
+        if let Some(r) = &mut self.renderer {
+            r.set_texture_blend(blend);
+        }
+        self.blend = Some(blend);
         if let Some(soft) = &mut self.soft {
             soft.set_texture_blend(blend);
         }
@@ -610,7 +676,9 @@ impl FrameRenderer {
                 label: Some("offscreen frame"),
             });
         let first_query = 4 * slot as u32;
-        self.renderer.encode(
+        self.gpu();
+        let renderer = self.renderer.as_mut().expect("built above");
+        renderer.encode(
             &mut encoder,
             self.offscreen.view(),
             &self.ctx.queue,

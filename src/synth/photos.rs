@@ -88,7 +88,7 @@ impl PhotoRenderer {
         };
         let f = &mut self.frame;
         // A camera's photo has no post-process look: the reference antialiasing.
-        f.renderer = HeadRenderer::with_units(
+        let gpu = HeadRenderer::with_units(
             &f.ctx.device,
             &f.ctx.queue,
             &clone,
@@ -96,6 +96,7 @@ impl PhotoRenderer {
             FORMAT,
             Antialias::Msaa4,
         );
+        f.set_gpu(gpu);
         let mut b = [[0.0; 7]; 3];
         for k in 0..3 {
             b[k][0] = w[k];
