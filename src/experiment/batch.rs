@@ -4,10 +4,10 @@
 //! bad row is reported and the others go on. The stimuli a job makes are measured in batches of
 //! up to [`CHECK_BATCH`] stimuli or [`CHECK_FRAMES`] frames, one ffmpeg decoding each batch
 //! (the decoded frames' and samples' hashes, and the A/V offset: a stimulus fails when that is
-//! more than [`SYNC_TOLERANCE_MS`] from the asked one). Each measured stimulus is appended to the manifest's journal at once, so that a
-//! killed run loses only what was not yet measured; the manifest is written at the end, in row
-//! order. A renderer that fails (a lost GPU device) is dropped and the next stimulus makes a new
-//! one.
+//! more than [`SYNC_TOLERANCE_MS`] from the asked one). Each measured stimulus is appended to
+//! the manifest's journal at once, so that a killed run loses only what was not yet measured;
+//! the manifest is written at the end, in row order. A renderer that fails (a lost GPU device)
+//! is dropped and the next stimulus makes a new one.
 
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};

@@ -135,6 +135,14 @@ pub const SKULL_OUTLIER_MM: f64 = 3.0;
 /// left its bead: speech opens the jaw by 25 mm at the chin at most.
 pub const MAX_EXCURSION_MM: f64 = 45.0;
 
+/// The session.ron field of the first group the fit needs that has no marker in `groups`.
+fn lacking_group(groups: &[Group]) -> Option<&'static str> {
+    [(Group::LowerTeeth, "teeth"), (Group::Lip, "lips")]
+        .into_iter()
+        .find(|(g, _)| !groups.contains(g))
+        .map(|(_, name)| name)
+}
+
 /// Records that marker `label` is left out of the fit, and why, with a warning.
 fn leave_out(session: &Path, label: &str, why: String, dropped: &mut Vec<(String, String)>) {
     log::warn!(
@@ -223,12 +231,10 @@ pub fn align(
     let labels: Vec<String> = keep.iter().map(|&i| labels[i].clone()).collect();
     let groups: Vec<Group> = keep.iter().map(|&i| groups[i]).collect();
     let column: Vec<usize> = keep.iter().map(|&i| column[i]).collect();
-    for (g, name) in [(Group::LowerTeeth, "teeth"), (Group::Lip, "lips")] {
-        if !groups.contains(&g) {
-            return Err(bad(format!(
-                "no `{name}` marker is seen in every configuration"
-            )));
-        }
+    if let Some(name) = lacking_group(&groups) {
+        return Err(bad(format!(
+            "no `{name}` marker is seen in every configuration"
+        )));
     }
     let skull: Vec<usize> = (0..labels.len())
         .filter(|&i| matches!(groups[i], Group::Skull | Group::UpperTeeth))
@@ -351,17 +357,13 @@ pub fn align(
         for c in &mut configurations {
             c.markers = keep.iter().map(|&i| c.markers[i]).collect();
         }
-        for (g, name) in [(Group::LowerTeeth, "teeth"), (Group::Lip, "lips")] {
-            if !keep.iter().any(|&i| groups[i] == g) {
-                return Err(bad(format!(
-                    "no `{name}` marker is left once the trajectories that jump are left out"
-                )));
-            }
+        let groups: Vec<Group> = keep.iter().map(|&i| groups[i]).collect();
+        if let Some(name) = lacking_group(&groups) {
+            return Err(bad(format!(
+                "no `{name}` marker is left once the trajectories that jump are left out"
+            )));
         }
-        (
-            keep.iter().map(|&i| labels[i].clone()).collect(),
-            keep.iter().map(|&i| groups[i]).collect(),
-        )
+        (keep.iter().map(|&i| labels[i].clone()).collect(), groups)
     };
     let feature_points = session
         .feature_points

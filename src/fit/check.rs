@@ -3,8 +3,8 @@
 //! in some configuration (the fit leaves them out), groups left too small by that (fewer than
 //! three skull markers, no lower-teeth, lip or throat marker), skull markers that do not move
 //! together or one that leaves the others, trajectories that jump further than speech moves the
-//! face (swaps, ghosts), feature points the generic head does not know or whose marker is dropped, markers
-//! in no group (unlabelled trajectories among them), and missing photos.
+//! face (swaps, ghosts), feature points the generic head does not know or whose marker is
+//! dropped, markers in no group (unlabelled trajectories among them), and missing photos.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;

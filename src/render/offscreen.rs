@@ -355,10 +355,9 @@ pub struct FrameRenderer {
     /// [`FrameRenderer::gpu`]): on a software adapter building them takes a third of a
     /// frame command's start.
     renderer: Option<HeadRenderer>,
-    /// What the GPU's passes are built from while they are not.
-    deferred: Option<Box<SpeakerClone>>,
-    /// The channel Face Units that poses move.
-    units: Option<FaceUnits>,
+    /// What the GPU's passes are built from while they are not: the clone and the channel
+    /// Face Units that poses move.
+    deferred: Option<Box<(SpeakerClone, Option<FaceUnits>)>>,
     /// The texture-blend matrix set since, for passes built later.
     blend: Option<[[f64; 7]; 3]>,
     /// The CPU renderer, when it may draw the frames instead of `renderer`, and its frames
@@ -378,6 +377,34 @@ pub struct FrameRenderer {
     next_slot: usize,
     timestamps: Option<Timestamps>,
     times: StageTimes,
+}
+
+/// `renderer`, built now from `deferred` if it waits (with the antialiasing and texture blend
+/// set since).
+fn gpu_passes<'r>(
+    renderer: &'r mut Option<HeadRenderer>,
+    deferred: &mut Option<Box<(SpeakerClone, Option<FaceUnits>)>>,
+    ctx: &GpuContext,
+    blend: Option<[[f64; 7]; 3]>,
+    antialias: Antialias,
+) -> &'r mut HeadRenderer {
+    renderer.get_or_insert_with(|| {
+        let (clone, units) = *deferred
+            .take()
+            .expect("a FrameRenderer keeps its clone while its GPU passes wait");
+        let mut r = HeadRenderer::with_units(
+            &ctx.device,
+            &ctx.queue,
+            &clone,
+            units.as_ref(),
+            FORMAT,
+            antialias,
+        );
+        if let Some(b) = blend {
+            r.set_texture_blend(b);
+        }
+        r
+    })
 }
 
 impl FrameRenderer {
@@ -437,7 +464,7 @@ impl FrameRenderer {
         // The GPU's passes wait while the CPU renderer draws: only 4x MSAA asked of `auto`
         // (which the GPU draws) or a caller of `gpu` needs them.
         let (renderer, deferred) = if soft.is_some() {
-            (None, Some(Box::new(clone.clone())))
+            (None, Some(Box::new((clone.clone(), units.cloned()))))
         } else {
             let r = HeadRenderer::with_units(
                 &ctx.device,
@@ -475,7 +502,6 @@ impl FrameRenderer {
             ctx,
             renderer,
             deferred,
-            units: units.cloned(),
             blend: None,
             soft,
             soft_frames: Default::default(),
@@ -509,32 +535,13 @@ impl FrameRenderer {
     /// The GPU's passes, built now if the CPU renderer has drawn so far (with the
     /// antialiasing and texture blend set since).
     pub fn gpu(&mut self) -> &mut HeadRenderer {
-        let FrameRenderer {
-            ctx,
-            renderer,
-            deferred,
-            units,
-            blend,
-            antialias,
-            ..
-        } = self;
-        renderer.get_or_insert_with(|| {
-            let clone = deferred
-                .take()
-                .expect("a FrameRenderer keeps its clone while its GPU passes wait");
-            let mut r = HeadRenderer::with_units(
-                &ctx.device,
-                &ctx.queue,
-                &clone,
-                units.as_ref(),
-                FORMAT,
-                *antialias,
-            );
-            if let Some(b) = blend {
-                r.set_texture_blend(*b);
-            }
-            r
-        })
+        gpu_passes(
+            &mut self.renderer,
+            &mut self.deferred,
+            &self.ctx,
+            self.blend,
+            self.antialias,
+        )
     }
 
     /// Replaces the GPU's passes (a camera's photos draw with their own antialiasing).
@@ -545,7 +552,11 @@ impl FrameRenderer {
 
     /// The channel Face Units that poses move, if the clone has them.
     pub fn units(&self) -> Option<&FaceUnits> {
-        self.units.as_ref()
+        match (&self.renderer, &self.deferred) {
+            (Some(r), _) => r.deform().units(),
+            (None, Some(d)) => d.1.as_ref(),
+            (None, None) => None,
+        }
     }
 
     /// Which renderer draws the frames: [`Raster::Gpu`] or [`Raster::Cpu`].
@@ -676,8 +687,13 @@ impl FrameRenderer {
                 label: Some("offscreen frame"),
             });
         let first_query = 4 * slot as u32;
-        self.gpu();
-        let renderer = self.renderer.as_mut().expect("built above");
+        let renderer = gpu_passes(
+            &mut self.renderer,
+            &mut self.deferred,
+            &self.ctx,
+            self.blend,
+            self.antialias,
+        );
         renderer.encode(
             &mut encoder,
             self.offscreen.view(),
