@@ -14,15 +14,12 @@ struct Scene {
 
 @group(0) @binding(0) var<uniform> scene: Scene;
 // The frame's skin texture: the neutral, [u], [a] and [i] textures blended with the frame's
-// weights (blend.wgsl).
+// weights (blend.rs).
 @group(0) @binding(1) var skin_texture: texture_2d<f32>;
 @group(0) @binding(2) var tex_sampler: sampler;
 
-// Material kinds, as scene.rs assigns them per part.
-const SKIN: u32 = 0u;
-const TEETH: u32 = 1u;
-const TONGUE: u32 = 2u;
-const EYES: u32 = 3u;
+// The material kinds SKIN, TEETH, TONGUE and EYES are constants that scene.rs declares ahead
+// of this source, from the numbers it gives each part.
 
 struct VertexIn {
     @location(0) position: vec3<f32>,

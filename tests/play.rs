@@ -87,6 +87,23 @@ fn offscreen_of(clone_dir: &Path, params: [f64; 6], size: (u32, u32)) -> image::
     r.frame(&params)
 }
 
+/// `talkinghead [GLOBAL…] play CSV --speaker CLONE` in a virtual X display (`xvfb-run -a`, with
+/// that screen, WxHxDEPTH, where one is given); the caller adds the play options.
+fn play_in_xvfb(screen: Option<&str>, global: &[&str], csv: &Path, clone: &Path) -> Command {
+    let mut c = Command::new("xvfb-run");
+    c.arg("-a");
+    if let Some(screen) = screen {
+        c.args(["-s", &format!("-screen 0 {screen}")]);
+    }
+    c.arg(BIN)
+        .args(global)
+        .arg("play")
+        .arg(csv)
+        .arg("--speaker")
+        .arg(clone);
+    c
+}
+
 #[test]
 fn window_screenshot_matches_the_offscreen_frame_of_its_time() {
     if !common::require_tool("xvfb-run") {
@@ -100,11 +117,7 @@ fn window_screenshot_matches_the_offscreen_frame_of_its_time() {
     let (csv, wav) = write_ramp(&dir, seconds);
     let clone = clone_in(&dir);
     let shot = dir.join("s.png");
-    let out = Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 1024x768x24", BIN, "play"])
-        .arg(&csv)
-        .arg("--speaker")
-        .arg(&clone)
+    let out = play_in_xvfb(Some("1024x768x24"), &[], &csv, &clone)
         .arg("--audio")
         .arg(&wav)
         // The offscreen frame it is compared with has no blinks, gaze or head motion.
@@ -158,20 +171,8 @@ fn the_window_holds_its_memory_flat_over_frames() {
     let (csv, _) = write_ramp(&dir, 0.5);
     let clone = clone_in(&dir);
     let peak = |frames: u32, raster: &str, present: &str| -> f64 {
-        let out = Command::new("xvfb-run")
+        let out = play_in_xvfb(Some("800x600x24"), &["--raster", raster], &csv, &clone)
             .env("TALKINGHEAD_PRESENT", present)
-            .args([
-                "-a",
-                "-s",
-                "-screen 0 800x600x24",
-                BIN,
-                "--raster",
-                raster,
-                "play",
-            ])
-            .arg(&csv)
-            .arg("--speaker")
-            .arg(&clone)
             .args(["--loop", "--stats", "--size", "640x480", "--frames"])
             .arg(frames.to_string())
             .output()
@@ -210,11 +211,7 @@ fn without_audio_the_clock_is_monotonic_and_says_so() {
     let dir = temp_dir("mono");
     let (csv, _) = write_ramp(&dir, 0.5);
     let clone = clone_in(&dir);
-    let out = Command::new("xvfb-run")
-        .args(["-a", BIN, "play"])
-        .arg(&csv)
-        .arg("--speaker")
-        .arg(&clone)
+    let out = play_in_xvfb(None, &[], &csv, &clone)
         .args(["--frames", "3"])
         .output()
         .unwrap();

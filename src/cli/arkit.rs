@@ -38,6 +38,7 @@ use super::playback;
 #[derive(clap::Args)]
 #[command(
     verbatim_doc_comment,
+    about = "ARKit's 52 blendshape weights out of the six parameters, and Live Link Face in",
     args_conflicts_with_subcommands = true,
     subcommand_negates_reqs = true
 )]

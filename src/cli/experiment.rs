@@ -69,7 +69,10 @@ use super::channels::ChannelArgs;
 ///   talkinghead experiment stimuli.csv -o out/ --export jspsych   (after a merge: renders
 ///                                                                  nothing, writes the export)
 #[derive(clap::Args)]
-#[command(verbatim_doc_comment)]
+#[command(
+    verbatim_doc_comment,
+    about = "Render a CSV list of audiovisual stimuli to videos, with a measured manifest"
+)]
 pub struct Args {
     /// The stimulus list (CSV); with --merge, the shard directories to join.
     #[arg(required = true)]

@@ -21,6 +21,7 @@ use talkinghead::phonetics::{self, write_csv_file, LoadOptions};
 ///   talkinghead fap import aba.fap -o aba.csv --speaker other
 ///   talkinghead fap retarget assets/demo/aba.TextGrid --from m1 --to default -o aba-on-f1.csv
 #[derive(clap::Args)]
+#[command(about = "MPEG-4 facial animation parameters (.fap) out of the six parameters, and in")]
 pub struct Args {
     #[command(subcommand)]
     pub action: Action,

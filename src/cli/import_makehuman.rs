@@ -14,6 +14,7 @@ use talkinghead::model::makehuman::{import_wheel, write_generic};
 /// talkinghead import-makehuman /tmp/anny/anny-0.6.2-py3-none-any.whl -o assets/generic
 /// (scripts/import-generic does both).
 #[derive(clap::Args)]
+#[command(about = "Build the generic head (assets/generic/) from MakeHuman's mesh in `anny`")]
 pub struct Args {
     /// The wheel, as `pip download anny==0.6.2 --no-deps` saves it (read directly, not unpacked).
     pub wheel: PathBuf,

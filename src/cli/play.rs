@@ -30,7 +30,10 @@ use super::playback::{self, RunOptions};
 ///
 /// Example (testing the window): xvfb-run -a talkinghead play S.ron --frames 20 --screenshot s.png
 #[derive(clap::Args)]
-#[command(verbatim_doc_comment)]
+#[command(
+    verbatim_doc_comment,
+    about = "Play a phoneme script or trajectory CSV in a window, with its sound"
+)]
 pub struct Args {
     /// A phoneme script (.ron, .TextGrid, .pho, .lab), or a trajectory CSV (.csv) with --audio.
     pub script: PathBuf,

@@ -31,7 +31,10 @@ use super::channels::ChannelArgs;
 /// Only --speaker, --fps, --audio, --articulation-gain and --lenient apply.
 /// Example: talkinghead render assets/demo/aba.ron --gltf aba.glb --fps 60
 #[derive(clap::Args)]
-#[command(verbatim_doc_comment)]
+#[command(
+    verbatim_doc_comment,
+    about = "Render a script or trajectory offscreen: PNG frames, or a video with sound"
+)]
 pub struct Args {
     /// A phoneme script (.ron, .TextGrid, .pho, .lab) or a trajectory CSV (then give --audio).
     pub script: PathBuf,

@@ -12,6 +12,7 @@ use talkinghead::rig::{read_recipe, rig, write_clone};
 /// Example: talkinghead rig assets/speakers/rigged-recipe.ron -o assets/speakers/rigged
 /// (scripts/build-rigged-speaker runs exactly this).
 #[derive(clap::Args)]
+#[command(about = "Build a speaker clone from the generic head's Face Units, as a RON recipe says")]
 pub struct Args {
     /// The recipe (RON): per parameter the Face Unit weights, the jaw's motion and the excursion
     /// of +1; ranges, texture blend, texture colours and phoneme targets.

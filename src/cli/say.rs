@@ -28,7 +28,10 @@ use super::playback::{self, RunOptions};
 ///
 /// Example: talkinghead say "Hello there" --voice en -o hello.mp4
 #[derive(clap::Args)]
-#[command(verbatim_doc_comment)]
+#[command(
+    verbatim_doc_comment,
+    about = "Say a sentence: espeak-ng gives sound and phonemes, the face speaks them"
+)]
 pub struct Args {
     /// The text to say.
     pub text: String,

@@ -19,6 +19,7 @@ use talkinghead::model::{resolve_speaker, SpeakerClone};
 ///
 /// Example: talkinghead speakers default f2 m1 m2 -o speakers.json --figure speakers.png
 #[derive(clap::Args)]
+#[command(about = "Compare clones' articulation: what speakers share, and what is their own")]
 pub struct Args {
     /// Speakers, by bundled name (assets/speakers/NAME) or clone directory; at least 2.
     #[arg(required = true, num_args = 1..)]

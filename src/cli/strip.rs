@@ -18,7 +18,10 @@ use talkinghead::render::{parse_color, parse_size};
 ///
 /// Example: talkinghead say "Bonjour" -o bonjour && talkinghead strip bonjour/script.ron -o bonjour-strip.png
 #[derive(clap::Args)]
-#[command(verbatim_doc_comment)]
+#[command(
+    verbatim_doc_comment,
+    about = "Render a script as one labelled PNG: a frame at the middle of each phone"
+)]
 pub struct Args {
     /// A phoneme script (.ron, .TextGrid, .pho, .lab).
     pub script: PathBuf,

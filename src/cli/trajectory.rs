@@ -20,6 +20,7 @@ use talkinghead::render::parse_size;
 ///
 /// Example: talkinghead trajectory assets/demo/aba.TextGrid --fps 100 -o aba.csv --plot aba.png
 #[derive(clap::Args)]
+#[command(about = "Turn a timed phoneme script into the six parameters, one CSV row per frame")]
 pub struct Args {
     /// The phoneme script (.ron, .TextGrid, .pho or .lab).
     pub script: PathBuf,

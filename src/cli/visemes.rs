@@ -23,7 +23,10 @@ use talkinghead::phonetics::{load_script, Alphabet, LoadOptions};
 ///   talkinghead visemes assets/demo/aba.ron -o aba-visemes.json
 ///   talkinghead visemes hello.lab --fps 30 -o hello-visemes.csv
 #[derive(clap::Args)]
-#[command(verbatim_doc_comment)]
+#[command(
+    verbatim_doc_comment,
+    about = "Turn a timed phoneme script into the 15 Oculus/Meta lip-sync visemes"
+)]
 pub struct Args {
     /// The phoneme script (.ron, .TextGrid, .pho or .lab).
     pub script: PathBuf,

@@ -308,7 +308,7 @@ pub enum Raster {
     Auto,
     /// The wgpu passes, on whatever adapter was chosen.
     Gpu,
-    /// The CPU renderer ([`SoftRenderer`]): the same image, on the CPU's threads.
+    /// The CPU renderer: the same image, drawn on the CPU's threads.
     Cpu,
 }
 

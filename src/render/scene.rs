@@ -86,15 +86,39 @@ pub(super) struct SceneUniform {
     pub tex_weights: [f32; 4],
 }
 
-/// Material kinds (face.wgsl's constants).
+/// Material kinds: how the face pass and the CPU renderer shade a part. The face shader's
+/// constants of the same names are written from these ([`with_material_kinds`]).
+pub(super) mod kind {
+    /// The textured skin.
+    pub const SKIN: u32 = 0;
+    pub const TEETH: u32 = 1;
+    pub const TONGUE: u32 = 2;
+    pub const EYES: u32 = 3;
+    /// Any other part: its base colour, lit.
+    pub const OTHER: u32 = 4;
+}
+
+/// The material kind of a part.
 pub(super) fn material_kind(part: &Part) -> u32 {
     match part.name.as_str() {
-        SKIN if !part.uvs.is_empty() => 0,
-        "upper_teeth" | "lower_teeth" | "teeth" => 1,
-        "tongue" => 2,
-        "eyes" => 3,
-        _ => 4,
+        SKIN if !part.uvs.is_empty() => kind::SKIN,
+        "upper_teeth" | "lower_teeth" | "teeth" => kind::TEETH,
+        "tongue" => kind::TONGUE,
+        "eyes" => kind::EYES,
+        _ => kind::OTHER,
     }
+}
+
+/// `source` (WGSL) with the material kinds declared as its module-scope constants, which WGSL
+/// lets the rest of the module use wherever they are declared.
+fn with_material_kinds(source: &str) -> String {
+    format!(
+        "const SKIN: u32 = {}u;\nconst TEETH: u32 = {}u;\nconst TONGUE: u32 = {}u;\nconst EYES: u32 = {}u;\n{source}",
+        kind::SKIN,
+        kind::TEETH,
+        kind::TONGUE,
+        kind::EYES
+    )
 }
 
 /// The triangles, in texture coordinates, of the parts that sample the skin texture.
@@ -103,7 +127,7 @@ pub fn textured_triangles(clone: &SpeakerClone) -> Vec<[[f32; 2]; 3]> {
         .mesh
         .parts
         .iter()
-        .filter(|part| material_kind(part) == 0)
+        .filter(|part| material_kind(part) == kind::SKIN)
         .flat_map(|part| {
             part.indices
                 .chunks_exact(3)
@@ -921,7 +945,11 @@ fn face_pipelines(
     format: wgpu::TextureFormat,
     samples: u32,
 ) -> FacePipelines {
-    let module = super::shader_module(device, "face.wgsl", include_str!("../../shaders/face.wgsl"));
+    let module = super::shader_module(
+        device,
+        "face.wgsl",
+        &with_material_kinds(include_str!("../../shaders/face.wgsl")),
+    );
     let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
         label: Some("face"),
         bind_group_layouts: &[Some(layout)],

@@ -31,17 +31,17 @@ use wide::f32x8;
 use super::blend::{encode_srgb, mip_chain, TexelBlend, DECODE};
 use super::deform::{CpuDeform, CpuFrame, DeformData};
 use super::scene::{
-    head_pivot, material_kind, open_edges, scene_uniform, textured_triangles, Antialias,
+    head_pivot, kind, material_kind, open_edges, scene_uniform, textured_triangles, Antialias,
     FrameParams, SceneUniform,
 };
 use super::units::FaceUnits;
 use crate::model::clone::SpeakerClone;
 
-/// Material kinds, as the face pass numbers them.
-const SKIN: u8 = 0;
-const TEETH: u8 = 1;
-const TONGUE: u8 = 2;
-const EYES: u8 = 3;
+/// Material kinds, the face pass's numbers in the byte a vertex keeps.
+const SKIN: u8 = kind::SKIN as u8;
+const TEETH: u8 = kind::TEETH as u8;
+const TONGUE: u8 = kind::TONGUE as u8;
+const EYES: u8 = kind::EYES as u8;
 
 /// No triangle at this pixel.
 const EMPTY: u32 = u32::MAX;
