@@ -17,10 +17,12 @@
 //!    and a configuration keeps its own colour only where its skin is stretched or compressed
 //!    against the neutral's ([`STRAIN_GATE`]); elsewhere it takes the neutral's. Where a
 //!    configuration's photo did not see a texel, it takes the neutral's colour darkened by the
-//!    texel's compression, at the rate the seen creases show. The inside of the mouth that no
-//!    neutral photo saw takes the lips' colour (or [`MUCOSA`]). A lip texel at the edge of what
-//!    a photo saw that is much lighter than the lip around it ([`LIP_LIGHTER`]) took a pixel of
-//!    the other lip or a tooth where the lips meet, and counts as unseen.
+//!    texel's compression, at the rate the seen creases show; over [`FEATHER_TEXELS`] at the
+//!    edge of what its photo saw, its own colour fades into that, so the edge shows no seam. The
+//!    inside of the mouth that no neutral photo saw takes the lips' colour (or [`MUCOSA`]). A lip
+//!    texel at the edge of what a photo saw that is much lighter than the lip around it
+//!    ([`LIP_LIGHTER`]) took a pixel of the other lip or a tooth where the lips meet, and counts
+//!    as unseen.
 //! 2. **Linear model.** Per texel, RGB (8-bit sRGB values, as the textures are stored and as the
 //!    synthetic truth blends them) is regressed on `[1, a]` — seven textures `T₀ + Σ a_k G_k` —
 //!    by weighted least squares: weight 1 where the configuration saw the texel, 10⁻³ where it was
@@ -576,6 +578,53 @@ fn change_gate(
         .collect()
 }
 
+/// How far, in texels of a 1024² texture (scaled with the size), a configuration's own colour
+/// takes to rise from the colour of its unseen texels at the edge of what its photo saw.
+pub const FEATHER_TEXELS: f64 = 8.0;
+
+/// Per texel, from 0 at the edge of what a photo saw (`visible`, next to an unseen texel of the
+/// UV islands) to 1 at [`FEATHER_TEXELS`] (scaled to `size`) inside it: a smooth step over the
+/// 4-connected distance. The lips (`lips`) keep 1: their edges have their own rules.
+fn edge_feather(visible: &[bool], inside: &[bool], lips: Option<&[bool]>, size: usize) -> Vec<f32> {
+    let reach = (FEATHER_TEXELS * size as f64 / 1024.0).round().max(1.0) as usize;
+    let mut dist = vec![usize::MAX; size * size];
+    let mut frontier: Vec<usize> = Vec::new();
+    for k in 0..size * size {
+        if inside[k] && !visible[k] {
+            dist[k] = 0;
+            frontier.push(k);
+        }
+    }
+    for d in 1..=reach {
+        let mut next = Vec::new();
+        for &k in &frontier {
+            let (r, c) = (k / size, k % size);
+            let around = [
+                (r > 0).then(|| k - size),
+                (r + 1 < size).then(|| k + size),
+                (c > 0).then(|| k - 1),
+                (c + 1 < size).then(|| k + 1),
+            ];
+            for n in around.into_iter().flatten() {
+                if visible[n] && dist[n] == usize::MAX {
+                    dist[n] = d;
+                    next.push(n);
+                }
+            }
+        }
+        frontier = next;
+    }
+    (0..size * size)
+        .map(|k| {
+            if lips.is_some_and(|l| l[k]) || dist[k] == usize::MAX {
+                1.0
+            } else {
+                smoothstep(0.0, reach as f64, dist[k] as f64) as f32
+            }
+        })
+        .collect()
+}
+
 /// Per texel, how far inside the mouth it lies ([`AppearanceInput::inside_mouth`] interpolated
 /// over the texel's triangle; 0 outside the UV islands).
 fn texel_mouth_depth(depth: &[f32], indices: &[u32], map: &[Option<(u32, [f32; 3])>]) -> Vec<f32> {
@@ -871,13 +920,28 @@ pub fn build_appearance(
                 &map,
             )
         });
+        // Towards the edge of what its photo saw, a configuration's own colour gives way to the
+        // colour its unseen texels take, so that no seam shows where the photo's view ends.
+        let feather = gate
+            .is_some()
+            .then(|| edge_feather(&t.visible, &inside, lips.as_deref(), size));
+        let unseen = |k: usize| match &creases {
+            Some(cr) => cr.darken(neutral[k], cr.compression[c][k]),
+            None => neutral[k],
+        };
         for k in 0..size * size {
             if !inside[k] {
                 continue;
             }
-            if let (Some(g), true) = (&gate, t.visible[k]) {
-                t.rgb[k] =
+            if let (Some(g), Some(f), true) = (&gate, &feather, t.visible[k]) {
+                let own =
                     [0, 1, 2].map(|ch| neutral[k][ch] + g[k] * (t.rgb[k][ch] - neutral[k][ch]));
+                t.rgb[k] = if f[k] < 1.0 {
+                    let u = unseen(k);
+                    [0, 1, 2].map(|ch| u[ch] + f[k] * (own[ch] - u[ch]))
+                } else {
+                    own
+                };
             }
             // Far brighter than the neutral skin at the same texel is a tooth seen past a lip
             // whose matched edge is a little off the true one (or a highlight), not the skin:
@@ -887,10 +951,7 @@ pub fn build_appearance(
                 t.visible[k] = false;
             }
             if !t.visible[k] {
-                t.rgb[k] = match &creases {
-                    Some(cr) => cr.darken(neutral[k], cr.compression[c][k]),
-                    None => neutral[k],
-                };
+                t.rgb[k] = unseen(k);
             }
         }
     }

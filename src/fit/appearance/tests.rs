@@ -486,3 +486,23 @@ fn light_lip_texels_at_the_seen_edge_are_dropped() {
         0
     );
 }
+
+#[test]
+fn own_colour_rises_from_the_edge_of_what_a_photo_saw() {
+    // Seen: the columns left of 100; a lip band along the top rows keeps its own colour.
+    for (size, reach) in [(256usize, 2usize), (1024, 8)] {
+        let inside = vec![true; size * size];
+        let visible: Vec<bool> = (0..size * size).map(|k| k % size < 100).collect();
+        let lips: Vec<bool> = (0..size * size).map(|k| k / size < 10).collect();
+        let f = edge_feather(&visible, &inside, Some(&lips), size);
+        let at = |r: usize, c: usize| f[r * size + c];
+        let row = 50;
+        assert!(at(row, 99) > 0.0 && at(row, 99) < 0.51, "{}", at(row, 99));
+        for c in 100 - reach..99 {
+            assert!(at(row, c) >= at(row, c + 1), "not rising inwards at {c}");
+        }
+        assert_eq!(at(row, 100 - reach), 1.0);
+        assert_eq!(at(row, 10), 1.0);
+        assert_eq!(at(5, 99), 1.0, "a lip texel keeps its own colour");
+    }
+}
