@@ -781,8 +781,9 @@ fn a_held_out_session_on_another_anatomy_stays_near_its_measured_accuracy() {
 }
 
 /// The held-out setting on f2's anatomy with seed 13, the worst for the feature points that no
-/// marker names: the prior slides the eyes and brows 5–7 mm down the face, where the forehead's
-/// skull markers see no motion along its surface. Measured on 2026-12-24: neutral skin 0.764 /
+/// marker names: the prior puts the eyes and brows 5–7 mm too low, between the beads (below
+/// y = 42 mm) and the skull markers (above 85 mm), where the targets that move the whole head
+/// trade with the pose unseen. Measured on 2026-12-24: neutral skin 0.764 /
 /// 4.62 mm, all feature points 4.06 mm (paired 2.48; 2.60 without the prior), articulated skin
 /// 0.757 / 3.25 mm; R² jaw_open 0.9982, jaw_advance 0.9843, lip_protrusion 0.9992, lip_opening
 /// 0.9927, lip_raise 0.9833, larynx 0.9775; correlation jaw_open 0.985, lip_protrusion 0.9938.

@@ -392,19 +392,23 @@ fn gpu_passes<'r>(
         let (clone, units) = *deferred
             .take()
             .expect("a FrameRenderer keeps its clone while its GPU passes wait");
-        let mut r = HeadRenderer::with_units(
-            &ctx.device,
-            &ctx.queue,
-            &clone,
-            units.as_ref(),
-            FORMAT,
-            antialias,
-        );
-        if let Some(b) = blend {
-            r.set_texture_blend(b);
-        }
-        r
+        build_passes(ctx, &clone, units.as_ref(), blend, antialias)
     })
+}
+
+/// The GPU's passes of `clone`, with that antialiasing and texture blend.
+fn build_passes(
+    ctx: &GpuContext,
+    clone: &SpeakerClone,
+    units: Option<&FaceUnits>,
+    blend: Option<[[f64; 7]; 3]>,
+    antialias: Antialias,
+) -> HeadRenderer {
+    let mut r = HeadRenderer::with_units(&ctx.device, &ctx.queue, clone, units, FORMAT, antialias);
+    if let Some(b) = blend {
+        r.set_texture_blend(b);
+    }
+    r
 }
 
 impl FrameRenderer {
@@ -466,14 +470,7 @@ impl FrameRenderer {
         let (renderer, deferred) = if soft.is_some() {
             (None, Some(Box::new((clone.clone(), units.cloned()))))
         } else {
-            let r = HeadRenderer::with_units(
-                &ctx.device,
-                &ctx.queue,
-                clone,
-                units,
-                FORMAT,
-                Antialias::default(),
-            );
+            let r = build_passes(&ctx, clone, units, None, Antialias::default());
             (Some(r), None)
         };
         let bounds = clone.framing_bounds();

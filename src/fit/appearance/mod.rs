@@ -912,19 +912,20 @@ pub fn build_appearance(
         // A configuration's colour differs from the neutral's only where its skin is stretched
         // or compressed (creases, thinning lips); elsewhere a difference is the photo's light or
         // a misregistration at a grazing angle, and it would blot the face as the weights move.
+        // Towards the edge of what its photo saw, a configuration's own colour gives way to the
+        // colour its unseen texels take, so that no seam shows where the photo's view ends.
         let gate = (delight && configs[c].label != "neutral").then(|| {
-            change_gate(
+            let strain = change_gate(
                 configs[neutral_ids[0]].skin_positions,
                 configs[c].skin_positions,
                 &skin.indices,
                 &map,
+            );
+            (
+                strain,
+                edge_feather(&t.visible, &inside, lips.as_deref(), size),
             )
         });
-        // Towards the edge of what its photo saw, a configuration's own colour gives way to the
-        // colour its unseen texels take, so that no seam shows where the photo's view ends.
-        let feather = gate
-            .is_some()
-            .then(|| edge_feather(&t.visible, &inside, lips.as_deref(), size));
         let unseen = |k: usize| match &creases {
             Some(cr) => cr.darken(neutral[k], cr.compression[c][k]),
             None => neutral[k],
@@ -933,7 +934,7 @@ pub fn build_appearance(
             if !inside[k] {
                 continue;
             }
-            if let (Some(g), Some(f), true) = (&gate, &feather, t.visible[k]) {
+            if let (Some((g, f)), true) = (&gate, t.visible[k]) {
                 let own =
                     [0, 1, 2].map(|ch| neutral[k][ch] + g[k] * (t.rgb[k][ch] - neutral[k][ch]));
                 t.rgb[k] = if f[k] < 1.0 {
