@@ -11,7 +11,7 @@ use std::path::PathBuf;
 
 use talkinghead::model::clone::assets_dir;
 use talkinghead::model::mesh::deform;
-use talkinghead::model::mouth::COMPRESSION_MM;
+use talkinghead::model::mouth::{COMPRESSION_MM, SEAM_STATIONS};
 use talkinghead::model::{read_glb, MeshSet};
 use talkinghead::params::{Params, NAMES, N_PARAMS};
 use talkinghead::phonetics::articulation::{measure, realise};
@@ -24,9 +24,14 @@ const SPEAKERS: [&str; 4] = ["default", "f2", "m1", "m2"];
 /// across the mouth, and the largest lower-lip-to-incisor distance of a labiodental, said alone
 /// and at 5.5 syllables a second: the goals. Measured on the shipped speakers: closures −0.20 mm
 /// at the midline and at most −0.20 mm across the mouth (the lip seal presses them together),
-/// alone and in running speech; labiodentals up to 0.06 mm in both.
+/// alone and in running speech; labiodentals up to 0.04 mm alone and 0.10 mm in running speech.
 const CLOSED_MM: f64 = 0.3;
 const LABIODENTAL_MM: f64 = 1.0;
+
+/// Smallest gap (mm) between the inner lips across the middle of the mouth (the seam's stations
+/// within 0.3 of the half-width) at a labiodental said alone: wide enough that the lip seal
+/// leaves it open. Measured on the shipped speakers: 2.2 to 3.4 mm.
+const TEETH_SHOW_MM: f64 = 1.5;
 
 fn speaker(
     name: &str,
@@ -93,6 +98,24 @@ fn phonemes_said_alone_make_their_contacts() {
             if d > LABIODENTAL_MM {
                 failures.push(format!(
                     "{name} [{ph}]: lower lip {d:.2} mm from the incisors"
+                ));
+            }
+            // The lower lip meets the upper incisors, not the upper lip: across the middle of
+            // the mouth the teeth show between the lips (a lower lip curled up against the
+            // upper one hides the contact that tells [f] from [p]).
+            let gaps = contacts.pair_gaps(&realise(&model, ph).unwrap());
+            let middle = SEAM_STATIONS
+                .iter()
+                .zip(&gaps)
+                .filter(|(s, _)| s.abs() <= 0.3)
+                .map(|(_, &g)| g)
+                .fold(f64::INFINITY, f64::min);
+            println!("{name} [{ph}] inner lips across the middle at least {middle:.2} mm apart");
+            if middle < TEETH_SHOW_MM {
+                failures.push(format!(
+                    "{name} [{ph}]: the inner lips are {middle:.2} mm apart at their closest \
+                     across the middle of the mouth (negative: pressed together), expected ≥ \
+                     {TEETH_SHOW_MM}"
                 ));
             }
         }
@@ -524,8 +547,9 @@ fn textures_match_their_truth() {
 /// Each shipped speaker's phonemes, said alone, against the same phonemes said by the true clone
 /// of the session it was fitted from (made again here by `synth`): how far the jaw opens, the
 /// mouth widens and the lips protrude from each clone's own rest, the inner-lip gap, and at the
-/// labiodentals the lower lip's distance to the upper incisors (their inner-lip gap measures
-/// nothing: the lower lip is tucked behind the upper one).
+/// labiodentals the lower lip's distance to the upper incisors (their inner-lip gap is left
+/// out: the contact is between lip and teeth, and how far the upper lip clears the teeth above
+/// it is the speaker's own).
 #[test]
 fn phonemes_said_alone_match_the_true_clones() {
     const PHONEMES: [&str; 24] = [
@@ -586,12 +610,12 @@ fn phonemes_said_alone_match_the_true_clones() {
             PHONEMES.len(),
             table.join(", ")
         );
-        // Measured (largest |Δ|, mm): jaw opening 0.58–2.21 (m2 [p]), mouth width 3.30–4.99 (m2
-        // [v]), protrusion 0.48–2.08 (m2 [m]), inner-lip gap 1.18–2.13 (default [i]), lip to
-        // incisors 0.01–0.05 (both clones touch). The bounds were set at about 1.25× the worst
+        // Measured (largest |Δ|, mm): jaw opening 0.82–2.25 (m2 [p]), mouth width 1.62–2.79 (m2
+        // [m]), protrusion 0.47–2.11 (m2 [m]), inner-lip gap 1.17–2.14 (default [i]), lip to
+        // incisors 0.00–0.04 (both clones touch). The bounds were set at about 1.25× the worst
         // of the four, so that a fit whose phonemes drift from the speaker's fails here; at the
         // labiodentals, 0.5 mm: the contact is what counts.
-        let bounds = [2.4, 5.5, 2.3, 2.5, 0.5];
+        let bounds = [2.4, 3.5, 2.3, 2.5, 0.5];
         for k in 0..5 {
             if worst[k].0 > bounds[k] {
                 failures.push(format!(

@@ -754,6 +754,34 @@ impl MouthRig {
     }
 }
 
+/// The part of a polyline ordered along x that lies within `half` of `mid` in x, cut where it
+/// crosses the band's sides; the whole polyline if none of it does.
+fn clip_to_band(edge: &[[f64; 3]], mid: f64, half: f64) -> Vec<[f64; 3]> {
+    let (lo, hi) = (mid - half, mid + half);
+    let cut = |a: [f64; 3], b: [f64; 3], x: f64| -> [f64; 3] {
+        let t = ((x - a[0]) / (b[0] - a[0])).clamp(0.0, 1.0);
+        std::array::from_fn(|k| a[k] + t * (b[k] - a[k]))
+    };
+    let mut out: Vec<[f64; 3]> = Vec::new();
+    for w in edge.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        if b[0] < lo || a[0] > hi || b[0] <= a[0] {
+            continue;
+        }
+        let start = if a[0] < lo { cut(a, b, lo) } else { a };
+        let end = if b[0] > hi { cut(a, b, hi) } else { b };
+        if out.last() != Some(&start) {
+            out.push(start);
+        }
+        out.push(end);
+    }
+    if out.is_empty() {
+        edge.to_vec()
+    } else {
+        out
+    }
+}
+
 /// The closest point to `p` of the incisors' edge, the polyline through `edge` (its points in
 /// order across the mouth), and its distance: a curve, so that how densely the teeth are
 /// sampled along it does not count as distance.
@@ -894,6 +922,11 @@ impl Affine3 {
 /// the larynx not at all.
 const FREEDOM: Params = [0.25, 0.15, 0.3, 1.0, 0.6, 0.0];
 
+/// Half-width (mm) of the band about the mouth's middle where a labiodental's lower lip meets
+/// the upper incisors: the central incisors' edge. Outside it the edge curves back along the
+/// arch, and a lower lip drawn onto it there would be pulled up on one side only.
+const CENTRAL_INCISORS_MM: f64 = 4.0;
+
 /// Damping (mm² per unit²) of the two-equation contact solves: a direction the lips can hardly
 /// move in is given up rather than bought with a large change of the parameters.
 const DAMPING: f64 = 1e-4;
@@ -906,6 +939,8 @@ pub struct ContactModel {
     lower_mid: Affine3,
     /// The seam's pairs with the slit's slope at each.
     pairs: Vec<(Affine3, Affine3, f64)>,
+    /// The lower lip's vertices within [`CENTRAL_INCISORS_MM`] of the middle, and the upper
+    /// incisors' edge clipped to that band: the two that a labiodental brings together.
     lower_lip: Vec<Affine3>,
     edge: Vec<[f64; 3]>,
     /// The skin, and what must stay inside it (teeth, tongue), with their six targets.
@@ -941,17 +976,29 @@ impl ContactModel {
             .zip(&rig.seam_slopes)
             .map(|(&(u, l), &k)| (a(u), a(l), k))
             .collect();
-        let lower_lip = rig.lower_lip.iter().map(|&v| a(v)).collect();
-        let edge = rig
+        let (um, lm) = (a(rig.upper_mid), a(rig.lower_mid));
+        let mid_x = 0.5 * (um.base[0] + lm.base[0]);
+        let all_lower: Vec<Affine3> = rig.lower_lip.iter().map(|&v| a(v)).collect();
+        let central: Vec<Affine3> = all_lower
+            .iter()
+            .filter(|v| (v.base[0] - mid_x).abs() <= CENTRAL_INCISORS_MM)
+            .cloned()
+            .collect();
+        let lower_lip = if central.is_empty() {
+            all_lower
+        } else {
+            central
+        };
+        let full_edge: Vec<[f64; 3]> = rig
             .incisor_edge
             .iter()
             .map(|&v| f64s(upper.positions[v]))
             .collect();
+        let edge = clip_to_band(&full_edge, mid_x, CENTRAL_INCISORS_MM);
         let inside = ["upper_teeth", "lower_teeth", "tongue"]
             .iter()
             .filter_map(|n| mesh.part(n).cloned())
             .collect();
-        let (um, lm) = (a(rig.upper_mid), a(rig.lower_mid));
         let neutral_gap = um.base[1] - lm.base[1];
         Ok(ContactModel {
             upper_mid: um,
@@ -1116,25 +1163,40 @@ impl ContactModel {
     }
 
     /// `a` moved a fraction `k` of the way to a labiodental contact that keeps the lips from
-    /// crossing: the lower lip's closest vertex onto the upper incisors' edge (in y and z; a few
-    /// Gauss–Newton steps, since which vertex is closest changes as the lip moves).
+    /// crossing: the lower lip onto the central incisors' edge. Any of the lip's vertices near
+    /// the middle may be the one that meets it; the one whose landing on its nearest point of
+    /// the edge (in the sagittal plane) asks the smallest change of the parameters (each
+    /// weighted by how freely it may move to make a contact) is chosen, so that a lip already
+    /// close in one place is not dragged onto the edge by another. A few rounds, since the
+    /// uncrossing limits can cut a step short.
     pub fn labiodental_uncrossed(&self, a: &Params, k: f64) -> Params {
         if k <= 0.0 {
             return *a;
         }
+        let cost = |d: &Params| -> f64 {
+            (0..N_PARAMS)
+                .filter(|&j| FREEDOM[j] > 0.0)
+                .map(|j| d[j] * d[j] / FREEDOM[j])
+                .sum()
+        };
         let mut x = *a;
-        for _ in 0..8 {
-            let Some((i, e, d)) = self.labiodental_pair(&x) else {
-                return *a;
-            };
-            if d < 0.2 {
-                break;
+        for _ in 0..4 {
+            match self.labiodental_pair(&x) {
+                Some((_, _, d)) if d >= 0.2 => {}
+                _ => break,
             }
-            let v = &self.lower_lip[i];
-            let p = v.at(&x);
-            let eqs = [(v.grad(1), e[1] - p[1]), (v.grad(2), e[2] - p[2])];
-            let d = self.step_uncrossed(&x, &eqs);
-            (0..N_PARAMS).for_each(|j| x[j] += d[j]);
+            let best = self
+                .lower_lip
+                .iter()
+                .map(|v| {
+                    let p = v.at(&x);
+                    let (e, _) = closest_on_edge(&self.edge, p);
+                    let eqs = [(v.grad(1), e[1] - p[1]), (v.grad(2), e[2] - p[2])];
+                    self.step_uncrossed(&x, &eqs)
+                })
+                .min_by(|s, t| cost(s).total_cmp(&cost(t)));
+            let Some(step) = best else { break };
+            (0..N_PARAMS).for_each(|j| x[j] += step[j]);
         }
         self.uncross(&std::array::from_fn(|j| a[j] + k * (x[j] - a[j])))
     }
@@ -1218,5 +1280,37 @@ impl ContactModel {
             .flat_map(|p| super::mesh::deform(p, a))
             .collect();
         self.rig.intrusions(&skin, &inside)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_edge_is_clipped_to_the_band_where_it_crosses_its_sides() {
+        // An arch: x from −10 to 10, y rising and z falling away from the middle.
+        let edge: Vec<[f64; 3]> = (-5..=5)
+            .map(|i| {
+                let x = 2.0 * i as f64;
+                [x, 0.05 * x * x, -0.1 * x * x]
+            })
+            .collect();
+        let clipped = clip_to_band(&edge, 0.5, 3.0);
+        let (first, last) = (clipped[0], *clipped.last().unwrap());
+        assert!((first[0] + 2.5).abs() < 1e-12, "{first:?}");
+        assert!((last[0] - 3.5).abs() < 1e-12, "{last:?}");
+        // Cut on the segment from x = −4 to −2: a quarter of the way from −2's end.
+        let at = |x: f64| [x, 0.05 * x * x, -0.1 * x * x];
+        let (a, b) = (at(-4.0), at(-2.0));
+        let want: [f64; 3] = std::array::from_fn(|k| a[k] + 0.75 * (b[k] - a[k]));
+        assert!(
+            (0..3).all(|k| (first[k] - want[k]).abs() < 1e-12),
+            "{first:?}"
+        );
+        assert!(clipped.iter().all(|p| (p[0] - 0.5).abs() <= 3.0 + 1e-12));
+        assert!(clipped.windows(2).all(|w| w[1][0] > w[0][0]));
+        // A band the edge never reaches leaves it whole.
+        assert_eq!(clip_to_band(&edge, 40.0, 3.0), edge);
     }
 }
