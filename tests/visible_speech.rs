@@ -415,22 +415,53 @@ fn said_sentences_close_at_bilabials_in_the_rendered_frames() {
 }
 
 /// The viseme textures carry no bright specks the neutral skin lacks (teeth photographed
-/// through a lip would put white texels on the [u] texture).
+/// through a lip would put white texels on the [u] texture), nor, off the lips, pale ones:
+/// brighter than the neutral and with under 0.65 of its chroma (a tooth or a highlight blended
+/// with the skin, which showed as a pale dot on the default speaker's chin at [u]).
 #[test]
 fn viseme_textures_have_no_bright_specks() {
     let lum =
         |p: &image::Rgba<u8>| 0.2126 * p[0] as f32 + 0.7152 * p[1] as f32 + 0.0722 * p[2] as f32;
+    let chroma = |p: &image::Rgba<u8>| {
+        let (hi, lo) = (p[0].max(p[1]).max(p[2]), p[0].min(p[1]).min(p[2]));
+        (hi - lo) as f32
+    };
+    let lips = image::open(assets_dir().join("generic/masks/lips.png"))
+        .unwrap()
+        .to_luma8();
     let mut failures = Vec::new();
     for name in SPEAKERS {
         let dir = assets_dir().join("speakers").join(name);
         let textures = talkinghead::model::clone::load_textures(&dir.join("textures")).unwrap();
+        let size = textures.neutral.width();
+        let on_lips = |k: usize| {
+            let (x, y) = ((k as u32 % size), (k as u32 / size));
+            let (mx, my) = (x * lips.width() / size, y * lips.height() / size);
+            lips.get_pixel(mx, my)[0] > 127
+        };
         for (stem, img) in [("u", &textures.u), ("a", &textures.a), ("i", &textures.i)] {
             let specks = img
                 .pixels()
                 .zip(textures.neutral.pixels())
                 .filter(|(v, n)| lum(v) > lum(n) + 60.0)
                 .count();
-            println!("{name} {stem}: {specks} texels far brighter than the neutral");
+            let pale = img
+                .pixels()
+                .zip(textures.neutral.pixels())
+                .enumerate()
+                .filter(|(k, (v, n))| {
+                    !on_lips(*k) && lum(v) > lum(n) + 15.0 && chroma(v) < 0.65 * chroma(n)
+                })
+                .count();
+            println!("{name} {stem}: {specks} texels far brighter than the neutral, {pale} pale");
+            // None: the fit leaves out a seen texel brighter and much greyer than the neutral
+            // skin's. Before it did, 2 (default u).
+            if pale > 0 {
+                failures.push(format!(
+                    "{name} {stem}.png: {pale} texels off the lips brighter than neutral.png by \
+                     over 15 levels with under 0.65 of its chroma (none expected)"
+                ));
+            }
             // None: the fit leaves out a seen texel far brighter than the neutral's (a tooth
             // past a lip). Before it did, up to 22 (default), 11 (f2), 93 (m1) and 24 (m2).
             let bound = 0;

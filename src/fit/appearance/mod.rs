@@ -22,7 +22,10 @@
 //!    inside of the mouth that no neutral photo saw takes the lips' colour (or [`MUCOSA`]). A lip
 //!    texel at the edge of what a photo saw that is much lighter than the lip around it
 //!    ([`LIP_LIGHTER`]) took a pixel of the other lip or a tooth where the lips meet, and counts
-//!    as unseen.
+//!    as unseen; so does a seen texel far brighter than the neutral's
+//!    ([`BRIGHTER_THAN_NEUTRAL`]), or, off the lips, brighter and much greyer than it
+//!    ([`GREYED_BRIGHTER`], [`GREYED_CHROMA`]): a tooth or a highlight, alone or blended with the
+//!    skin.
 //! 2. **Linear model.** Per texel, RGB (8-bit sRGB values, as the textures are stored and as the
 //!    synthetic truth blends them) is regressed on `[1, a]` — seven textures `T₀ + Σ a_k G_k` —
 //!    by weighted least squares: weight 1 where the configuration saw the texel, 10⁻³ where it was
@@ -76,6 +79,18 @@ pub const MIN_COS: f64 = 0.3;
 /// Luminance levels (of 255) by which a seen texel may be brighter than the neutral's at the
 /// same texel before it is taken for a tooth or a highlight and left out.
 pub const BRIGHTER_THAN_NEUTRAL: f32 = 45.0;
+
+/// A skin texel (off the lips) seen in a photo brighter than the neutral's by more than
+/// [`GREYED_BRIGHTER`] levels whose chroma (largest minus smallest channel) is under
+/// [`GREYED_CHROMA`] of the neutral's is taken for a tooth or a highlight blended with the skin
+/// and left out. Skin that a configuration stretches or shadows keeps most of its chroma.
+pub const GREYED_BRIGHTER: f32 = 10.0;
+pub const GREYED_CHROMA: f32 = 0.65;
+
+/// Largest minus smallest channel.
+fn chroma(v: &[f32; 3]) -> f32 {
+    v[0].max(v[1]).max(v[2]) - v[0].min(v[1]).min(v[2])
+}
 
 /// Below this cosine a seen texel is near the silhouette, where a photo's pixel is trusted only
 /// when its colour is ordinary skin's ([`SEED_LUMINANCE`] of the median seen).
@@ -946,9 +961,16 @@ pub fn build_appearance(
             }
             // Far brighter than the neutral skin at the same texel is a tooth seen past a lip
             // whose matched edge is a little off the true one (or a highlight), not the skin:
-            // such a texel is treated as unseen.
-            if t.visible[k] && luminance(&t.rgb[k]) > luminance(&neutral[k]) + BRIGHTER_THAN_NEUTRAL
-            {
+            // such a texel is treated as unseen. So is skin that is brighter and has lost much
+            // of its colour: a tooth or a highlight blended into the pixel with the skin.
+            // (Photos only: a texture given shape-free is the user's own colour.)
+            let on_lips = lips.as_deref().is_some_and(|l| l[k]);
+            let (lum, lum_n) = (luminance(&t.rgb[k]), luminance(&neutral[k]));
+            let greyed = input.camera.is_some()
+                && !on_lips
+                && lum > lum_n + GREYED_BRIGHTER
+                && chroma(&t.rgb[k]) < GREYED_CHROMA * chroma(&neutral[k]);
+            if t.visible[k] && (lum > lum_n + BRIGHTER_THAN_NEUTRAL || greyed) {
                 t.visible[k] = false;
             }
             if !t.visible[k] {
