@@ -22,7 +22,9 @@
 //!    inside of the mouth that no neutral photo saw takes the lips' colour (or [`MUCOSA`]). A lip
 //!    texel at the edge of what a photo saw that is much lighter than the lip around it
 //!    ([`LIP_LIGHTER`]) took a pixel of the other lip or a tooth where the lips meet, and counts
-//!    as unseen; so does a seen texel far brighter than the neutral's
+//!    as unseen; so does a texel within [`NECK_CUT_MM`] of the neck's cut, where the matched
+//!    border lies a few millimetres from the true one and a photo's pixel mixes the skin with
+//!    the backdrop; and so does a seen texel far brighter than the neutral's
 //!    ([`BRIGHTER_THAN_NEUTRAL`]), or, off the lips, brighter and much greyer than it
 //!    ([`GREYED_BRIGHTER`], [`GREYED_CHROMA`]): a tooth or a highlight, alone or blended with the
 //!    skin.
@@ -63,8 +65,8 @@ use blend::*;
 use delight::{fit_lighting, remove_shading, texel_normals};
 pub use fill::{fill_on_surface, luminance, push_pull, SEED_LUMINANCE};
 use fill::{vertex_compression, vertex_strain};
-pub use project::shape_free_texture;
 use project::*;
+pub use project::{shape_free_texture, NECK_CUT_MM};
 
 /// Weight, in the per-texel regression, of a texel a configuration did not see (filled from the
 /// neutral).
@@ -845,6 +847,17 @@ pub fn build_appearance(
             size,
         )?);
         progress(c + 1, total);
+    }
+    // Near the neck's cut a photo's pixel mixes the skin with the backdrop: left to the fill.
+    if input.camera.is_some() {
+        let cut = project::near_neck_cut(&skin.positions, &skin.indices, &map, NECK_CUT_MM);
+        for t in textures.iter_mut() {
+            for (k, &c) in cut.iter().enumerate() {
+                if c {
+                    t.visible[k] = false;
+                }
+            }
+        }
     }
     let delight = input.remove_lighting && input.camera.is_some();
     let mouth_depth: Option<Vec<f32>> = input

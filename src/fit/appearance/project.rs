@@ -363,3 +363,114 @@ pub fn shape_free_texture(
         oblique: is_oblique,
     })
 }
+
+/// How far (mm) from the neck's cut a texel's point must be for a photo's colour of it to be
+/// trusted. The matched neck's lower border lies a few millimetres from the true one (no marker
+/// holds it along the neck), so near it a photo's pixel mixes the skin with the backdrop.
+pub const NECK_CUT_MM: f64 = 4.0;
+
+/// The texels whose point on the skin lies within `within_mm` of the neck's cut: the loop of the
+/// skin's open border (edges of one triangle, not counting UV seams) that lies lowest.
+pub fn near_neck_cut(
+    positions: &[[f32; 3]],
+    indices: &[u32],
+    map: &[Option<(u32, [f32; 3])>],
+    within_mm: f64,
+) -> Vec<bool> {
+    let mut uses: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::new();
+    for t in indices.chunks_exact(3) {
+        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+            *uses.entry((a.min(b), a.max(b))).or_default() += 1;
+        }
+    }
+    // An edge of one triangle whose twin (the same two points, other vertices) is also one is a
+    // UV seam, not the skin's border.
+    let key = |v: u32| positions[v as usize].map(|c| (c * 1e4).round() as i64);
+    let edge_key = |a: u32, b: u32| {
+        let (ka, kb) = (key(a), key(b));
+        if ka <= kb {
+            (ka, kb)
+        } else {
+            (kb, ka)
+        }
+    };
+    let mut open_at: std::collections::HashMap<([i64; 3], [i64; 3]), u32> =
+        std::collections::HashMap::new();
+    for (&(a, b), &n) in &uses {
+        if n == 1 {
+            *open_at.entry(edge_key(a, b)).or_default() += 1;
+        }
+    }
+    let border = |a: u32, b: u32, n: u32| n == 1 && open_at[&edge_key(a, b)] == 1;
+    // The border's loops, as connected components of its edges.
+    let mut next: std::collections::HashMap<u32, Vec<u32>> = std::collections::HashMap::new();
+    for (&(a, b), &n) in &uses {
+        if border(a, b, n) {
+            next.entry(a).or_default().push(b);
+            next.entry(b).or_default().push(a);
+        }
+    }
+    let mut loop_of: std::collections::HashMap<u32, usize> = std::collections::HashMap::new();
+    let mut loops: Vec<Vec<u32>> = Vec::new();
+    let mut starts: Vec<u32> = next.keys().copied().collect();
+    starts.sort_unstable();
+    for s in starts {
+        if loop_of.contains_key(&s) {
+            continue;
+        }
+        let id = loops.len();
+        let mut members = vec![s];
+        loop_of.insert(s, id);
+        let mut i = 0;
+        while i < members.len() {
+            for &w in &next[&members[i]] {
+                if let std::collections::hash_map::Entry::Vacant(e) = loop_of.entry(w) {
+                    e.insert(id);
+                    members.push(w);
+                }
+            }
+            i += 1;
+        }
+        loops.push(members);
+    }
+    let mean_y = |l: &Vec<u32>| -> f64 {
+        l.iter()
+            .map(|&v| positions[v as usize][1] as f64)
+            .sum::<f64>()
+            / l.len() as f64
+    };
+    let Some(cut) = loops.iter().min_by(|a, b| mean_y(a).total_cmp(&mean_y(b))) else {
+        return vec![false; map.len()];
+    };
+    let at = |v: u32| DVec3::from(positions[v as usize].map(f64::from));
+    let id = loop_of[&cut[0]];
+    let segments: Vec<(DVec3, DVec3)> = uses
+        .iter()
+        .filter(|(&(a, b), &n)| border(a, b, n) && loop_of[&a] == id)
+        .map(|(&(a, b), _)| (at(a), at(b)))
+        .collect();
+    let (lowest, highest) = cut
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(at(v).y), hi.max(at(v).y))
+        });
+    let near = |p: DVec3| {
+        segments.iter().any(|&(a, b)| {
+            let ab = b - a;
+            let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+            (a + t * ab).distance_squared(p) < within_mm * within_mm
+        })
+    };
+    map.iter()
+        .map(|m| {
+            let Some((t, w)) = *m else { return false };
+            let tri = &indices[3 * t as usize..3 * t as usize + 3];
+            let p: DVec3 = tri
+                .iter()
+                .zip(w)
+                .map(|(&v, w)| w as f64 * DVec3::from(positions[v as usize].map(f64::from)))
+                .sum();
+            p.y < highest + within_mm && p.y > lowest - within_mm && near(p)
+        })
+        .collect()
+}

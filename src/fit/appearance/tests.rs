@@ -506,3 +506,37 @@ fn own_colour_rises_from_the_edge_of_what_a_photo_saw() {
         assert_eq!(at(5, 99), 1.0, "a lip texel keeps its own colour");
     }
 }
+
+/// An open tube (radius 10 mm, from y = −20 to 20 mm, 12 sides, 9 bands): only the texels near
+/// its lower rim are near the neck's cut, none near the upper rim or between.
+#[test]
+fn the_neck_cut_is_the_lowest_open_border() {
+    let (sides, bands) = (12usize, 9usize);
+    let mut positions = Vec::new();
+    for j in 0..=bands {
+        for i in 0..sides {
+            let t = i as f32 / sides as f32 * std::f32::consts::TAU;
+            let y = -20.0 + 40.0 * j as f32 / bands as f32;
+            positions.push([10.0 * t.cos(), y, 10.0 * t.sin()]);
+        }
+    }
+    let at = |i: usize, j: usize| (j * sides + i % sides) as u32;
+    let mut indices = Vec::new();
+    for j in 0..bands {
+        for i in 0..sides {
+            indices.extend([at(i, j), at(i, j + 1), at(i + 1, j)]);
+            indices.extend([at(i + 1, j), at(i, j + 1), at(i + 1, j + 1)]);
+        }
+    }
+    // One texel at each triangle's centroid.
+    let map: Vec<Option<(u32, [f32; 3])>> = (0..indices.len() / 3)
+        .map(|t| Some((t as u32, [1.0 / 3.0; 3])))
+        .collect();
+    let near = project::near_neck_cut(&positions, &indices, &map, 4.0);
+    for (t, &n) in near.iter().enumerate() {
+        let band = t / (2 * sides);
+        // The lowest band's centroids lie 1.5 and 3.0 mm above the lower rim, the next band's
+        // 5.9 and 7.4 mm; the highest band's lie as near the upper rim.
+        assert_eq!(n, band == 0, "triangle {t} in band {band}");
+    }
+}
