@@ -1181,8 +1181,8 @@ impl ContactModel {
         };
         let mut x = *a;
         for _ in 0..4 {
-            match self.labiodental_pair(&x) {
-                Some((_, _, d)) if d >= 0.2 => {}
+            match self.lip_to_central_edge(&x) {
+                Some(d) if d >= 0.2 => {}
                 _ => break,
             }
             let best = self
@@ -1201,22 +1201,13 @@ impl ContactModel {
         self.uncross(&std::array::from_fn(|j| a[j] + k * (x[j] - a[j])))
     }
 
-    /// The closest lower-lip vertex to the incisors' edge and the point of the edge it is
-    /// closest to.
-    fn labiodental_pair(&self, a: &Params) -> Option<(usize, [f64; 3], f64)> {
-        let mut best = None;
-        for (i, v) in self.lower_lip.iter().enumerate() {
-            let (e, d) = closest_on_edge(&self.edge, v.at(a));
-            if best.is_none_or(|(_, _, b)| d < b) {
-                best = Some((i, e, d));
-            }
-        }
-        best
-    }
-
-    /// The distance from the lower lip to the upper incisors' edge.
-    pub fn lip_to_incisor(&self, a: &Params) -> f64 {
-        self.labiodental_pair(a).map_or(f64::INFINITY, |b| b.2)
+    /// The distance from the lower lip's central vertices to the central incisors' edge (None
+    /// without lower-lip vertices).
+    fn lip_to_central_edge(&self, a: &Params) -> Option<f64> {
+        self.lower_lip
+            .iter()
+            .map(|v| closest_on_edge(&self.edge, v.at(a)).1)
+            .min_by(f64::total_cmp)
     }
 
     /// `a` with every crossed seam pair lifted back to contact (gap ≥ −[`COMPRESSION_MM`]):

@@ -179,6 +179,30 @@ pub(crate) fn welded<'a>(positions: impl IntoIterator<Item = &'a [f32; 3]>) -> V
         .collect()
 }
 
+/// The open edges of `triangles` over `positions`: edges that one triangle alone uses once the
+/// corners are welded by position (UV seams repeat a position in several vertices), as pairs of
+/// welded corners (the first vertex at each position), in order.
+pub(crate) fn open_edges(
+    positions: &[[f32; 3]],
+    triangles: impl IntoIterator<Item = [u32; 3]>,
+) -> Vec<(u32, u32)> {
+    let welded: Vec<u32> = welded(positions).into_iter().map(|v| v as u32).collect();
+    let mut uses: HashMap<(u32, u32), u32> = HashMap::new();
+    for t in triangles {
+        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+            let (a, b) = (welded[a as usize], welded[b as usize]);
+            *uses.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+        }
+    }
+    let mut edges: Vec<(u32, u32)> = uses
+        .into_iter()
+        .filter(|&(_, n)| n == 1)
+        .map(|(e, _)| e)
+        .collect();
+    edges.sort_unstable();
+    edges
+}
+
 /// Appends, for every vertex of `part`, the triangles around it and around every other vertex of
 /// the part at the bit-identical neutral position.
 fn add_welded_adjacency(part: &Part, first_vertex: u32, first_index: u32, lists: &mut [Vec<u32>]) {

@@ -2,14 +2,12 @@
 //! buffers, static vertex attributes, textures) and draws a frame into any texture view with
 //! depth test, antialiased by FXAA (default) or 4× MSAA ([`Antialias`]).
 
-use std::collections::HashMap;
-
 use glam::{Mat4, Vec3};
 use wgpu::util::DeviceExt;
 
 use super::blend::TextureBlend;
 use super::camera::Camera;
-use super::deform::{welded, DeformData, GpuDeform, GpuVertex};
+use super::deform::{DeformData, GpuDeform, GpuVertex};
 use super::layout;
 use super::units::FaceUnits;
 use crate::channels::Pose;
@@ -319,30 +317,14 @@ fn screen_of(view_proj: Mat4, (w, h): (u32, u32)) -> impl Fn(Vec3) -> Option<gla
     }
 }
 
-/// The open edges of `triangles`: edges that one triangle alone uses once the corners are welded
-/// by position (UV seams repeat a position in several vertices), as pairs of welded corners, in
-/// order.
+/// The open edges of `triangles` ([`super::deform::open_edges`] over the neutral positions).
 pub(super) fn open_edges(data: &DeformData, triangles: &[[u32; 3]]) -> Vec<(u32, u32)> {
     let positions: Vec<[f32; 3]> = data
         .neutral
         .iter()
         .map(|g| [g.position[0], g.position[1], g.position[2]])
         .collect();
-    let welded: Vec<u32> = welded(&positions).into_iter().map(|v| v as u32).collect();
-    let mut uses: HashMap<(u32, u32), u32> = HashMap::new();
-    for t in triangles {
-        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
-            let (a, b) = (welded[a as usize], welded[b as usize]);
-            *uses.entry((a.min(b), a.max(b))).or_insert(0) += 1;
-        }
-    }
-    let mut edges: Vec<(u32, u32)> = uses
-        .into_iter()
-        .filter(|&(_, n)| n == 1)
-        .map(|(e, _)| e)
-        .collect();
-    edges.sort_unstable();
-    edges
+    super::deform::open_edges(&positions, triangles.iter().copied())
 }
 
 /// The vertices on the open edges of `triangles` ([`open_edges`]).

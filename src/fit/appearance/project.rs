@@ -370,89 +370,58 @@ pub fn shape_free_texture(
 pub const NECK_CUT_MM: f64 = 4.0;
 
 /// The texels whose point on the skin lies within `within_mm` of the neck's cut: the loop of the
-/// skin's open border (edges of one triangle, not counting UV seams) that lies lowest.
+/// skin's open border ([`crate::render::deform::open_edges`], UV seams welded) that lies lowest.
 pub fn near_neck_cut(
     positions: &[[f32; 3]],
     indices: &[u32],
     map: &[Option<(u32, [f32; 3])>],
     within_mm: f64,
 ) -> Vec<bool> {
-    let mut uses: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::new();
-    for t in indices.chunks_exact(3) {
-        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
-            *uses.entry((a.min(b), a.max(b))).or_default() += 1;
+    let edges = crate::render::deform::open_edges(
+        positions,
+        indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]),
+    );
+    // The border's loops: connected components of its edges (union–find over the corners).
+    let mut parent: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
+    fn root(parent: &mut std::collections::HashMap<u32, u32>, v: u32) -> u32 {
+        let p = *parent.entry(v).or_insert(v);
+        if p == v {
+            return v;
+        }
+        let r = root(parent, p);
+        parent.insert(v, r);
+        r
+    }
+    for &(a, b) in &edges {
+        let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+        if ra != rb {
+            parent.insert(ra.max(rb), ra.min(rb));
         }
     }
-    // An edge of one triangle whose twin (the same two points, other vertices) is also one is a
-    // UV seam, not the skin's border.
-    let key = |v: u32| positions[v as usize].map(|c| (c * 1e4).round() as i64);
-    let edge_key = |a: u32, b: u32| {
-        let (ka, kb) = (key(a), key(b));
-        if ka <= kb {
-            (ka, kb)
-        } else {
-            (kb, ka)
-        }
-    };
-    let mut open_at: std::collections::HashMap<([i64; 3], [i64; 3]), u32> =
-        std::collections::HashMap::new();
-    for (&(a, b), &n) in &uses {
-        if n == 1 {
-            *open_at.entry(edge_key(a, b)).or_default() += 1;
-        }
+    let at = |v: u32| DVec3::from(positions[v as usize].map(f64::from));
+    // Per loop: the sum of its edges' midpoint heights and their count.
+    let mut height: std::collections::BTreeMap<u32, (f64, usize)> = Default::default();
+    for &(a, b) in &edges {
+        let e = height.entry(root(&mut parent, a)).or_default();
+        e.0 += 0.5 * (at(a).y + at(b).y);
+        e.1 += 1;
     }
-    let border = |a: u32, b: u32, n: u32| n == 1 && open_at[&edge_key(a, b)] == 1;
-    // The border's loops, as connected components of its edges.
-    let mut next: std::collections::HashMap<u32, Vec<u32>> = std::collections::HashMap::new();
-    for (&(a, b), &n) in &uses {
-        if border(a, b, n) {
-            next.entry(a).or_default().push(b);
-            next.entry(b).or_default().push(a);
-        }
-    }
-    let mut loop_of: std::collections::HashMap<u32, usize> = std::collections::HashMap::new();
-    let mut loops: Vec<Vec<u32>> = Vec::new();
-    let mut starts: Vec<u32> = next.keys().copied().collect();
-    starts.sort_unstable();
-    for s in starts {
-        if loop_of.contains_key(&s) {
-            continue;
-        }
-        let id = loops.len();
-        let mut members = vec![s];
-        loop_of.insert(s, id);
-        let mut i = 0;
-        while i < members.len() {
-            for &w in &next[&members[i]] {
-                if let std::collections::hash_map::Entry::Vacant(e) = loop_of.entry(w) {
-                    e.insert(id);
-                    members.push(w);
-                }
-            }
-            i += 1;
-        }
-        loops.push(members);
-    }
-    let mean_y = |l: &Vec<u32>| -> f64 {
-        l.iter()
-            .map(|&v| positions[v as usize][1] as f64)
-            .sum::<f64>()
-            / l.len() as f64
-    };
-    let Some(cut) = loops.iter().min_by(|a, b| mean_y(a).total_cmp(&mean_y(b))) else {
+    let Some(cut) = height
+        .iter()
+        .min_by(|x, y| (x.1 .0 / x.1 .1 as f64).total_cmp(&(y.1 .0 / y.1 .1 as f64)))
+        .map(|(&r, _)| r)
+    else {
         return vec![false; map.len()];
     };
-    let at = |v: u32| DVec3::from(positions[v as usize].map(f64::from));
-    let id = loop_of[&cut[0]];
-    let segments: Vec<(DVec3, DVec3)> = uses
+    let segments: Vec<(DVec3, DVec3)> = edges
         .iter()
-        .filter(|(&(a, b), &n)| border(a, b, n) && loop_of[&a] == id)
-        .map(|(&(a, b), _)| (at(a), at(b)))
+        .filter(|&&(a, _)| root(&mut parent, a) == cut)
+        .map(|&(a, b)| (at(a), at(b)))
         .collect();
-    let (lowest, highest) = cut
+    let (lowest, highest) = segments
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
-            (lo.min(at(v).y), hi.max(at(v).y))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (a, b)| {
+            (lo.min(a.y).min(b.y), hi.max(a.y).max(b.y))
         });
     let near = |p: DVec3| {
         segments.iter().any(|&(a, b)| {
@@ -465,11 +434,7 @@ pub fn near_neck_cut(
         .map(|m| {
             let Some((t, w)) = *m else { return false };
             let tri = &indices[3 * t as usize..3 * t as usize + 3];
-            let p: DVec3 = tri
-                .iter()
-                .zip(w)
-                .map(|(&v, w)| w as f64 * DVec3::from(positions[v as usize].map(f64::from)))
-                .sum();
+            let p: DVec3 = tri.iter().zip(w).map(|(&v, w)| w as f64 * at(v)).sum();
             p.y < highest + within_mm && p.y > lowest - within_mm && near(p)
         })
         .collect()
