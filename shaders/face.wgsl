@@ -132,9 +132,11 @@ fn fs_main(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) ve
         // Even the incisors sit in the lips' shade.
         scale = 0.8 * mix(1.0, 0.1, in.cavity);
     } else if (in.kind == EYES) {
-        // Sclera, with an iris and pupil where the eyeball faces forward.
+        // Sclera, with an iris (within 20° of straight ahead) and a pupil (within 7.7°) where
+        // the eyeball's normal faces forward: the drawn eyeballs (render::eyes) are fine spheres
+        // whose normals face forward in the middle of the lids.
         let forward = n.z;
-        if (forward > 0.985) {
+        if (forward > 0.991) {
             albedo = vec3<f32>(0.03, 0.02, 0.02);
         } else if (forward > 0.94) {
             albedo = vec3<f32>(0.25, 0.16, 0.09);

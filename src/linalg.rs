@@ -2,7 +2,10 @@
 //! (LU with partial pivoting), symmetric positive definite ones (Cholesky with a ridge, several
 //! right-hand sides), positive semi-definite ones (through the eigen-decomposition, directions
 //! without weight left out), and the symmetric eigen-decomposition itself. The factorisations
-//! are `faer`'s; matrices come in and go out row-major, as the callers build them.
+//! are `faer`'s; matrices come in and go out row-major, as the callers build them. [`rigid`]
+//! fits rigid and similarity transformations to paired points.
+
+pub mod rigid;
 
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};

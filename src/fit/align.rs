@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use glam::DVec3;
 
-use super::rigid::{rigid, Similarity};
+use crate::linalg::rigid::{rigid, Similarity};
 use crate::session::{MarkerData, Session};
 
 /// What a marker is for.

@@ -17,8 +17,8 @@
 //! **Regression (§3.4).** Every vertex coordinate of every part is regressed on `[1, a]` over the
 //! configurations (least squares): the intercept is `M_s`, the slopes the six morph targets.
 
-use super::rigid::rigid;
 use super::sparse::SpdSystem;
+use crate::linalg::rigid::rigid;
 use crate::params::{Params, N_PARAMS};
 
 /// A fleshpoint's projection on the matched neutral skin.

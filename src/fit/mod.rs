@@ -12,7 +12,6 @@ pub mod gpca;
 pub mod matching;
 pub mod pipeline;
 pub mod report;
-pub mod rigid;
 pub mod sparse;
 pub mod speakers;
 pub mod truth;

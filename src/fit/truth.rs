@@ -14,7 +14,7 @@ use super::align::Aligned;
 use super::appearance::{at_texels, INSIDE_MOUTH};
 use super::matching::project::Surface;
 use super::report::{ParameterRecovery, Stat, TextureScore, TruthScores, FAR_LEVELS};
-use super::rigid::rigid;
+use crate::linalg::rigid::rigid;
 use crate::linalg::sym_eigen;
 use crate::model::clone::CloneTextures;
 use crate::model::mesh::Part;

@@ -10,6 +10,7 @@ pub mod camera;
 pub mod cavity;
 pub mod context;
 pub mod deform;
+mod eyes;
 mod layout;
 pub mod offscreen;
 pub mod scene;

@@ -406,11 +406,12 @@ impl HeadRenderer {
         format: wgpu::TextureFormat,
         antialias: Antialias,
     ) -> HeadRenderer {
-        let data = DeformData::with_units(&clone.mesh, units);
+        let (mesh, units) = super::eyes::drawn(&clone.mesh, units);
+        let data = DeformData::with_units(&mesh, units.as_deref());
         let deform = GpuDeform::with_pivot(device, &data, head_pivot(clone));
-        let cavity = super::cavity::cavity_factors(&clone.mesh);
+        let cavity = super::cavity::cavity_factors(&mesh);
         let mut statics = Vec::with_capacity(data.vertex_count());
-        for part in &clone.mesh.parts {
+        for part in &mesh.parts {
             let kind = material_kind(part);
             let c = part
                 .base_color

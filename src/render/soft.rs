@@ -198,12 +198,13 @@ impl SoftRenderer {
         units: Option<&FaceUnits>,
         antialias: Antialias,
     ) -> SoftRenderer {
-        let data = DeformData::with_units(&clone.mesh, units);
+        let (mesh, units) = super::eyes::drawn(&clone.mesh, units);
+        let data = DeformData::with_units(&mesh, units.as_deref());
         let n = data.vertex_count();
         let deform = CpuDeform::new(&data, head_pivot(clone));
-        let cavity = super::cavity::cavity_factors(&clone.mesh);
+        let cavity = super::cavity::cavity_factors(&mesh);
         let mut attrs = Vec::with_capacity(n);
-        for part in &clone.mesh.parts {
+        for part in &mesh.parts {
             let kind = material_kind(part) as u8;
             // The GPU reads the base colour as 8-bit unorm.
             let color = part
@@ -1012,9 +1013,11 @@ impl Shading<'_> {
             // Even the incisors sit in the lips' shade.
             scale = 0.8 * (1.0 + (0.1 - 1.0) * cavity);
         } else if kind == EYES {
-            // Sclera, with an iris and pupil where the eyeball faces forward.
+            // Sclera, with an iris (within 20° of straight ahead) and a pupil (within 7.7°) where
+            // the eyeball's normal faces forward: the drawn eyeballs (render::eyes) are fine spheres
+            // whose normals face forward in the middle of the lids.
             let forward = n.normalize_or_zero().z;
-            if forward > 0.985 {
+            if forward > 0.991 {
                 albedo = Vec3::new(0.03, 0.02, 0.02);
             } else if forward > 0.94 {
                 albedo = Vec3::new(0.25, 0.16, 0.09);

@@ -41,8 +41,8 @@ use glam::DVec3;
 
 pub use octree::{Deformation, Level};
 
-use crate::fit::rigid::{similarity, RigidError};
 use crate::fit::sparse::{SparseError, SpdSystem};
+use crate::linalg::rigid::{similarity, RigidError};
 use crate::model::mesh::MeshSet;
 use project::Surface;
 
@@ -539,7 +539,7 @@ impl Problem<'_> {
 fn pair_similarity(
     input: &MatchInput,
     vertex: impl Fn(&Pair) -> [f64; 3],
-) -> Result<crate::fit::rigid::Similarity, MatchError> {
+) -> Result<crate::linalg::rigid::Similarity, MatchError> {
     let from: Vec<[f64; 3]> = input.pairs.iter().map(vertex).collect();
     let to: Vec<[f64; 3]> = input
         .pairs

@@ -19,7 +19,7 @@
 
 use std::collections::{HashMap, HashSet};
 
-use crate::fit::rigid::Similarity;
+use crate::linalg::rigid::Similarity;
 
 /// One level of the hierarchy.
 #[derive(Clone, Debug, Default, PartialEq)]

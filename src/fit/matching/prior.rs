@@ -28,7 +28,7 @@
 
 use glam::{DMat3, DQuat, DVec3};
 
-use crate::fit::rigid::Similarity;
+use crate::linalg::rigid::Similarity;
 use crate::linalg::solve_spd;
 use crate::model::mesh::MeshSet;
 

@@ -1,6 +1,7 @@
 //! Rigid and similarity transformations fitted to paired points by least squares (Horn's
-//! closed form with unit quaternions, 1987): head-motion removal (Kabsch on the skull markers)
-//! and the initial alignment of the generic head on the feature points.
+//! closed form with unit quaternions, 1987): the fit's head-motion removal (Kabsch on the skull
+//! markers) and initial alignment of the generic head on the feature points, and the motion of
+//! a drawn eyeball.
 
 /// `p ↦ s·R·p + t`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -167,7 +168,7 @@ fn scatter_rank(p: &[[f64; 3]], c: [f64; 3]) -> usize {
 /// Eigenvalues (descending) and eigenvectors of the leading `n`×`n` block of a symmetric matrix.
 fn jacobi(a: [[f64; 4]; 4], n: usize) -> (Vec<f64>, Vec<Vec<f64>>) {
     let flat: Vec<f64> = (0..n).flat_map(|i| (0..n).map(move |j| a[i][j])).collect();
-    crate::linalg::sym_eigen(n, flat)
+    super::sym_eigen(n, flat)
 }
 
 fn largest_eigenvector(m: [[f64; 4]; 4]) -> [f64; 4] {
