@@ -1013,14 +1013,20 @@ impl Shading<'_> {
             // Even the incisors sit in the lips' shade.
             scale = 0.8 * (1.0 + (0.1 - 1.0) * cavity);
         } else if kind == EYES {
-            // Sclera, with an iris (within 20° of straight ahead) and a pupil (within 7.7°) where
-            // the eyeball's normal faces forward: the drawn eyeballs (render::eyes) are fine spheres
-            // whose normals face forward in the middle of the lids.
+            // Sclera, with an iris (within 20° of straight ahead, its last degree the dark limbal
+            // ring) and a pupil (within 7.7°) where the eyeball's normal faces forward: the drawn
+            // eyeballs (render::eyes) are fine spheres whose normals face forward in the middle of
+            // the lids.
             let forward = n.normalize_or_zero().z;
             if forward > 0.991 {
                 albedo = Vec3::new(0.03, 0.02, 0.02);
+            } else if forward > 0.951 {
+                // Lighter by the pupil, darker outwards.
+                let t = (0.991 - forward) / 0.04;
+                albedo = Vec3::new(0.30, 0.20, 0.11).lerp(Vec3::new(0.19, 0.12, 0.07), t);
             } else if forward > 0.94 {
-                albedo = Vec3::new(0.25, 0.16, 0.09);
+                // The limbal ring, the iris's dark rim.
+                albedo = Vec3::new(0.09, 0.06, 0.04);
             }
             shininess = 80.0;
             spec = 0.5;
