@@ -145,6 +145,24 @@ pub fn deform(part: &Part, a: &Params) -> Vec<[f32; 3]> {
     out
 }
 
+/// The connected pieces of `n` elements joined by `links`: for each element, the smallest
+/// element of its piece (union–find, the smaller root kept, paths halved).
+pub fn components(n: usize, links: impl IntoIterator<Item = (usize, usize)>) -> Vec<usize> {
+    fn root(parent: &mut [usize], mut v: usize) -> usize {
+        while parent[v] != v {
+            parent[v] = parent[parent[v]];
+            v = parent[v];
+        }
+        v
+    }
+    let mut parent: Vec<usize> = (0..n).collect();
+    for (a, b) in links {
+        let (a, b) = (root(&mut parent, a), root(&mut parent, b));
+        parent[a.max(b)] = a.min(b);
+    }
+    (0..n).map(|v| root(&mut parent, v)).collect()
+}
+
 /// Vertices at the same position (UV seams) share one unknown: `unique[v]` and the count.
 pub fn weld(positions: &[[f64; 3]]) -> (Vec<usize>, usize) {
     let mut map: std::collections::HashMap<[i64; 3], usize> = std::collections::HashMap::new();

@@ -206,39 +206,19 @@ fn opening(skin: &Part, centre: DVec3, radius: f64) -> Option<DVec3> {
     (depth2 > 0.0).then(|| DVec3::new(m.x, m.y, depth2.sqrt()).normalize())
 }
 
-/// The root of `v` in a union–find forest, halving the path.
-fn root(parent: &mut [usize], mut v: usize) -> usize {
-    while parent[v] != v {
-        parent[v] = parent[parent[v]];
-        v = parent[v];
-    }
-    v
-}
-
 /// The vertices of each connected piece of `part` (by shared corners, and by shared positions:
 /// UV seams repeat a vertex), in vertex order.
 fn components(part: &Part) -> Vec<Vec<usize>> {
-    let n = part.vertex_count();
-    let mut parent: Vec<usize> = (0..n).collect();
-    for (v, w) in super::deform::welded(&part.positions)
+    let seams = super::deform::welded(&part.positions)
         .into_iter()
-        .enumerate()
-    {
-        let (a, b) = (root(&mut parent, v), root(&mut parent, w));
-        parent[a.max(b)] = a.min(b);
-    }
-    for t in part.indices.chunks_exact(3) {
-        for e in 0..3 {
-            let (a, b) = (
-                root(&mut parent, t[e] as usize),
-                root(&mut parent, t[(e + 1) % 3] as usize),
-            );
-            parent[a.max(b)] = a.min(b);
-        }
-    }
+        .enumerate();
+    let edges = part
+        .indices
+        .chunks_exact(3)
+        .flat_map(|t| (0..3).map(move |e| (t[e] as usize, t[(e + 1) % 3] as usize)));
+    let label = crate::model::mesh::components(part.vertex_count(), seams.chain(edges));
     let mut groups: Vec<(usize, Vec<usize>)> = Vec::new();
-    for v in 0..n {
-        let r = root(&mut parent, v);
+    for (v, &r) in label.iter().enumerate() {
         match groups.iter_mut().find(|g| g.0 == r) {
             Some(g) => g.1.push(v),
             None => groups.push((r, vec![v])),

@@ -381,28 +381,16 @@ pub fn near_neck_cut(
         positions,
         indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]),
     );
-    // The border's loops: connected components of its edges (union–find over the corners).
-    let mut parent: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
-    fn root(parent: &mut std::collections::HashMap<u32, u32>, v: u32) -> u32 {
-        let p = *parent.entry(v).or_insert(v);
-        if p == v {
-            return v;
-        }
-        let r = root(parent, p);
-        parent.insert(v, r);
-        r
-    }
-    for &(a, b) in &edges {
-        let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
-        if ra != rb {
-            parent.insert(ra.max(rb), ra.min(rb));
-        }
-    }
+    // The border's loops: connected pieces of its edges.
+    let loop_of = crate::model::mesh::components(
+        positions.len(),
+        edges.iter().map(|&(a, b)| (a as usize, b as usize)),
+    );
     let at = |v: u32| DVec3::from(positions[v as usize].map(f64::from));
     // Per loop: the sum of its edges' midpoint heights and their count.
     let mut height: std::collections::BTreeMap<u32, (f64, usize)> = Default::default();
     for &(a, b) in &edges {
-        let e = height.entry(root(&mut parent, a)).or_default();
+        let e = height.entry(loop_of[a as usize] as u32).or_default();
         e.0 += 0.5 * (at(a).y + at(b).y);
         e.1 += 1;
     }
@@ -415,7 +403,7 @@ pub fn near_neck_cut(
     };
     let segments: Vec<(DVec3, DVec3)> = edges
         .iter()
-        .filter(|&&(a, _)| root(&mut parent, a) == cut)
+        .filter(|&&(a, _)| loop_of[a as usize] as u32 == cut)
         .map(|&(a, b)| (at(a), at(b)))
         .collect();
     let (lowest, highest) = segments
