@@ -531,8 +531,8 @@ fn textures_match_their_truth() {
         let scores = texture_scores(&ours, &session.join("truth"), skin).unwrap();
         // Measured on the shipped speakers, fitted with the anatomy prior from photos of the
         // moving head with the photos' lighting taken out, over the 52,397 texels outside the
-        // mouth: mean |Δ| 8.3–13.9 levels (default 9.2–10.9, f2 8.3–9.7, m1 11.4–12.7, m2
-        // 12.5–13.9); far darker 1–42 texels (default 33–42, f2 3–8, m1 1–2, m2 27–37); far
+        // mouth: mean |Δ| 8.3–13.8 levels (default 9.1–10.8, f2 8.3–9.8, m1 11.6–12.9, m2
+        // 12.5–13.8); far darker 1–42 texels (default 33–42, f2 3–8, m1 1–2, m2 27–37); far
         // brighter 0–16 (default 6–16, f2 6–9, m1 0–9, m2 0–2). Fitted without the prior, on the
         // sessions before their lips met along the whole seam: mean |Δ| 9.0–14.5, far darker 0–73 (m1 65–73), far brighter 0–15 (default at most 10).
         // While the textures kept the photos' shading (the truth is the bare skin) the means
