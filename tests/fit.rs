@@ -65,6 +65,29 @@ fn fits_the_stock_session_within_the_issue_bounds() {
         "{:?}",
         t.neutral_feature_points
     );
+    // The report says where each maximum lies: the vertex whose error it is, on the true skin,
+    // and for the articulated skin the configuration.
+    let (n, a) = (
+        t.neutral_skin_worst.as_ref().expect("the neutral's worst"),
+        t.articulated_skin_worst
+            .as_ref()
+            .expect("the articulated worst"),
+    );
+    assert_eq!(
+        (n.error_mm, a.error_mm),
+        (t.neutral_skin.max_mm, t.articulated_skin.max_mm)
+    );
+    assert!(n.configuration.is_none(), "{n:?}");
+    let label = a.configuration.as_deref().expect("a configuration");
+    assert!(r.configurations.contains_key(label), "{a:?}");
+    for w in [n, a] {
+        assert!(
+            t.feature_point_errors_mm
+                .contains_key(&w.nearest_feature_point),
+            "{w:?}"
+        );
+        assert!(w.feature_point_distance_mm < 150.0, "{w:?}");
+    }
     assert!(
         t.articulated_skin.mean_mm <= 1.0,
         "{:?}",

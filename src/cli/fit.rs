@@ -181,6 +181,31 @@ pub fn run(args: Args) -> Result<()> {
             t.articulated_fleshpoints.mean_mm, t.articulated_fleshpoints.max_mm,
             100.0 * t.fitted_variance_explained, 100.0 * t.true_variance_explained_markers
         );
+        let place = |w: &talkinghead::fit::report::Worst| {
+            let place = if w.on_border {
+                "on the skin's border".to_string()
+            } else {
+                format!(
+                    "{:.1} mm from feature point {}",
+                    w.feature_point_distance_mm, w.nearest_feature_point
+                )
+            };
+            let conf = w
+                .configuration
+                .as_ref()
+                .map_or(String::new(), |c| format!(" in `{c}`"));
+            format!(
+                "{:.2} mm at skin vertex {}{conf}, {place}",
+                w.error_mm, w.vertex
+            )
+        };
+        if let (Some(n), Some(a)) = (&t.neutral_skin_worst, &t.articulated_skin_worst) {
+            println!(
+                "  truth: the skin's worst: neutral {}; articulated {}",
+                place(n),
+                place(a)
+            );
+        }
         let p = &t.parameters;
         let r2: Vec<String> = NAMES
             .iter()

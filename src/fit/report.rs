@@ -102,6 +102,8 @@ pub struct TruthScores {
     /// Neutral: matched skin vertices within 10 mm of a bead (the session's `beads`, not the lip
     /// or skull markers), to the true surface.
     pub neutral_skin: Stat,
+    /// Where the neutral skin is farthest off (`None` without skin near the beads).
+    pub neutral_skin_worst: Option<Worst>,
     /// Neutral: the FDP vertices the session pairs with a marker, matched against true.
     pub neutral_feature_points: Stat,
     /// Neutral: every FDP of the generic head, paired or not (eyes, nose, forehead…).
@@ -113,6 +115,8 @@ pub struct TruthScores {
     pub articulated_fleshpoints: Stat,
     /// All configurations: clone skin vertices within 10 mm of a bead, to the true surface.
     pub articulated_skin: Stat,
+    /// Where, and in which configuration, the articulated skin is farthest off.
+    pub articulated_skin_worst: Option<Worst>,
     /// The same per configuration label (mean over its skin vertices near beads).
     pub per_configuration_skin_mean_mm: BTreeMap<String, f64>,
     /// The true linear model's variance explained (noise-free markers) beside ours.
@@ -124,6 +128,26 @@ pub struct TruthScores {
     pub frame_shift_mm: f64,
     /// The clone's four textures against the true ones (neutral, u, a, i).
     pub textures: Vec<TextureScore>,
+}
+
+/// The skin vertex whose error is a figure's maximum, and where it lies.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Worst {
+    /// The configuration's label (the articulated skin's worst), or `None` (the neutral's).
+    pub configuration: Option<String>,
+    /// The generic head's skin vertex.
+    pub vertex: usize,
+    /// Its distance to the true surface (mm).
+    pub error_mm: f64,
+    /// Where the true vertex lies (the truth's frame, mm).
+    pub at_mm: [f64; 3],
+    /// The MPEG-4 feature point nearest it on the true skin, and how far (mm): `8.1` is the
+    /// upper lip's middle, `2.2` and `2.3` the middles of the inner lips, `2.1` the chin.
+    pub nearest_feature_point: String,
+    pub feature_point_distance_mm: f64,
+    /// Whether it lies on the skin's border (the neck's cut, the rim deep in the mouth): there
+    /// the error is how far the fitted border overhangs the true one.
+    pub on_border: bool,
 }
 
 /// One of the clone's textures against the true one, in luminance levels (0–255), over every

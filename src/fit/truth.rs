@@ -13,7 +13,7 @@ use glam::DVec3;
 use super::align::Aligned;
 use super::appearance::{at_texels, INSIDE_MOUTH};
 use super::matching::project::Surface;
-use super::report::{ParameterRecovery, Stat, TextureScore, TruthScores, FAR_LEVELS};
+use super::report::{ParameterRecovery, Stat, TextureScore, TruthScores, Worst, FAR_LEVELS};
 use crate::linalg::rigid::rigid;
 use crate::linalg::sym_eigen;
 use crate::model::clone::CloneTextures;
@@ -213,31 +213,77 @@ pub fn score(dir: &Path, fit: &Fitted) -> Result<TruthScores, TruthError> {
             })
             .collect()
     };
-    let measure =
-        |ours: &[[f64; 3]], truth_pos: &[[f64; 3]], frame: usize| -> (Vec<f64>, Vec<f64>) {
-            let our_surface = Surface::new(ours, fit.skin_indices);
-            let true_surface = Surface::new(truth_pos, fit.skin_indices);
-            let (Some(our_grid), Some(true_grid)) = (our_surface, true_surface) else {
-                return (Vec::new(), Vec::new());
-            };
-            let pts: Vec<[f64; 3]> = skin_markers
+    // Per measure: the fleshpoints' distances, the skin's, and the skin vertex farthest off.
+    let measure = |ours: &[[f64; 3]],
+                   truth_pos: &[[f64; 3]],
+                   frame: usize|
+     -> (Vec<f64>, Vec<f64>, Option<(usize, f64)>) {
+        let our_surface = Surface::new(ours, fit.skin_indices);
+        let true_surface = Surface::new(truth_pos, fit.skin_indices);
+        let (Some(our_grid), Some(true_grid)) = (our_surface, true_surface) else {
+            return (Vec::new(), Vec::new(), None);
+        };
+        let pts: Vec<[f64; 3]> = skin_markers
+            .iter()
+            .filter_map(|&i| true_at(frame, i))
+            .collect();
+        let flesh: Vec<f64> = pts
+            .iter()
+            .filter_map(|p| our_grid.project(*p).map(|h| h.distance))
+            .collect();
+        let bead_pts: Vec<[f64; 3]> = beads.iter().filter_map(|&i| true_at(frame, i)).collect();
+        let near = near_beads(&bead_pts, ours);
+        let skin_v: Vec<(usize, f64)> = near
+            .iter()
+            .filter_map(|&v| true_grid.project(ours[v]).map(|h| (v, h.distance)))
+            .collect();
+        let worst = skin_v.iter().copied().max_by(|a, b| a.1.total_cmp(&b.1));
+        (flesh, skin_v.into_iter().map(|(_, d)| d).collect(), worst)
+    };
+    // The skin's border vertices (the neck's cut, the rim deep in the mouth): on an edge of one
+    // triangle, UV-seam duplicates welded.
+    let border: Vec<bool> = {
+        let (unique, _) = crate::model::mesh::weld(&true_neutral);
+        let mut edges: BTreeMap<(usize, usize), u32> = BTreeMap::new();
+        for t in fit.skin_indices.chunks_exact(3) {
+            for e in 0..3 {
+                let (a, b) = (unique[t[e] as usize], unique[t[(e + 1) % 3] as usize]);
+                if a != b {
+                    *edges.entry((a.min(b), a.max(b))).or_default() += 1;
+                }
+            }
+        }
+        let open: std::collections::BTreeSet<usize> = edges
+            .iter()
+            .filter(|(_, &n)| n == 1)
+            .flat_map(|(&(a, b), _)| [a, b])
+            .collect();
+        unique.iter().map(|u| open.contains(u)).collect()
+    };
+    // Where a skin vertex lies, told by the feature point nearest it on the true skin.
+    let worst_at =
+        |configuration: Option<&str>, (vertex, error_mm): (usize, f64), truth_pos: &[[f64; 3]]| {
+            let at = DVec3::from(truth_pos[vertex]);
+            let (name, d) = fit
+                .feature_points
                 .iter()
-                .filter_map(|&i| true_at(frame, i))
-                .collect();
-            let flesh: Vec<f64> = pts
-                .iter()
-                .filter_map(|p| our_grid.project(*p).map(|h| h.distance))
-                .collect();
-            let bead_pts: Vec<[f64; 3]> = beads.iter().filter_map(|&i| true_at(frame, i)).collect();
-            let near = near_beads(&bead_pts, ours);
-            let skin_d: Vec<f64> = near
-                .iter()
-                .filter_map(|&v| true_grid.project(ours[v]).map(|h| h.distance))
-                .collect();
-            (flesh, skin_d)
+                .map(|(n, &v)| (n.clone(), at.distance(DVec3::from(truth_pos[v as usize]))))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .unwrap_or_default();
+            Worst {
+                configuration: configuration.map(str::to_string),
+                vertex,
+                error_mm,
+                at_mm: at.to_array(),
+                nearest_feature_point: name,
+                feature_point_distance_mm: d,
+                on_border: border[vertex],
+            }
         };
     let ours_neutral = map(fit.neutral_skin);
-    let (nf, ns) = measure(&ours_neutral, &true_neutral, neutral_frame);
+    let (nf, ns, neutral_worst) = measure(&ours_neutral, &true_neutral, neutral_frame);
+    let neutral_skin_worst = neutral_worst.map(|w| worst_at(None, w, &true_neutral));
+    let mut articulated_skin_worst: Option<Worst> = None;
     let fdp_error =
         |v: u32| DVec3::from(ours_neutral[v as usize]).distance(true_neutral[v as usize].into());
     let fdp: Vec<f64> = fit
@@ -279,7 +325,15 @@ pub fn score(dir: &Path, fit: &Fitted) -> Result<TruthScores, TruthError> {
                 to_truth.apply(p)
             })
             .collect();
-        let (f, s) = measure(&model, &true_c, conf.frame);
+        let (f, s, worst) = measure(&model, &true_c, conf.frame);
+        if let Some(w) = worst {
+            if articulated_skin_worst
+                .as_ref()
+                .is_none_or(|a| w.1 > a.error_mm)
+            {
+                articulated_skin_worst = Some(worst_at(Some(&conf.label), w, &true_c));
+            }
+        }
         per.insert(conf.label.clone(), Stat::of(&s).mean_mm);
         af.extend(f);
         ask.extend(s);
@@ -303,11 +357,13 @@ pub fn score(dir: &Path, fit: &Fitted) -> Result<TruthScores, TruthError> {
         truth: dir.display().to_string(),
         neutral_fleshpoints: Stat::of(&nf),
         neutral_skin: Stat::of(&ns),
+        neutral_skin_worst,
         neutral_feature_points: Stat::of(&fdp),
         neutral_all_feature_points: Stat::of(&all_fdp),
         feature_point_errors_mm,
         articulated_fleshpoints: Stat::of(&af),
         articulated_skin: Stat::of(&ask),
+        articulated_skin_worst,
         per_configuration_skin_mean_mm: per,
         true_variance_explained_markers: truth.variance_explained_markers,
         true_variance_explained_skin: truth.variance_explained_skin,
