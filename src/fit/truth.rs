@@ -240,25 +240,19 @@ pub fn score(dir: &Path, fit: &Fitted) -> Result<TruthScores, TruthError> {
         let worst = skin_v.iter().copied().max_by(|a, b| a.1.total_cmp(&b.1));
         (flesh, skin_v.into_iter().map(|(_, d)| d).collect(), worst)
     };
-    // The skin's border vertices (the neck's cut, the rim deep in the mouth): on an edge of one
-    // triangle, UV-seam duplicates welded.
+    // The skin's border vertices (the neck's cut, the rim deep in the mouth), every vertex at a
+    // welded corner of an open edge.
     let border: Vec<bool> = {
-        let (unique, _) = crate::model::mesh::weld(&true_neutral);
-        let mut edges: BTreeMap<(usize, usize), u32> = BTreeMap::new();
-        for t in fit.skin_indices.chunks_exact(3) {
-            for e in 0..3 {
-                let (a, b) = (unique[t[e] as usize], unique[t[(e + 1) % 3] as usize]);
-                if a != b {
-                    *edges.entry((a.min(b), a.max(b))).or_default() += 1;
-                }
-            }
-        }
-        let open: std::collections::BTreeSet<usize> = edges
-            .iter()
-            .filter(|(_, &n)| n == 1)
-            .flat_map(|(&(a, b), _)| [a, b])
+        use crate::render::deform::{open_edges, welded};
+        let triangles = fit.skin_indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]);
+        let rim: std::collections::BTreeSet<usize> = open_edges(&skin.positions, triangles)
+            .into_iter()
+            .flat_map(|(a, b)| [a as usize, b as usize])
             .collect();
-        unique.iter().map(|u| open.contains(u)).collect()
+        welded(&skin.positions)
+            .iter()
+            .map(|w| rim.contains(w))
+            .collect()
     };
     // Where a skin vertex lies, told by the feature point nearest it on the true skin.
     let worst_at =
